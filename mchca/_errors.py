@@ -1,0 +1,28 @@
+"""Errors that reach a user: each renders as one line naming the file, the entry and the fault."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class MchcaError(Exception):
+    """Base class of the errors the CLI turns into one line and exit status 2."""
+
+
+class TopologyError(MchcaError):
+    """A topology file (or an override of it) is wrong.
+
+    ``source`` is the file (or ``<default>``), ``entry`` the dotted path of the faulty
+    entry (``sections[2].lanes``), ``message`` what is wrong and, where possible, what to do.
+    """
+
+    def __init__(self, source: str | Path, entry: str, message: str) -> None:
+        self.source = str(source)
+        self.entry = entry
+        self.message = message
+        where = f"{self.source}: {entry}: " if entry else f"{self.source}: "
+        super().__init__(where + message)
+
+
+class OptionError(MchcaError):
+    """A command-line option or API argument is wrong."""
