@@ -1,0 +1,46 @@
+"""Paired studies: align detector tables of the CA, SUMO and observed data, find jam onsets
+and fronts, score the agreement, and write the validation report.
+
+Public API; the implementation lives in private modules.
+"""
+
+from __future__ import annotations
+
+from comparison._align import Aligned, Source, align, load_source
+from comparison._analysis import Analysis, analyse, comparison_table
+from comparison._claims import CLAIMS, claims_table
+from comparison._jams import FrontFit, JamCriteria, detector_jams, fit_front
+from comparison._metrics import PairResult, best_lag, compare_pair, geh, hourly_flows, rmse, theil_u
+from comparison._pair import pair_topology, pair_warmup_steps, report_from_sources, run_pair
+from comparison._report import write_report
+from comparison._variants import VARIANTS, apply_variant
+
+__all__ = [
+    "CLAIMS",
+    "VARIANTS",
+    "Aligned",
+    "Analysis",
+    "FrontFit",
+    "JamCriteria",
+    "PairResult",
+    "Source",
+    "align",
+    "analyse",
+    "apply_variant",
+    "best_lag",
+    "claims_table",
+    "compare_pair",
+    "comparison_table",
+    "detector_jams",
+    "fit_front",
+    "geh",
+    "hourly_flows",
+    "load_source",
+    "pair_topology",
+    "pair_warmup_steps",
+    "report_from_sources",
+    "rmse",
+    "run_pair",
+    "theil_u",
+    "write_report",
+]

@@ -1,0 +1,245 @@
+"""The paper's claims (MODEL.md, "What the paper reports") checked against one source.
+
+Each claim belongs to a scenario: the default study under Table 1, or one of the what-if
+variants. A claim is judged (holds / does not hold) only on a source of its scenario;
+elsewhere its figure is still measured and shown, marked "n/a". Time claims allow
+``TOLERANCE_MIN`` either way (one 5-min detector interval).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pandas as pd
+
+from comparison._align import Aligned
+from mchca._plot import inflow_schedule
+from mchca._topology import Topology
+
+FloatArray = npt.NDArray[np.float64]
+
+TOLERANCE_MIN = 5.0
+"""How far (min) a measured time may sit from the paper's and still count as agreeing."""
+
+HOLDS = "holds"
+FAILS = "does not hold"
+NOT_APPLICABLE = "n/a"
+NOT_MEASURABLE = "not measurable"
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What one source shows for one claim."""
+
+    measured: str
+    verdict: str
+    value: float = math.nan
+
+
+@dataclass(frozen=True)
+class SourceView:
+    """What the claims need to know about one source."""
+
+    name: str
+    aligned: Aligned
+    jams: pd.DataFrame
+    topology: Topology | None
+    scenario: str
+    """``default``, ``no_toll`` or ``extra_lane``."""
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One of the paper's statements: its words, the paper's figure, its scenario."""
+
+    key: str
+    text: str
+    paper: str
+    scenario: str
+    check: Callable[[SourceView], tuple[str, bool | None, float]]
+    """Returns (measured figure, holds?, value); holds None = not measurable."""
+
+
+def _onset(view: SourceView, detector: str) -> float | None:
+    rows = view.jams.loc[view.jams["detector"] == detector, "onset_min"]
+    return None if rows.empty else float(rows.iloc[0])
+
+
+def _describe_onset(detector: str, onset: float) -> str:
+    return f"{detector} jams at {onset:g} min" if np.isfinite(onset) else f"{detector}: no jam"
+
+
+def _never_jam(
+    detectors: tuple[str, ...],
+) -> Callable[[SourceView], tuple[str, bool | None, float]]:
+    def check(view: SourceView) -> tuple[str, bool | None, float]:
+        present = [d for d in detectors if d in view.aligned.detectors]
+        if not present:
+            return f"no detector {' or '.join(detectors)}", None, math.nan
+        onsets = {d: _onset(view, d) for d in present}
+        jammed = {d: o for d, o in onsets.items() if o is not None and np.isfinite(o)}
+        if not jammed:
+            return f"{', '.join(present)}: no jam", True, 0.0
+        words = "; ".join(_describe_onset(d, o) for d, o in jammed.items())
+        return words, False, float(min(jammed.values()))
+
+    return check
+
+
+def rise_time_min(flow_veh_h: FloatArray, t_mid_min: FloatArray, topology: Topology) -> float:
+    """When a detector's flow first crosses halfway from its first-period level to its
+    level in the busiest period (min; linear between interval midpoints; NaN if never)."""
+    starts, flows = inflow_schedule(topology)
+    if flows.size < 2:  # noqa: PLR2004 - a rise needs two periods
+        return math.nan
+    peak = int(np.argmax(flows))
+    base_mask = t_mid_min < starts[1]
+    peak_mask = (t_mid_min >= starts[peak]) & (t_mid_min < starts[peak + 1])
+    if not base_mask.any() or not peak_mask.any():
+        return math.nan
+    base = float(np.nanmean(flow_veh_h[base_mask]))
+    top = float(np.nanmean(flow_veh_h[peak_mask]))
+    if top <= base:
+        return math.nan
+    level = (base + top) / 2
+    for i in range(1, t_mid_min.size):
+        if t_mid_min[i] < starts[1]:
+            continue
+        low, high = flow_veh_h[i - 1], flow_veh_h[i]
+        if low < level <= high:
+            share = (level - low) / (high - low)
+            return float(t_mid_min[i - 1] + share * (t_mid_min[i] - t_mid_min[i - 1]))
+    return math.nan
+
+
+def _rise_lag(view: SourceView) -> tuple[str, bool | None, float]:
+    missing = [d for d in ("D1", "D10") if d not in view.aligned.detectors]
+    if missing:
+        return f"no detector {', '.join(missing)}", None, math.nan
+    if view.topology is None:
+        return "no inflow schedule known", None, math.nan
+    t_mid = (view.aligned.t_start_min + view.aligned.t_end_min) / 2
+    rise = [
+        rise_time_min(view.aligned.series(view.name, "flow_veh_h", d), t_mid, view.topology)
+        for d in ("D1", "D10")
+    ]
+    lag = rise[1] - rise[0]
+    if not np.isfinite(lag):
+        return "no clear rise in the flow", None, math.nan
+    return (
+        f"{lag:.1f} min (D1 {rise[0]:.1f}, D10 {rise[1]:.1f})",
+        abs(lag - 15) <= (TOLERANCE_MIN),
+        lag,
+    )
+
+
+def _d17_onset(view: SourceView) -> tuple[str, bool | None, float]:
+    onset = _onset(view, "D17")
+    if onset is None:
+        return "no detector D17", None, math.nan
+    holds = bool(np.isfinite(onset) and abs(onset - 135.0) <= TOLERANCE_MIN)
+    return _describe_onset("D17", onset), holds, onset
+
+
+def _d15_onset(view: SourceView) -> tuple[str, bool | None, float]:
+    onset, onset_17 = _onset(view, "D15"), _onset(view, "D17")
+    if onset is None:
+        return "no detector D15", None, math.nan
+    holds = bool(np.isfinite(onset) and abs(onset - 155.0) <= TOLERANCE_MIN)
+    words = _describe_onset("D15", onset)
+    if onset_17 is not None and np.isfinite(onset_17) and np.isfinite(onset):
+        words += f" ({onset - onset_17:+g} min after D17)"
+        holds = holds and onset > onset_17
+    return words, holds, onset
+
+
+def _free_road(view: SourceView) -> tuple[str, bool | None, float]:
+    jammed = view.jams[np.isfinite(view.jams["onset_min"].to_numpy(dtype=float))]
+    if jammed.empty:
+        return "no detector jams", True, 0.0
+    first = jammed.sort_values("onset_min").iloc[0]
+    words = (
+        f"{len(jammed)} detector(s) jam, first {first['detector']} at {first['onset_min']:g} min"
+    )
+    return words, False, float(len(jammed))
+
+
+def _jam_remains(view: SourceView) -> tuple[str, bool | None, float]:
+    words, free, value = _free_road(view)
+    return words, None if free is None else not free, value
+
+
+CLAIMS: tuple[Claim, ...] = (
+    Claim(
+        "d1_free", "D1 / D2 never jam under Table 1", "no jam", "default", _never_jam(("D1", "D2"))
+    ),
+    Claim("d10_free", "D10 never jams under Table 1", "no jam", "default", _never_jam(("D10",))),
+    Claim(
+        "d10_lag",
+        "D10 sees the inflow rise about 15 min after D1",
+        "about 15 min",
+        "default",
+        _rise_lag,
+    ),
+    Claim(
+        "d17_onset",
+        "D17 is free before minute 135 and jammed by minute 140",
+        "onset in the 135-140 min interval",
+        "default",
+        _d17_onset,
+    ),
+    Claim(
+        "d15_onset",
+        "The jam spreads upstream and reaches D15 at about minute 155",
+        "about 155 min, 15 min after D17",
+        "default",
+        _d15_onset,
+    ),
+    Claim(
+        "no_toll_free",
+        "Without the toll booth the road stays in free flow",
+        "no jam",
+        "no_toll",
+        _free_road,
+    ),
+    Claim(
+        "extra_lane_jam",
+        "Extra lanes do not remove the jam",
+        "the jam remains",
+        "extra_lane",
+        _jam_remains,
+    ),
+)
+"""The claims, in the order of MODEL.md."""
+
+
+def evaluate(claim: Claim, view: SourceView) -> Verdict:
+    """The claim's figure in ``view`` and whether it holds there."""
+    measured, holds, value = claim.check(view)
+    if holds is None:
+        return Verdict(measured, NOT_MEASURABLE, value)
+    if claim.scenario != view.scenario:
+        return Verdict(measured, NOT_APPLICABLE, value)
+    return Verdict(measured, HOLDS if holds else FAILS, value)
+
+
+def claims_table(views: list[SourceView]) -> pd.DataFrame:
+    """One row per claim: its text, scenario, the paper's figure, and per source the
+    measured figure and verdict (columns ``<source>_measured``, ``<source>_verdict``)."""
+    rows = []
+    for claim in CLAIMS:
+        row: dict[str, object] = {
+            "claim": claim.text,
+            "scenario": claim.scenario,
+            "paper": claim.paper,
+        }
+        for view in views:
+            verdict = evaluate(claim, view)
+            row[f"{view.name}_measured"] = verdict.measured
+            row[f"{view.name}_verdict"] = verdict.verdict
+        rows.append(row)
+    return pd.DataFrame(rows)

@@ -1,0 +1,197 @@
+"""``mchca pair`` and ``mchca report``: run both models on one topology, then compare.
+
+The CA runs in this process; SUMO runs at the same time in a second process (spawned, so
+it shares no state). Both get the same validated topology, schedule, seed and warm-up.
+
+Warm-up: the paper's 10 L steps (23.7 h of simulated time on the 64 km road) would make
+SUMO run for far longer than the whole study. When the topology asks for ``"10L"`` and no
+``--set demand.warmup=...`` is given, the pair gives both models the same shorter warm-up
+of ``PAIR_WARMUP_TRAVERSALS`` crossings of the road by a slow vehicle at its top speed
+(rounded up to a whole minute): long enough for the first period's flow to fill the road
+and settle (tests/test_comparison_pair.py checks it), short enough for ``make demo``.
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+from comparison._align import load_source
+from comparison._analysis import analyse
+from comparison._report import write_report
+from comparison._variants import apply_variant, describe_variant
+from mchca._errors import MchcaError, OptionError
+from mchca._output import staged_output_dir
+from mchca._topology import (
+    Topology,
+    apply_overrides,
+    load_topology,
+    read_topology_dict,
+    topology_from_dict,
+)
+from mchca._units import km_h_to_m_s, s_to_steps
+
+PAIR_WARMUP_TRAVERSALS = 2
+"""The pair's warm-up: this many road crossings by a slow vehicle at its top speed."""
+
+
+def pair_warmup_steps(topology: Topology) -> int:
+    """The pair's shorter warm-up for ``topology`` (steps, a whole number of minutes)."""
+    slow_m_s = km_h_to_m_s(topology.vehicles.slow.vmax_km_h)
+    seconds = PAIR_WARMUP_TRAVERSALS * topology.road.length_m / slow_m_s
+    return s_to_steps(60.0 * math.ceil(seconds / 60.0))
+
+
+def pair_topology(
+    topology_path: Path | None, overrides: dict[str, str], variant: str | None
+) -> tuple[Topology, dict[str, Any]]:
+    """The topology both models run: file (or default), overrides, variant, pair warm-up.
+
+    Returns it and a note of what the pair changed (for run.json and the report).
+    """
+    data, source = read_topology_dict(topology_path)
+    data = apply_overrides(data, overrides, source)
+    data = apply_variant(data, variant)
+    where = f"{source} (variant {variant})" if variant else source
+    topology = topology_from_dict(data, where)
+    note: dict[str, Any] = {"variant": variant, "warmup_steps": topology.warmup_steps}
+    shorter = pair_warmup_steps(topology)
+    if (
+        topology.demand.warmup == "10L"
+        and "demand.warmup" not in overrides
+        and shorter < topology.warmup_steps
+    ):
+        data.setdefault("demand", {})["warmup"] = shorter
+        topology = topology_from_dict(data, where)
+        note.update(
+            warmup_steps=shorter,
+            warmup_note=(
+                f"pair warm-up {shorter} s ({PAIR_WARMUP_TRAVERSALS} slow-vehicle crossings of "
+                "the road) instead of the paper's 10 L"
+            ),
+        )
+    return topology, note
+
+
+def _run_sumo(
+    topology_data: dict[str, Any],
+    out_dir: str,
+    seed: int,
+    car_following: str,
+    options: dict[str, Any],
+) -> str:
+    """Worker of the second process: run SUMO; errors come back as one-line OptionErrors."""
+    from sumo_net import run_sumo_study  # noqa: PLC0415 - only the worker needs SUMO
+
+    try:
+        topology = topology_from_dict(topology_data, "<pair topology>")
+        path = run_sumo_study(
+            topology,
+            Path(out_dir),
+            seed=seed,
+            car_following=car_following,
+            progress=False,
+            options=options,
+        )
+    except MchcaError as err:
+        raise OptionError(f"SUMO: {err}") from None
+    return str(path)
+
+
+def _run_ca(
+    topology: Topology, out_dir: Path, seed: int, progress: bool, options: dict[str, Any]
+) -> Path:
+    from mchca._study import run_study, write_study  # noqa: PLC0415 - heavy import
+
+    result = run_study(topology, seed=seed, progress=progress, options=options)
+    return Path(write_study(result, out_dir))
+
+
+def run_pair(
+    *,
+    topology_path: Path | None,
+    overrides: dict[str, str],
+    out_dir: Path,
+    seed: int,
+    car_following: str,
+    variant: str | None,
+    progress: bool,
+) -> Path:
+    """Run the CA and SUMO on one topology (SUMO in its own process), compare them and
+    write ``out_dir/{ca,sumo}/``, ``comparison.csv``, ``summary.json``, ``report.html``
+    and ``report.md``. Returns the path of ``report.html``."""
+    topology, note = pair_topology(topology_path, overrides, variant)
+    options: dict[str, Any] = {
+        "topology": str(topology_path or "<default>"),
+        "set": dict(overrides),
+        "variant": variant,
+        "pair_warmup_steps": note["warmup_steps"],
+    }
+    sumo_options = {**options, "car_following": car_following}
+    started = time.perf_counter()
+    with staged_output_dir(out_dir) as staging:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
+            sumo_future = pool.submit(
+                _run_sumo,
+                topology.model_dump(mode="json"),
+                str(staging / "sumo"),
+                seed,
+                car_following,
+                sumo_options,
+            )
+            if progress:
+                sys.stderr.write("mchca pair: SUMO runs in a second process; CA here\n")
+            ca_started = time.perf_counter()
+            _run_ca(topology, staging / "ca", seed, progress, options)
+            ca_wall = time.perf_counter() - ca_started
+            sumo_future.result()
+        sumo_wall = time.perf_counter() - started
+        if progress:
+            sys.stderr.write(
+                f"mchca pair: CA {ca_wall:.0f} s, both done after {sumo_wall:.0f} s; comparing\n"
+            )
+        sources = [load_source(staging / "ca"), load_source(staging / "sumo")]
+        analysis = analyse(sources, topology=topology)
+        warmup = note.get("warmup_note", f"{note['warmup_steps']} s as the topology says")
+        intro = [
+            f"The cellular automaton (ca) and SUMO ({car_following}) on "
+            f"{topology.road.name}; seed {seed}.",
+            f"Variant: {describe_variant(variant)}.",
+            f"Warm-up: {warmup}.",
+            "Sources are compared against the first one (ca).",
+        ]
+        extra = {
+            "pair": {
+                **note,
+                "seed": seed,
+                "car_following": car_following,
+                "overrides": dict(overrides),
+                "wall_seconds_ca": ca_wall,
+                "wall_seconds_total": time.perf_counter() - started,
+            }
+        }
+        title = "Paired study: CA and SUMO" + (f", variant {variant}" if variant else "")
+        write_report(analysis, staging, title=title, intro=intro, extra_summary=extra)
+    return out_dir / "report.html"
+
+
+def report_from_sources(sources: list[Path], *, out_dir: Path, topology_path: Path | None) -> Path:
+    """Compare finished runs and observed CSVs (the first is the reference) and write the
+    report into ``out_dir``. Returns the path of ``report.html``."""
+    loaded = [load_source(Path(p)) for p in sources]
+    topology = load_topology(topology_path) if topology_path is not None else None
+    analysis = analyse(loaded, topology=topology)
+    names = ", ".join(s.name for s in analysis.sources)
+    intro = [
+        f"Sources: {names}; each compared against the first ({analysis.sources[0].name}).",
+        *(f"{s.name}: {s.path}" for s in analysis.sources),
+    ]
+    with staged_output_dir(out_dir) as staging:
+        write_report(analysis, staging, title=f"Comparison: {names}", intro=intro)
+    return out_dir / "report.html"

@@ -1,0 +1,139 @@
+"""Synthetic detector tables with a known jam: a kinematic-wave queue growing upstream.
+
+A bottleneck at ``bottleneck_m`` starts a queue at ``onset_min``; its tail moves upstream
+at ``front_speed_km_h``, so a detector at x <= bottleneck jams at
+``onset_min + (bottleneck_m - x) / front_speed``. An interval that the front crosses
+mixes free and jammed traffic in proportion to the time spent in each. Used by the tests
+(and handy for trying the report without running a model).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from mchca._output import DETECTOR_COLUMNS, write_detectors_csv, write_json
+
+FREE_DENSITY = 10.0
+"""Free-flow density of the synthetic road (veh/km/lane)."""
+FREE_SPEED = 110.0
+"""Free-flow speed (km/h)."""
+JAM_DENSITY = 80.0
+"""Density inside the queue (veh/km/lane)."""
+JAM_SPEED = 12.0
+"""Speed inside the queue (km/h)."""
+
+
+def jam_onset_min(
+    position_m: float, *, bottleneck_m: float, onset_min: float, front_speed_km_h: float
+) -> float:
+    """When the queue tail reaches ``position_m`` (min); inf downstream of the bottleneck."""
+    if position_m > bottleneck_m:
+        return float("inf")
+    return onset_min + (bottleneck_m - position_m) / (front_speed_km_h * 1000.0 / 60.0)
+
+
+def queue_table(
+    positions_m: Mapping[str, float],
+    *,
+    bottleneck_m: float,
+    onset_min: float,
+    front_speed_km_h: float,
+    duration_min: float = 360.0,
+    interval_min: float = 5.0,
+    lanes: int = 3,
+    dissolve_min: float | None = None,
+    noise: float = 0.0,
+    seed: int = 0,
+    reach_m: float | None = None,
+) -> pd.DataFrame:
+    """A detector table (``DETECTOR_COLUMNS``) with a queue; ``reach_m`` caps its extent.
+
+    ``dissolve_min`` clears the whole queue at once; ``noise`` adds relative Gaussian noise.
+    """
+    rng = np.random.default_rng(seed)
+    starts = np.arange(0.0, duration_min, interval_min)
+    rows: list[dict[str, Any]] = []
+    for detector, position in positions_m.items():
+        onset = jam_onset_min(
+            position,
+            bottleneck_m=bottleneck_m,
+            onset_min=onset_min,
+            front_speed_km_h=front_speed_km_h,
+        )
+        if reach_m is not None and position < reach_m:
+            onset = float("inf")
+        end = dissolve_min if dissolve_min is not None else float("inf")
+        for t0 in starts:
+            t1 = t0 + interval_min
+            jammed = max(0.0, min(t1, end) - max(t0, onset)) / interval_min
+            density = (1 - jammed) * FREE_DENSITY + jammed * JAM_DENSITY
+            flow_per_lane = (1 - jammed) * FREE_DENSITY * FREE_SPEED + jammed * (
+                JAM_DENSITY * JAM_SPEED
+            )
+            if noise:
+                density *= 1 + noise * rng.standard_normal()
+                flow_per_lane *= 1 + noise * rng.standard_normal()
+            rows.append(
+                {
+                    "detector": detector,
+                    "position_m": position,
+                    "t_start_min": t0,
+                    "t_end_min": t1,
+                    "density_veh_km_lane": density,
+                    "flow_veh_h": flow_per_lane * lanes,
+                    "speed_km_h": flow_per_lane / density,
+                }
+            )
+    return pd.DataFrame(rows, columns=list(DETECTOR_COLUMNS))
+
+
+def write_run_dir(
+    out_dir: Path,
+    table: pd.DataFrame,
+    *,
+    source: str,
+    topology: Mapping[str, Any] | None = None,
+    seed: int = 1,
+    options: Mapping[str, Any] | None = None,
+) -> Path:
+    """Write a run directory as ``mchca run`` would (detectors.csv, run.json, spacetime.npz).
+
+    The space-time grid is the detector table repeated over 1-min intervals and 100 m bins
+    (nearest detector downstream), enough for figures.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    write_detectors_csv(table, out_dir / "detectors.csv")
+    run: dict[str, Any] = {
+        "source": source,
+        "seed": seed,
+        "options": dict(options or {}),
+        "topology_sha256": "synthetic",
+        "topology_name": "synthetic",
+        "versions": {},
+        "sim_seconds": float(table["t_end_min"].max()) * 60.0,
+        "wall_seconds": 0.0,
+    }
+    if topology is not None:
+        run["topology"] = dict(topology)
+    write_json(out_dir / "run.json", run)
+    positions = np.sort(table["position_m"].unique())
+    bins = np.arange(0.0, float(positions.max()) + 100.0, 100.0)
+    t = np.arange(0.0, float(table["t_end_min"].max()), 1.0)
+    pivot = table.pivot_table(index="t_start_min", columns="position_m", values="speed_km_h")
+    rows = np.clip(np.searchsorted(pivot.index.to_numpy(), t, side="right") - 1, 0, None)
+    cols = np.clip(np.searchsorted(positions, bins), 0, positions.size - 1)
+    speed = pivot.to_numpy(dtype=float)[rows][:, cols]
+    density = np.where(speed < FREE_SPEED / 2, JAM_DENSITY, FREE_DENSITY)
+    np.savez(
+        out_dir / "spacetime.npz",
+        position_m=bins,
+        t_start_min=t,
+        density_veh_km_lane=density,
+        speed_km_h=speed,
+    )
+    return out_dir

@@ -1,0 +1,59 @@
+"""The paper's what-ifs as ready variants of a topology, applied to the raw mapping before
+validation (so the result is checked like any topology file).
+
+- ``no_toll``: the toll booth is removed; the plaza section stays, so the road's geometry
+  is unchanged and only the booth's capacity limit goes.
+- ``extra_lane``: every section gets one more lane, except the toll plaza (the last
+  section when there is a toll), which keeps its booths and their capacity: the paper's
+  question is whether a wider road helps while the toll stays as it is.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from mchca._errors import OptionError
+
+
+def _no_toll(data: dict[str, Any]) -> dict[str, Any]:
+    data.pop("toll", None)
+    return data
+
+
+def _extra_lane(data: dict[str, Any]) -> dict[str, Any]:
+    sections = data.get("sections", [])
+    keep_last = "toll" in data and len(sections) > 1
+    widened = sections[:-1] if keep_last else sections
+    for section in widened:
+        section["lanes"] = int(section["lanes"]) + 1
+    return data
+
+
+VARIANTS: dict[str, tuple[Callable[[dict[str, Any]], dict[str, Any]], str]] = {
+    "no_toll": (_no_toll, "the toll booth removed (the plaza section stays)"),
+    "extra_lane": (
+        _extra_lane,
+        "one more lane on every section; the toll plaza and its booths unchanged",
+    ),
+}
+"""Variant name -> (function on the raw topology mapping, one-line description)."""
+
+
+def apply_variant(data: Mapping[str, Any], variant: str | None) -> dict[str, Any]:
+    """A copy of the raw topology mapping with ``variant`` applied (None: unchanged)."""
+    result = copy.deepcopy(dict(data))
+    if variant is None:
+        return result
+    if variant not in VARIANTS:
+        msg = f"--variant {variant!r}: unknown variant; known ones: {', '.join(VARIANTS)}"
+        raise OptionError(msg)
+    return VARIANTS[variant][0](result)
+
+
+def describe_variant(variant: str | None) -> str:
+    """One line for reports."""
+    if variant is None:
+        return "the topology as given (no variant)"
+    return f"{variant}: {VARIANTS[variant][1]}"
