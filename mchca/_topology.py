@@ -132,8 +132,9 @@ class Model(_Frozen):
     blocked_inflow: Literal["queue", "drop"] = "queue"
     overtaking_ban: bool = True
     ban_min_speed_km_h: Annotated[float, Field(ge=0)] = 54.0
-    lane_change_conflict: Literal["from_left_first", "from_right_first"] = "from_left_first"
+    lane_change_conflict: Literal["overtaker_first", "returner_first"] = "overtaker_first"
     lane_drop_side: Literal["left"] = "left"
+    plaza_keep_right: bool = False
 
 
 class Period(_Frozen):

@@ -1,0 +1,408 @@
+"""The CA model: the road as cell arrays (the space) and the vehicles on it (the state).
+
+:class:`RoadLayout` turns a :class:`~mchca.Topology` into the kernel's static arrays;
+:class:`Simulation` owns the vehicle arrays, one numpy ``Generator``, and advances them with
+the compiled kernel. Nothing here reads or writes files.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mchca import _kernel, _units
+from mchca._errors import TopologyError
+
+if TYPE_CHECKING:
+    from mchca._topology import Topology
+
+NO_LIMIT = 1 << 20
+"""Speed limit (cells/step) of a section without one."""
+
+FAST, SLOW = 0, 1
+"""Vehicle type codes."""
+
+
+@dataclass(frozen=True)
+class ModelParams:
+    """Model parameters in model units (cells, steps)."""
+
+    vmax: tuple[int, int]
+    """Top speed of (fast, slow) vehicles, cells/step."""
+    alpha: tuple[float, float]
+    """Anticipation strength of (fast, slow) vehicles."""
+    R: float
+    slow_share: float
+    update: str = "ordered"
+    blocked_inflow: str = "queue"
+    overtaking_ban: bool = True
+    ban_min_speed: int = 2
+    lane_change_conflict: str = "overtaker_first"
+
+    @classmethod
+    def from_topology(cls, topology: Topology) -> ModelParams:
+        """The topology's vehicle mix and model options, converted to cells and steps."""
+        veh = topology.vehicles
+        model = topology.model
+        return cls(
+            vmax=(
+                _units.km_h_to_cells_per_step(veh.fast.vmax_km_h),
+                _units.km_h_to_cells_per_step(veh.slow.vmax_km_h),
+            ),
+            alpha=(veh.fast.alpha, veh.slow.alpha),
+            R=model.R,
+            slow_share=veh.slow_share,
+            update=model.update,
+            blocked_inflow=model.blocked_inflow,
+            overtaking_ban=model.overtaking_ban,
+            ban_min_speed=_units.km_h_to_cells_per_step(model.ban_min_speed_km_h),
+            lane_change_conflict=model.lane_change_conflict,
+        )
+
+    @property
+    def vmax_all(self) -> int:
+        """The larger top speed (cells/step): sets the mini-system's size."""
+        return max(self.vmax)
+
+    def anticipation_table(self) -> np.ndarray:
+        """antic[t, v] = floor((1 - alpha_t) v + 1/2): the anticipated move of a leader."""
+        v = np.arange(self.vmax_all + 1, dtype=np.float64)
+        table = np.empty((2, self.vmax_all + 1), np.int64)
+        for t in (FAST, SLOW):
+            table[t] = np.floor((1.0 - self.alpha[t]) * v + 0.5).astype(np.int64)
+        return table
+
+
+@dataclass(frozen=True)
+class RoadLayout:
+    """The road in cells: lanes per cell, lane-end obstacles, limits, ramps, detectors.
+
+    Lanes are numbered from the right (0 = rightmost); where a section has fewer lanes than
+    the one before, its leftmost lanes end in an obstacle at their last cell.
+    """
+
+    cells: int
+    lane_count: np.ndarray
+    """Lanes at each cell."""
+    vlimit: np.ndarray
+    """Speed limit at each cell, cells/step (NO_LIMIT where none)."""
+    on_ramps: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.int64))
+    """Rows (lane, first cell, end cell)."""
+    off_ramps: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), np.int64))
+    detector_ids: tuple[str, ...] = ()
+    detector_start: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """First cell of each detector, ascending."""
+    detector_cells: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    """Cells covered by each detector."""
+    bin_m: float = 100.0
+    """Space-time bin length, m."""
+    keep_lane: np.ndarray | None = None
+    """1 at cells where vehicles do not return right (the toll plaza); None: nowhere."""
+
+    @classmethod
+    def from_topology(cls, topology: Topology, bin_m: float = 100.0) -> RoadLayout:
+        """Discretise a topology into cells (cell i covers [7.5 i, 7.5 (i + 1)) m)."""
+        cells = topology.cells
+        lane_count = np.zeros(cells, np.int64)
+        vlimit = np.full(cells, NO_LIMIT, np.int64)
+        for section in topology.sections:
+            a = _units.m_to_cell(section.start_m)
+            b = min(cells, _units.m_to_cell(section.end_m))
+            lane_count[a:b] = section.lanes
+            if section.speed_limit_km_h is not None:
+                vlimit[a:b] = _units.km_h_to_cells_per_step(section.speed_limit_km_h)
+
+        def ramp_rows(ramps: Any) -> np.ndarray:
+            rows = []
+            for ramp in ramps:
+                first = _units.m_to_cell(ramp.position_m)
+                end = min(cells, first + _units.m_to_cells(ramp.length_m))
+                rows.append((ramp.lane, first, end))
+            return np.array(rows, np.int64).reshape(-1, 3)
+
+        order = sorted(topology.detectors, key=lambda d: d.position_m)
+        starts = np.array([_units.m_to_cell(d.position_m) for d in order], np.int64)
+        lengths = np.array(
+            [_units.m_to_cells(topology.detector_length_m(d)) for d in order], np.int64
+        )
+        for i in range(1, len(order)):
+            if starts[i] < starts[i - 1] + lengths[i - 1]:
+                index = topology.detectors.index(order[i])
+                raise TopologyError(
+                    "<topology>",
+                    f"detectors[{index}].position_m",
+                    f"detector {order[i].id!r} shares cells with {order[i - 1].id!r}; "
+                    "detectors must not overlap",
+                )
+        lengths = np.minimum(lengths, cells - starts)
+        keep_lane = np.zeros(cells, np.int64)
+        if topology.toll is not None and not topology.model.plaza_keep_right:
+            keep_lane[_units.m_to_cell(topology.sections[-1].start_m) :] = 1
+        return cls(
+            keep_lane=keep_lane,
+            cells=cells,
+            lane_count=lane_count,
+            vlimit=vlimit,
+            on_ramps=ramp_rows(topology.on_ramps),
+            off_ramps=ramp_rows(topology.off_ramps),
+            detector_ids=tuple(d.id for d in order),
+            detector_start=starts,
+            detector_cells=lengths,
+            bin_m=bin_m,
+        )
+
+    @classmethod
+    def uniform(cls, cells: int, lanes: int, vlimit: int = NO_LIMIT) -> RoadLayout:
+        """A plain road of ``cells`` cells and ``lanes`` lanes (tests, calibration)."""
+        return cls(
+            cells=cells,
+            lane_count=np.full(cells, lanes, np.int64),
+            vlimit=np.full(cells, vlimit, np.int64),
+        )
+
+    @property
+    def lanes(self) -> int:
+        """Largest number of lanes anywhere."""
+        return int(self.lane_count.max())
+
+    @property
+    def entry_lanes(self) -> int:
+        """Lanes at cell 0."""
+        return int(self.lane_count[0])
+
+    def exit_lanes(self) -> np.ndarray:
+        """1 for each lane that reaches the road end."""
+        return (np.arange(self.lanes) < self.lane_count[-1]).astype(np.int64)
+
+    def lane_ok(self) -> np.ndarray:
+        """lane_ok[l, x] = 1 where a vehicle may stand on lane l at cell x."""
+        ok = (np.arange(self.lanes)[:, None] < self.lane_count[None, :]).astype(np.int64)
+        ok[self._obstacle_mask()] = 0
+        return ok
+
+    def _obstacle_mask(self) -> np.ndarray:
+        lanes = np.arange(self.lanes)[:, None]
+        here = lanes < self.lane_count[None, :]
+        nxt = np.zeros_like(here)
+        nxt[:, :-1] = here[:, 1:]
+        nxt[:, -1] = True  # the road end is the right boundary, not an obstacle
+        return here & ~nxt
+
+    def obstacle_next(self) -> np.ndarray:
+        """obstacle[l, x]: first lane-end obstacle cell >= x on lane l (FAR if none)."""
+        mask = self._obstacle_mask()
+        out = np.full((self.lanes, self.cells + 2), _kernel.FAR, np.int64)
+        for lane in range(self.lanes):
+            nearest = _kernel.FAR
+            for x in range(self.cells - 1, -1, -1):
+                if mask[lane, x]:
+                    nearest = x
+                out[lane, x] = nearest
+        return out
+
+    def detector_lanes(self) -> np.ndarray:
+        """Mean number of lanes over each detector's cells."""
+        return np.array(
+            [
+                self.lane_count[s : s + c].mean() if c > 0 else 1.0
+                for s, c in zip(self.detector_start, self.detector_cells, strict=True)
+            ],
+            np.float64,
+        )
+
+    @property
+    def n_bins(self) -> int:
+        """Space-time bins along the road."""
+        return math.ceil(self.cells * _units.CELL_M / self.bin_m - 1e-9)
+
+    def bin_of_cell(self) -> np.ndarray:
+        """Space-time bin of each cell."""
+        x_m = np.arange(self.cells) * _units.CELL_M
+        return np.minimum((x_m // self.bin_m).astype(np.int64), self.n_bins - 1)
+
+    def bin_lane_cells(self) -> np.ndarray:
+        """Cells of each lane in each space-time bin, shape (lanes, bins)."""
+        out = np.zeros((self.lanes, self.n_bins), np.int64)
+        bins = self.bin_of_cell()
+        for lane in range(self.lanes):
+            np.add.at(out[lane], bins, (self.lane_count > lane).astype(np.int64))
+        return out
+
+
+class Simulation:
+    """Vehicles on a :class:`RoadLayout`, advanced by the compiled kernel.
+
+    ``rng`` is the only source of randomness (a numpy ``Generator`` or a seed).
+    ``q_out`` gives, per exit lane, the probability that its boundary cell is occupied
+    (the toll); zero means a free exit.
+    """
+
+    def __init__(
+        self,
+        layout: RoadLayout,
+        params: ModelParams,
+        rng: np.random.Generator | int,
+        q_out: np.ndarray | float = 0.0,
+    ) -> None:
+        self.layout = layout
+        self.params = params
+        self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        lanes = layout.lanes
+        cap = layout.cells + params.vmax_all + 4
+        self._cap = cap
+        self.pos = np.zeros((lanes, cap), np.int64)
+        self.vel = np.zeros((lanes, cap), np.int64)
+        self.typ = np.zeros((lanes, cap), np.int64)
+        self.vid = np.zeros((lanes, cap), np.int64)
+        self.n = np.zeros(lanes, np.int64)
+        self._buf = [np.zeros((lanes, cap), np.int64) for _ in range(4)]
+        self._scratch = np.zeros((lanes, cap), np.int64)
+        self._claim = np.zeros((lanes, layout.cells), np.int64)
+        self._stamp = np.zeros(1, np.int64)
+        self._lane_ok = layout.lane_ok()
+        self._obstacle = layout.obstacle_next()
+        self._exit = layout.exit_lanes()
+        self._keep_lane = (
+            np.zeros(layout.cells, np.int64) if layout.keep_lane is None else layout.keep_lane
+        )
+        q = np.zeros(lanes, np.float64)
+        q[:] = q_out
+        self.q_out = q * self._exit
+        self.entry_backlog = np.zeros(lanes, np.int64)
+        self.on_backlog = np.zeros(layout.on_ramps.shape[0], np.int64)
+        self._vmax = np.array(params.vmax, np.int64)
+        self._antic = params.anticipation_table()
+        self.counters = np.zeros(_kernel.N_COUNTERS, np.int64)
+        self._next_id = np.zeros(1, np.int64)
+        n_det = layout.detector_start.shape[0]
+        self._det_of_cell = np.full(layout.cells, -1, np.int64)
+        for d in range(n_det):
+            s, c = layout.detector_start[d], layout.detector_cells[d]
+            self._det_of_cell[s : s + c] = d
+        self._det_offset = params.vmax_all + 2
+        xs = np.arange(-self._det_offset, layout.cells)
+        self._next_det = np.searchsorted(layout.detector_start, xs, side="right").astype(
+            np.int64
+        )
+        self.det_occupancy = np.zeros(n_det, np.int64)
+        self.det_speed_sum = np.zeros(n_det, np.int64)
+        self.det_crossings = np.zeros(n_det, np.int64)
+        self._bin_of_cell = layout.bin_of_cell()
+        self.st_count = np.zeros((lanes, layout.n_bins), np.int64)
+        self.st_speed_sum = np.zeros((lanes, layout.n_bins), np.int64)
+        self.sat_steps = np.zeros(lanes, np.int64)
+        self.sat_exits = np.zeros(lanes, np.int64)
+
+    # -- state ---------------------------------------------------------------------------
+    @property
+    def present(self) -> int:
+        """Vehicles on the road now."""
+        return int(self.n.sum())
+
+    def vehicles(self) -> dict[str, np.ndarray]:
+        """Every vehicle on the road: id, lane, cell, speed (cells/step), type (0 fast)."""
+        parts: dict[str, list[np.ndarray]] = {k: [] for k in ("id", "lane", "x", "v", "type")}
+        for lane in range(self.layout.lanes):
+            m = int(self.n[lane])
+            parts["id"].append(self.vid[lane, :m].copy())
+            parts["lane"].append(np.full(m, lane, np.int64))
+            parts["x"].append(self.pos[lane, :m].copy())
+            parts["v"].append(self.vel[lane, :m].copy())
+            parts["type"].append(self.typ[lane, :m].copy())
+        return {k: np.concatenate(v) for k, v in parts.items()}
+
+    def place(self, lane: int, x: np.ndarray, v: np.ndarray, vtype: np.ndarray) -> None:
+        """Put vehicles on ``lane`` at cells ``x`` (any order) with speeds and types."""
+        order = np.argsort(-np.asarray(x))
+        m = len(order)
+        existing = int(self.n[lane])
+        if existing:
+            msg = "place() fills an empty lane"
+            raise ValueError(msg)
+        self.pos[lane, :m] = np.asarray(x)[order]
+        self.vel[lane, :m] = np.asarray(v)[order]
+        self.typ[lane, :m] = np.asarray(vtype)[order]
+        self.vid[lane, :m] = self._next_id[0] + np.arange(m)
+        self._next_id[0] += m
+        self.n[lane] = m
+
+    # -- dynamics ------------------------------------------------------------------------
+    def _flags(self) -> tuple[int, int, int, int, int]:
+        p = self.params
+        return (
+            _kernel.UPDATE_ORDERED if p.update == "ordered" else _kernel.UPDATE_PARALLEL,
+            1 if p.blocked_inflow == "queue" else 0,
+            1 if p.overtaking_ban else 0,
+            p.ban_min_speed,
+            1 if p.lane_change_conflict == "overtaker_first" else 0,
+        )
+
+    def advance(
+        self,
+        steps: int,
+        *,
+        q_in: float,
+        q_on: np.ndarray | None = None,
+        q_off: np.ndarray | None = None,
+        record: bool = False,
+    ) -> None:
+        """Advance ``steps`` steps with entrance probability ``q_in`` per entry lane and
+        ramp probabilities ``q_on``/``q_off`` per ramp (veh/step); ``record`` accumulates
+        the space-time grid."""
+        update, queue, ban, ban_min, overtaker_first = self._flags()
+        q_on_arr = np.zeros(self.layout.on_ramps.shape[0]) if q_on is None else q_on
+        q_off_arr = np.zeros(self.layout.off_ramps.shape[0]) if q_off is None else q_off
+        _kernel.advance_road(
+            steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._scratch,
+            self._claim, self._stamp, self._lane_ok, self._obstacle, self.layout.vlimit,
+            self._exit, self._keep_lane, self.layout.entry_lanes, self.layout.on_ramps,
+            self.layout.off_ramps,
+            float(q_in), np.asarray(q_on_arr, np.float64), np.asarray(q_off_arr, np.float64),
+            self.q_out, self.entry_backlog, self.on_backlog, self._vmax,
+            self.params.vmax_all, self._antic, self.params.R, self.params.slow_share, update,
+            queue, ban, ban_min, overtaker_first, 1 if self.layout.lanes > 1 else 0,
+            self._det_of_cell, self.layout.detector_start, self._next_det, self._det_offset,
+            self.det_occupancy, self.det_speed_sum, self.det_crossings, 1 if record else 0,
+            self._bin_of_cell, self.st_count, self.st_speed_sum, self.sat_steps,
+            self.sat_exits, self._next_id, self.rng,
+            self.counters,
+        )  # fmt: skip
+
+    def lane_change_substep(self) -> None:
+        """Only sub-step 1 (lane changes) on the current state: for tests and inspection."""
+        _, _, _, _, overtaker_first = self._flags()
+        self._stamp[0] += 1
+        _kernel.lane_changes(
+            self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._scratch,
+            self._claim, self._lane_ok, self._obstacle, self._exit, self._keep_lane, self._antic,
+            self.layout.cells, overtaker_first, int(self._stamp[0]), self.counters,
+        )  # fmt: skip
+
+    def counter(self, name: str) -> int:
+        """A kernel counter by its name in :mod:`mchca._kernel` (``"EXITED_END"``, ...)."""
+        return int(self.counters[getattr(_kernel, name)])
+
+    def saturated_outflow_veh_h(self) -> float:
+        """Toll outflow (veh/h) with a queue at every booth: the sum over exit lanes of
+        each lane's exit rate while a vehicle waited within reach of its booth (NaN if
+        no lane was ever saturated)."""
+        lanes = self.sat_steps > 0
+        if not lanes.any():
+            return float("nan")
+        rates = self.sat_exits[lanes] / self.sat_steps[lanes]
+        per_lane = rates.mean() * int(self._exit.sum())
+        return _units.veh_per_step_to_veh_h(float(per_lane))
+
+    def reset_accumulators(self) -> None:
+        """Zero the detector and space-time sums (e.g. after the warm-up)."""
+        for array in (
+            self.det_occupancy,
+            self.det_speed_sum,
+            self.det_crossings,
+            self.st_count,
+            self.st_speed_sum,
+        ):
+            array[...] = 0

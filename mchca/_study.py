@@ -1,0 +1,371 @@
+"""A whole CA study: warm-up, the demand schedule, detectors and the space-time grid.
+
+:func:`run_study` returns everything in memory (a notebook can use it directly);
+:func:`write_study` writes ``detectors.csv``, ``run.json`` and ``spacetime.npz``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from mchca import _units
+from mchca._errors import TopologyError
+from mchca._model import ModelParams, RoadLayout, Simulation
+from mchca._output import package_versions, staged_output_dir, write_detectors_csv, write_json
+from mchca._toll import CALIBRATION_SEED, calibrate_q_out
+from mchca._topology import Topology
+
+SPACETIME_BIN_M = 100.0
+"""Space-time grid: bin length (m)."""
+SPACETIME_INTERVAL_S = 60.0
+"""Space-time grid: interval (s)."""
+PROGRESS_CHUNK_STEPS = 2_000
+"""Warm-up steps between progress-bar updates."""
+
+
+@dataclass(frozen=True)
+class SpaceTime:
+    """Density and speed on a coarse grid (time x space), all lanes and per lane."""
+
+    position_m: np.ndarray
+    """(B,) bin starts, m."""
+    t_start_min: np.ndarray
+    """(T,) interval starts, min from the start of the first demand period."""
+    density_veh_km_lane: np.ndarray
+    """(T, B) all lanes together, veh/km/lane."""
+    speed_km_h: np.ndarray
+    """(T, B) space-mean speed, km/h (NaN where empty)."""
+    lane_density_veh_km: np.ndarray
+    """(lanes, T, B) per lane, veh/km (NaN where the lane does not exist)."""
+    lane_speed_km_h: np.ndarray
+    """(lanes, T, B) per lane, km/h (NaN where empty)."""
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The arrays by name, as stored in ``spacetime.npz``."""
+        return {
+            "position_m": self.position_m,
+            "t_start_min": self.t_start_min,
+            "density_veh_km_lane": self.density_veh_km_lane,
+            "speed_km_h": self.speed_km_h,
+            "lane_density_veh_km": self.lane_density_veh_km,
+            "lane_speed_km_h": self.lane_speed_km_h,
+        }
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """What a CA study produced: detector table, space-time grid, metadata."""
+
+    topology: Topology
+    detectors: pd.DataFrame
+    spacetime: SpaceTime
+    metadata: dict[str, Any]
+
+
+def toll_q_out(topology: Topology, params: ModelParams, layout: RoadLayout) -> float:
+    """The boundary occupation probability that realises the topology's toll capacity."""
+    if topology.toll is None:
+        return 0.0
+    per_booth = topology.toll.capacity_veh_h / topology.toll.booths
+    vlimit = int(min(layout.vlimit[-1], params.vmax_all))
+    try:
+        return calibrate_q_out(per_booth, params, vlimit)
+    except ValueError as err:
+        head, _, rest = str(err).partition(": ")
+        raise TopologyError("<topology>", head, rest) from None
+
+
+class _Recorder:
+    """Turns the kernel's sums into detector rows and space-time frames."""
+
+    def __init__(self, sim: Simulation) -> None:
+        self.sim = sim
+        layout = sim.layout
+        self.det_km = layout.detector_cells * _units.CELL_M / 1000.0
+        self.det_lanes = layout.detector_lanes()
+        self.rows: list[dict[str, Any]] = []
+        self.frames_count: list[np.ndarray] = []
+        self.frames_speed_sum: list[np.ndarray] = []
+        self.frame_times: list[float] = []
+        self.bin_lane_cells = layout.bin_lane_cells()
+        self.det_steps = 0
+        self.st_steps = 0
+
+    def detector_interval(self, t_start_min: float, t_end_min: float, positions: Any) -> None:
+        sim = self.sim
+        steps = max(self.det_steps, 1)
+        density = sim.det_occupancy / steps / (self.det_km * self.det_lanes)
+        flow = sim.det_crossings * 3600.0 / (steps * _units.STEP_S)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            speed = np.where(
+                sim.det_occupancy > 0,
+                _units.cells_per_step_to_km_h(1.0) * sim.det_speed_sum / sim.det_occupancy,
+                np.nan,
+            )
+        for i, det_id in enumerate(sim.layout.detector_ids):
+            self.rows.append(
+                {
+                    "detector": det_id,
+                    "position_m": positions[det_id],
+                    "t_start_min": t_start_min,
+                    "t_end_min": t_end_min,
+                    "density_veh_km_lane": density[i],
+                    "flow_veh_h": flow[i],
+                    "speed_km_h": speed[i],
+                }
+            )
+        sim.det_occupancy[:] = 0
+        sim.det_speed_sum[:] = 0
+        sim.det_crossings[:] = 0
+        self.det_steps = 0
+
+    def spacetime_interval(self, t_start_min: float) -> None:
+        sim = self.sim
+        self.frames_count.append(sim.st_count / max(self.st_steps, 1))
+        self.frames_speed_sum.append(sim.st_speed_sum / max(self.st_steps, 1))
+        self.frame_times.append(t_start_min)
+        sim.st_count[:] = 0
+        sim.st_speed_sum[:] = 0
+        self.st_steps = 0
+
+    def spacetime(self) -> SpaceTime:
+        layout = self.sim.layout
+        km_h = _units.cells_per_step_to_km_h(1.0)
+        count = np.stack(self.frames_count, axis=1)  # (lanes, T, B) vehicles on average
+        speed_sum = np.stack(self.frames_speed_sum, axis=1)
+        lane_km = (self.bin_lane_cells * _units.CELL_M / 1000.0)[:, None, :]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            lane_density = np.where(lane_km > 0, count / lane_km, np.nan)
+            lane_speed = np.where(count > 0, km_h * speed_sum / count, np.nan)
+            total = count.sum(axis=0)
+            density = total / lane_km.sum(axis=0)
+            speed = np.where(total > 0, km_h * speed_sum.sum(axis=0) / total, np.nan)
+        return SpaceTime(
+            position_m=np.arange(layout.n_bins) * layout.bin_m,
+            t_start_min=np.array(self.frame_times),
+            density_veh_km_lane=density,
+            speed_km_h=speed,
+            lane_density_veh_km=lane_density,
+            lane_speed_km_h=lane_speed,
+        )
+
+
+def _ramp_probabilities(topology: Topology, inflow_veh_h: float) -> tuple[np.ndarray, np.ndarray]:
+    q_on = np.array(
+        [_units.veh_h_to_veh_per_step(r.share * inflow_veh_h) for r in topology.on_ramps]
+    )
+    q_off = np.array(
+        [_units.veh_h_to_veh_per_step(r.share * inflow_veh_h) for r in topology.off_ramps]
+    )
+    return q_on, q_off
+
+
+def run_study(
+    topology: Topology,
+    *,
+    seed: int | np.random.Generator = 1,
+    progress: bool = False,
+    options: Mapping[str, Any] | None = None,
+) -> StudyResult:
+    """Run the CA on ``topology``: warm-up at the first period's inflow, then every period.
+
+    ``seed`` (or a ``Generator``) drives every random draw of the run. ``options`` are
+    recorded verbatim in the metadata (the CLI passes the file and the ``--set`` values).
+    """
+    wall0 = time.perf_counter()
+    layout = RoadLayout.from_topology(topology, bin_m=SPACETIME_BIN_M)
+    params = ModelParams.from_topology(topology)
+    q_out = toll_q_out(topology, params, layout)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    sim = Simulation(layout, params, rng, q_out=q_out)
+    positions = {d.id: d.position_m for d in topology.detectors}
+    entry_lanes = topology.entry_lanes
+    periods = topology.demand.periods
+    warmup = topology.warmup_steps
+    det_steps = _units.s_to_steps(topology.detection.interval_s)
+    st_steps = _units.s_to_steps(SPACETIME_INTERVAL_S)
+    schedule_steps = sum(_units.min_to_steps(p.duration_min) for p in periods)
+    total = warmup + schedule_steps
+    bar = tqdm(
+        total=total,
+        unit="s",
+        unit_scale=True,
+        desc="mchca run",
+        disable=not progress,
+        leave=False,
+        dynamic_ncols=True,
+    )
+    with bar:
+        q_in0 = _units.veh_h_to_veh_per_step(periods[0].inflow_veh_h) / entry_lanes
+        q_on, q_off = _ramp_probabilities(topology, periods[0].inflow_veh_h)
+        done = 0
+        while done < warmup:
+            chunk = min(PROGRESS_CHUNK_STEPS, warmup - done)
+            sim.advance(chunk, q_in=q_in0, q_on=q_on, q_off=q_off)
+            done += chunk
+            bar.update(chunk)
+        sim.reset_accumulators()
+        warmup_counts = sim.counters.copy()
+        sim.sat_steps[:] = 0
+        sim.sat_exits[:] = 0
+        recorder = _Recorder(sim)
+        t = 0
+        det_t0 = 0
+        st_t0 = 0
+        period_end = 0
+        exits_per_interval: list[int] = []
+        exits_before = sim.counter("EXITED_END")
+        for period in periods:
+            period_end += _units.min_to_steps(period.duration_min)
+            q_in = _units.veh_h_to_veh_per_step(period.inflow_veh_h) / entry_lanes
+            q_on, q_off = _ramp_probabilities(topology, period.inflow_veh_h)
+            while t < period_end:
+                next_det = det_t0 + det_steps
+                next_st = st_t0 + st_steps
+                chunk = min(period_end, next_det, next_st) - t
+                sim.advance(chunk, q_in=q_in, q_on=q_on, q_off=q_off, record=True)
+                t += chunk
+                recorder.det_steps += chunk
+                recorder.st_steps += chunk
+                bar.update(chunk)
+                if t == next_st:
+                    recorder.spacetime_interval(_units.steps_to_min(st_t0))
+                    st_t0 = t
+                if t == next_det:
+                    recorder.detector_interval(
+                        _units.steps_to_min(det_t0), _units.steps_to_min(t), positions
+                    )
+                    exits_now = sim.counter("EXITED_END")
+                    exits_per_interval.append(exits_now - exits_before)
+                    exits_before = exits_now
+                    det_t0 = t
+        if recorder.det_steps > 0:
+            recorder.detector_interval(
+                _units.steps_to_min(det_t0), _units.steps_to_min(t), positions
+            )
+        if recorder.st_steps > 0:
+            recorder.spacetime_interval(_units.steps_to_min(st_t0))
+    wall = time.perf_counter() - wall0
+    detectors = pd.DataFrame.from_records(recorder.rows)
+    metadata = _metadata(
+        topology=topology,
+        sim=sim,
+        seed=seed,
+        options=options,
+        params=params,
+        q_out=q_out,
+        warmup=warmup,
+        total=total,
+        wall=wall,
+        warmup_counts=warmup_counts,
+        exits_per_interval=exits_per_interval,
+        det_steps=det_steps,
+    )
+    return StudyResult(topology, detectors, recorder.spacetime(), metadata)
+
+
+def _metadata(
+    *,
+    topology: Topology,
+    sim: Simulation,
+    seed: int | np.random.Generator,
+    options: Mapping[str, Any] | None,
+    params: ModelParams,
+    q_out: float,
+    warmup: int,
+    total: int,
+    wall: float,
+    warmup_counts: np.ndarray,
+    exits_per_interval: list[int],
+    det_steps: int,
+) -> dict[str, Any]:
+    c = sim.counter
+    inserted = c("INSERTED_ENTRANCE") + c("INSERTED_RAMPS")
+    exited = c("EXITED_END") + c("EXITED_RAMPS")
+    updates = c("VEHICLE_UPDATES")
+    saturated = sim.saturated_outflow_veh_h()
+    max_interval_outflow = (
+        max(exits_per_interval) * 3600.0 / (det_steps * _units.STEP_S)
+        if exits_per_interval
+        else float("nan")
+    )
+    return {
+        "source": "ca",
+        "seed": seed if isinstance(seed, int) else "generator",
+        "options": dict(options or {}),
+        "model": {
+            "update": params.update,
+            "blocked_inflow": params.blocked_inflow,
+            "overtaking_ban": params.overtaking_ban,
+            "ban_min_speed_cells_per_step": params.ban_min_speed,
+            "lane_change_conflict": params.lane_change_conflict,
+            "lane_drop_side": topology.model.lane_drop_side,
+            "R": params.R,
+            "vmax_cells_per_step": list(params.vmax),
+            "alpha": list(params.alpha),
+            "slow_share": params.slow_share,
+            "toll_calibration": "simulated",
+            "toll_q_out": q_out,
+            "toll_calibration_seed": CALIBRATION_SEED,
+            "plaza_keep_right": topology.model.plaza_keep_right,
+        },
+        "topology_name": topology.road.name,
+        "topology_sha256": topology.sha256(),
+        "topology": topology.model_dump(mode="json"),
+        "versions": package_versions(),
+        "cells": sim.layout.cells,
+        "warmup_steps": warmup,
+        "sim_seconds": total * _units.STEP_S,
+        "wall_seconds": wall,
+        "vehicle_updates": updates,
+        "vehicle_updates_per_s": updates / wall if wall > 0 else math.nan,
+        "inserted": inserted,
+        "inserted_entrance": c("INSERTED_ENTRANCE"),
+        "inserted_on_ramps": c("INSERTED_RAMPS"),
+        "exited": exited,
+        "exited_end": c("EXITED_END"),
+        "exited_off_ramps": c("EXITED_RAMPS"),
+        "present_at_end": sim.present,
+        "backlog_at_end": int(sim.entry_backlog.sum() + sim.on_backlog.sum()),
+        "dropped": c("DROPPED_ENTRANCE") + c("DROPPED_RAMPS"),
+        "off_ramp_missed": c("OFFRAMP_MISSED"),
+        "collision_clamps": c("CLAMPS"),
+        "lane_changes_left": c("CHANGES_LEFT"),
+        "lane_changes_right": c("CHANGES_RIGHT"),
+        "lane_change_conflicts": c("CONFLICTS"),
+        "overtaking_ban_interventions": c("BAN_INTERVENTIONS"),
+        "inserted_during_warmup": int(
+            warmup_counts[sim_index("INSERTED_ENTRANCE")]
+            + warmup_counts[sim_index("INSERTED_RAMPS")]
+        ),
+        "toll_outflow_veh_h": saturated if topology.toll is not None else None,
+        "toll_capacity_veh_h": topology.toll.capacity_veh_h if topology.toll else None,
+        "max_interval_outflow_veh_h": max_interval_outflow,
+    }
+
+
+def sim_index(name: str) -> int:
+    """Slot of a named kernel counter."""
+    from mchca import _kernel  # noqa: PLC0415 - tiny helper, avoids a top-level cycle
+
+    return int(getattr(_kernel, name))
+
+
+def write_study(result: StudyResult, out_dir: str | Path) -> Path:
+    """Write ``detectors.csv``, ``run.json`` and ``spacetime.npz`` into ``out_dir``."""
+    target = Path(out_dir)
+    with staged_output_dir(target) as staging:
+        write_detectors_csv(result.detectors, staging / "detectors.csv")
+        write_json(staging / "run.json", result.metadata)
+        with (staging / "spacetime.npz").open("wb") as handle:
+            np.savez_compressed(handle, **result.spacetime.arrays())
+    return target

@@ -1,0 +1,100 @@
+"""The toll booth: from a capacity in veh/h to the right boundary's q_out per booth lane.
+
+MODEL.md leaves the mechanism to each model. The CA closes each booth lane with a
+boundary cell that is occupied with probability q_out every step. The saturated outflow of
+one lane is a decreasing function of q_out that also depends on R, the speeds and the mix,
+so q_out is found by a short calibration (recorded as ``toll_calibration = "simulated"``):
+one lane of 40 cells with a queue always waiting and the plaza's speed limit is run with
+common random numbers, and q_out is bisected until its saturated outflow equals the
+capacity per booth.
+
+The plaza (the last section, one lane per booth) only discharges booths x that if its
+queues spread over all booths. The right-lane preference would keep them in the right
+lanes, so by default vehicles in the plaza do not return right (option
+``model.plaza_keep_right = false``); :func:`plaza_outflow` measures what a whole plaza
+discharges, and every run records the saturated outflow its toll actually allowed.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+
+from mchca import _units
+from mchca._model import ModelParams, RoadLayout, Simulation
+
+CALIBRATION_CELLS = 40
+CALIBRATION_WARMUP = 2_000
+CALIBRATION_STEPS = 100_000
+CALIBRATION_SEED = 20_240_601
+BISECTION_ROUNDS = 16
+
+
+def saturated_outflow_per_lane(
+    q_out: float,
+    params: ModelParams,
+    vlimit: int,
+    steps: int = CALIBRATION_STEPS,
+    seed: int = CALIBRATION_SEED,
+) -> float:
+    """Measured outflow (veh/h) of one booth lane with a queue always waiting."""
+    layout = RoadLayout.uniform(CALIBRATION_CELLS, 1, vlimit)
+    queued = ModelParams(
+        vmax=params.vmax,
+        alpha=params.alpha,
+        R=params.R,
+        slow_share=params.slow_share,
+        update=params.update,
+        blocked_inflow="queue",
+        overtaking_ban=False,
+    )
+    sim = Simulation(layout, queued, np.random.default_rng(seed), q_out=q_out)
+    sim.advance(CALIBRATION_WARMUP, q_in=1.0)
+    sim.sat_steps[:] = 0
+    sim.sat_exits[:] = 0
+    sim.advance(steps, q_in=1.0)
+    return sim.saturated_outflow_veh_h()
+
+
+@functools.lru_cache(maxsize=64)
+def calibrate_q_out(capacity_per_lane_veh_h: float, params: ModelParams, vlimit: int) -> float:
+    """q_out whose saturated one-lane outflow is ``capacity_per_lane_veh_h``.
+
+    Raises ValueError when even a free boundary (q_out = 0) cannot reach that outflow.
+    """
+    free = saturated_outflow_per_lane(0.0, params, vlimit)
+    if capacity_per_lane_veh_h >= free:
+        msg = (
+            f"toll.capacity_veh_h: {capacity_per_lane_veh_h:g} veh/h per booth is at or above "
+            f"what a free exit lane discharges ({free:.0f} veh/h); the toll would not bind"
+        )
+        raise ValueError(msg)
+    low, high = 0.0, 1.0  # outflow(low) > target >= outflow(high) = 0
+    for _ in range(BISECTION_ROUNDS):
+        mid = 0.5 * (low + high)
+        if saturated_outflow_per_lane(mid, params, vlimit) > capacity_per_lane_veh_h:
+            low = mid
+        else:
+            high = mid
+    return 0.5 * (low + high)
+
+
+
+
+def plaza_outflow(
+    layout: RoadLayout,
+    params: ModelParams,
+    q_out: float,
+    *,
+    steps: int = 15_000,
+    warmup: int = 3_000,
+    seed: int = CALIBRATION_SEED,
+) -> float:
+    """Outflow (veh/h) of ``layout`` (a road ending at the toll) fed without limit."""
+    queued = ModelParams(**{**params.__dict__, "blocked_inflow": "queue"})
+    sim = Simulation(layout, queued, np.random.default_rng(seed), q_out=q_out)
+    sim.advance(warmup, q_in=1.0)
+    before = sim.counter("EXITED_END")
+    sim.advance(steps, q_in=1.0)
+    return _units.veh_per_step_to_veh_h((sim.counter("EXITED_END") - before) / steps)
