@@ -348,10 +348,12 @@ class Simulation:
         q_on: np.ndarray | None = None,
         q_off: np.ndarray | None = None,
         record: bool = False,
+        lane_changes: bool = True,
     ) -> None:
         """Advance ``steps`` steps with entrance probability ``q_in`` per entry lane and
         ramp probabilities ``q_on``/``q_off`` per ramp (veh/step); ``record`` accumulates
-        the space-time grid."""
+        the space-time grid; ``lane_changes=False`` skips sub-step 1 (see
+        :meth:`lane_change_substep`)."""
         update, queue, ban, ban_min, overtaker_first = self._flags()
         q_on_arr = np.zeros(self.layout.on_ramps.shape[0]) if q_on is None else q_on
         q_off_arr = np.zeros(self.layout.off_ramps.shape[0]) if q_off is None else q_off
@@ -363,7 +365,8 @@ class Simulation:
             float(q_in), np.asarray(q_on_arr, np.float64), np.asarray(q_off_arr, np.float64),
             self.q_out, self.entry_backlog, self.on_backlog, self._vmax,
             self.params.vmax_all, self._antic, self.params.R, self.params.slow_share, update,
-            queue, ban, ban_min, overtaker_first, 1 if self.layout.lanes > 1 else 0,
+            queue, ban, ban_min, overtaker_first,
+            1 if self.layout.lanes > 1 and lane_changes else 0,
             self._det_of_cell, self.layout.detector_start, self._next_det, self._det_offset,
             self.det_occupancy, self.det_speed_sum, self.det_crossings, 1 if record else 0,
             self._bin_of_cell, self.st_count, self.st_speed_sum, self.sat_steps,

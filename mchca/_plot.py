@@ -207,8 +207,7 @@ def draw_spacetime(ax: Axes, spacetime: SpaceTime, norm: Normalize, title: str) 
     """Draw a space-time speed diagram; returns the mesh (for a shared colour bar)."""
     t_edges = np.append(spacetime.t_start_min, spacetime.t_start_min[-1] + spacetime.t_step_min)
     x_edges = np.append(spacetime.position_m, spacetime.position_m[-1] + spacetime.bin_m) / 1e3
-    cmap = plt.get_cmap(SPEED_CMAP).copy()
-    cmap.set_bad("#f0f0f0")
+    cmap = plt.get_cmap(SPEED_CMAP).with_extremes(bad="#f0f0f0")
     masked = np.ma.masked_invalid(spacetime.speed_km_h.T)
     mesh = ax.pcolormesh(
         t_edges, x_edges, masked, cmap=cmap, norm=norm, shading="flat", rasterized=True

@@ -1,0 +1,153 @@
+"""Fundamental diagrams on a periodic one-lane ring.
+
+Densities in veh/cell, flows in veh/cell/step, speeds in cells/step: the model's own units,
+so the exact results of the theory (NaSch with vmax = 1; deterministic NaSch) compare
+directly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from mchca import _kernel
+from mchca._errors import OptionError
+from mchca._model import FAST, ModelParams
+from mchca._output import package_versions, staged_output_dir, write_json
+
+
+def ring_state(
+    length: int, vehicles: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A random start: ``vehicles`` distinct cells of a ``length``-cell ring, all at rest."""
+    pos = np.sort(rng.choice(length, size=vehicles, replace=False)).astype(np.int64)
+    return pos, np.zeros(vehicles, np.int64), np.full(vehicles, FAST, np.int64)
+
+
+def ring_flow(
+    *,
+    length: int,
+    vehicles: int,
+    vmax: int,
+    R: float,
+    alpha: float,
+    steps: int,
+    warmup: int,
+    rng: np.random.Generator,
+    update: str = "ordered",
+) -> dict[str, float]:
+    """Measure one point of the fundamental diagram.
+
+    Returns density (veh/cell), flow (veh/cell/step: cells moved per cell per step, i.e.
+    density x mean speed), speed (cells/step), clamps (parallel update interventions) and
+    the per-step flow's standard error (batch means over 20 batches).
+    """
+    params = ModelParams(vmax=(vmax, vmax), alpha=(alpha, alpha), R=R, slow_share=0.0)
+    antic = params.anticipation_table()
+    vmax_arr = np.array(params.vmax, np.int64)
+    pos, vel, typ = ring_state(length, vehicles, rng)
+    counters = np.zeros(_kernel.N_COUNTERS, np.int64)
+    mode = _kernel.UPDATE_ORDERED if update == "ordered" else _kernel.UPDATE_PARALLEL
+    _kernel.ring_advance(pos, vel, vmax_arr, antic, typ, length, R, mode, warmup, rng, counters)
+    counters[:] = 0
+    batches = 20
+    per_batch = max(1, steps // batches)
+    flows = np.empty(batches)
+    for b in range(batches):
+        moved, _ = _kernel.ring_advance(
+            pos, vel, vmax_arr, antic, typ, length, R, mode, per_batch, rng, counters
+        )
+        flows[b] = moved / (length * per_batch)
+    density = vehicles / length
+    flow = float(flows.mean())
+    return {
+        "density": density,
+        "flow": flow,
+        "speed": flow / density,
+        "flow_stderr": float(flows.std(ddof=1) / np.sqrt(batches)),
+        "clamps": int(counters[_kernel.CLAMPS]),
+    }
+
+
+def fundamental_diagram(
+    *,
+    length: int,
+    vmax: int,
+    R: float,
+    alpha: float,
+    densities: Sequence[float],
+    steps: int,
+    warmup: int,
+    seed: int | np.random.Generator = 1,
+    update: str = "ordered",
+    progress: bool = False,
+) -> pd.DataFrame:
+    """Flow and speed at each density on a ring (columns density, flow, speed, ...)."""
+    if length < 2:
+        raise OptionError(f"--length {length}: a ring needs at least 2 cells")
+    if vmax < 1:
+        raise OptionError(f"--vmax {vmax}: must be at least 1 cell/step")
+    if not 0 <= R <= 1 or not 0 <= alpha <= 1:
+        raise OptionError(f"--R {R} / --alpha {alpha}: both must lie in [0, 1]")
+    if steps < 20 or warmup < 0:
+        raise OptionError(f"--steps {steps}: needs at least 20 measured steps")
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+    rows = []
+    for rho in tqdm(densities, desc="mchca fd", disable=not progress, leave=False):
+        vehicles = round(rho * length)
+        if not 0 < vehicles < length:
+            raise OptionError(f"--densities: {rho} gives {vehicles} vehicles on {length} cells")
+        rows.append(
+            ring_flow(
+                length=length,
+                vehicles=vehicles,
+                vmax=vmax,
+                R=R,
+                alpha=alpha,
+                steps=steps,
+                warmup=warmup,
+                rng=rng,
+                update=update,
+            )
+        )
+    return pd.DataFrame.from_records(rows)
+
+
+def write_fd(table: pd.DataFrame, out_dir: str | Path, options: Mapping[str, Any]) -> Path:
+    """Write ``fd.csv`` (density, flow, speed), ``fd.png`` and ``fd.json`` (metadata)."""
+    import matplotlib as mpl  # noqa: PLC0415 - plotting is optional at import time
+
+    mpl.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    target = Path(out_dir)
+    with staged_output_dir(target) as staging:
+        table.loc[:, ["density", "flow", "speed"]].to_csv(
+            staging / "fd.csv", index=False, float_format="%.6g"
+        )
+        fig, (ax_q, ax_v) = plt.subplots(1, 2, figsize=(9, 3.6), constrained_layout=True)
+        ax_q.errorbar(table["density"], table["flow"], yerr=table["flow_stderr"], fmt="o-")
+        ax_q.set_xlabel("density (veh/cell)")
+        ax_q.set_ylabel("flow (veh/cell/step)")
+        ax_q.set_title("fundamental diagram")
+        ax_v.plot(table["density"], table["speed"], "o-")
+        ax_v.set_xlabel("density (veh/cell)")
+        ax_v.set_ylabel("mean speed (cells/step)")
+        ax_v.set_title("speed-density")
+        for ax in (ax_q, ax_v):
+            ax.grid(alpha=0.3)
+            ax.set_xlim(0, 1)
+        fig.savefig(staging / "fd.png", dpi=120)
+        plt.close(fig)
+        clean = {k: (str(v) if isinstance(v, Path) else v) for k, v in options.items()}
+        clean.pop("func", None)
+        write_json(
+            staging / "fd.json",
+            {"options": clean, "versions": package_versions(), "clamps": table["clamps"].tolist()},
+        )
+    return target

@@ -1,0 +1,59 @@
+"""Human-readable summary of a topology (``mchca topology check``)."""
+
+from __future__ import annotations
+
+from mchca import _units
+from mchca._topology import Topology
+
+
+def topology_summary(topology: Topology, source: str) -> str:
+    """Several lines: length, sections, ramps, toll, detectors, vehicles, schedule."""
+    t = topology
+    lines = [
+        f"{source}: valid",
+        f"road: {t.road.name}",
+        f"  length {t.road.length_m:g} m = {t.cells} cells of {_units.CELL_M:g} m",
+        "sections (start-end m, lanes, limit):",
+    ]
+    for s in t.sections:
+        limit = "none" if s.speed_limit_km_h is None else f"{s.speed_limit_km_h:g} km/h"
+        name = f"  [{s.name}]" if s.name else ""
+        lines.append(
+            f"  {s.start_m:>9g}-{s.end_m:<9g} {s.lanes} lane(s), limit {limit}{name}"
+        )
+    for kind, ramps in (("on-ramps", t.on_ramps), ("off-ramps", t.off_ramps)):
+        lines.append(f"{kind}: {len(ramps)}, total share {sum(r.share for r in ramps):.3g}")
+        lines.extend(
+            f"  {r.id}: {r.position_m:g} m, {r.length_m:g} m long, lane {r.lane}, "
+            f"share {r.share:g}"
+            for r in ramps
+        )
+    if t.toll is None:
+        lines.append("toll: none (free exit)")
+    else:
+        lines.append(f"toll: {t.toll.capacity_veh_h:g} veh/h over {t.toll.booths} booth(s)")
+    lines.append(
+        f"detectors: {len(t.detectors)} every {t.detection.interval_s:g} s, "
+        f"default length {t.detection.length_m:g} m"
+    )
+    lines.extend(f"  {d.id}: {d.position_m:g} m" for d in t.detectors)
+    v = t.vehicles
+    lines.append(
+        f"vehicles: slow share {v.slow_share:g}; fast {v.fast.vmax_km_h:g} km/h "
+        f"(alpha {v.fast.alpha:g}), slow {v.slow.vmax_km_h:g} km/h (alpha {v.slow.alpha:g})"
+    )
+    m = t.model
+    lines.append(
+        f"model: R {m.R:g}, update {m.update}, blocked_inflow {m.blocked_inflow}, "
+        f"overtaking_ban {str(m.overtaking_ban).lower()}"
+    )
+    lines.append(
+        f"schedule: warm-up {t.warmup_steps} steps ({t.demand.warmup}), then "
+        f"{len(t.demand.periods)} period(s), {t.demand.duration_min:g} min:"
+    )
+    start = 0.0
+    for p in t.demand.periods:
+        end = start + p.duration_min
+        lines.append(f"  {start:>6g}-{end:<6g} min  {p.inflow_veh_h:g} veh/h")
+        start = end
+    return "\n".join(lines)
