@@ -92,6 +92,8 @@ def lagged_correlation(a: FloatArray, b: FloatArray, lag: int) -> float:
     """Pearson correlation of a(t) with b(t + lag) over the overlap (NaN if undefined)."""
     x = np.asarray(a, dtype=float)
     y = np.asarray(b, dtype=float)
+    if abs(lag) > x.size - _MIN_POINTS:
+        return math.nan
     if lag >= 0:
         x, y = x[: x.size - lag], y[lag:]
     else:
