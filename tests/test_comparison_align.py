@@ -14,8 +14,12 @@ POSITIONS = {"D1": 500.0, "D2": 2500.0, "D3": 4500.0}
 
 
 def _table(**kwargs) -> pd.DataFrame:
-    options = {"bottleneck_m": 4500.0, "onset_min": 30.0, "front_speed_km_h": 10.0,
-               "duration_min": 60.0}
+    options = {
+        "bottleneck_m": 4500.0,
+        "onset_min": 30.0,
+        "front_speed_km_h": 10.0,
+        "duration_min": 60.0,
+    }
     options.update(kwargs)
     return check_table(queue_table(POSITIONS, **options), "t")
 
@@ -25,7 +29,7 @@ def test_matching_tables_align():
     assert aligned.detectors == ("D1", "D2", "D3")
     assert aligned.sources == ("ca", "sumo")
     assert aligned.interval_min == 5.0
-    assert aligned.values["ca"]["speed_km_h"].shape == (3, 12)
+    assert aligned.grids["ca"]["speed_km_h"].shape == (3, 12)
 
 
 def test_refuses_intervals_of_another_length():
@@ -60,16 +64,18 @@ def test_refuses_detectors_at_other_positions():
 
 
 def test_refuses_a_table_whose_detectors_report_different_intervals():
-    raw = queue_table(POSITIONS, bottleneck_m=4500.0, onset_min=30.0, front_speed_km_h=10.0,
-                      duration_min=60.0)
+    raw = queue_table(
+        POSITIONS, bottleneck_m=4500.0, onset_min=30.0, front_speed_km_h=10.0, duration_min=60.0
+    )
     raw = raw.drop(raw.index[(raw["detector"] == "D1") & (raw["t_start_min"] == 55.0)])
     with pytest.raises(OptionError, match="report different intervals"):
         check_table(raw, "obs.csv")
 
 
 def test_refuses_duplicate_rows_and_text_in_number_columns():
-    raw = queue_table(POSITIONS, bottleneck_m=4500.0, onset_min=30.0, front_speed_km_h=10.0,
-                      duration_min=60.0)
+    raw = queue_table(
+        POSITIONS, bottleneck_m=4500.0, onset_min=30.0, front_speed_km_h=10.0, duration_min=60.0
+    )
     with pytest.raises(OptionError, match="two rows for the interval starting at 0 min"):
         check_table(pd.concat([raw, raw.iloc[:1]]), "obs.csv")
     raw["flow_veh_h"] = raw["flow_veh_h"].astype(object)
@@ -79,8 +85,9 @@ def test_refuses_duplicate_rows_and_text_in_number_columns():
 
 
 def test_refuses_columns_in_other_units(tmp_path):
-    raw = queue_table(POSITIONS, bottleneck_m=4500.0, onset_min=30.0, front_speed_km_h=10.0,
-                      duration_min=60.0)
+    raw = queue_table(
+        POSITIONS, bottleneck_m=4500.0, onset_min=30.0, front_speed_km_h=10.0, duration_min=60.0
+    )
     path = tmp_path / "observed.csv"
     raw.assign(speed_m_s=raw["speed_km_h"] / 3.6).drop(columns="speed_km_h").to_csv(path)
     with pytest.raises(OptionError, match=r"observed.csv: column 'speed_m_s' is not in the unit"):
@@ -88,8 +95,9 @@ def test_refuses_columns_in_other_units(tmp_path):
 
 
 def test_refuses_implausible_values_for_the_unit():
-    raw = queue_table(POSITIONS, bottleneck_m=4500.0, onset_min=30.0, front_speed_km_h=10.0,
-                      duration_min=60.0)
+    raw = queue_table(
+        POSITIONS, bottleneck_m=4500.0, onset_min=30.0, front_speed_km_h=10.0, duration_min=60.0
+    )
     raw["density_veh_km_lane"] *= 1000.0  # veh/m read as veh/km, say
     with pytest.raises(OptionError, match="density_veh_km_lane reaches .* other units"):
         check_table(raw, "obs.csv")

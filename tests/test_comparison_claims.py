@@ -40,25 +40,33 @@ def _source(name, table, topology, variant=None):
 
 def test_paper_like_source_satisfies_the_default_claims(topology):
     # D17 (63.4 km) jams at 135 min; a 12 km/h front reaches D15 (60.5 km) 14.5 min later.
-    table = queue_table(_positions(topology), bottleneck_m=63_400.0, onset_min=135.0,
-                        front_speed_km_h=12.0, reach_m=40_000.0)
+    table = queue_table(
+        _positions(topology),
+        bottleneck_m=63_400.0,
+        onset_min=135.0,
+        front_speed_km_h=12.0,
+        reach_m=40_000.0,
+    )
     table = _with_inflow_rise(table, topology)
     analysis = analyse([_source("paperlike", table, topology)], topology=topology)
-    verdicts = dict(zip(analysis.claims["claim"], analysis.claims["paperlike_verdict"],
-                        strict=True))
+    verdicts = dict(
+        zip(analysis.claims["claim"], analysis.claims["paperlike_verdict"], strict=True)
+    )
     for claim in CLAIMS:
         expected = HOLDS if claim.scenario == "default" else NOT_APPLICABLE
         assert verdicts[claim.text] == expected, claim.text
-    measured = dict(zip(analysis.claims["claim"], analysis.claims["paperlike_measured"],
-                        strict=True))
+    measured = dict(
+        zip(analysis.claims["claim"], analysis.claims["paperlike_measured"], strict=True)
+    )
     lag = float(measured["D10 sees the inflow rise about 15 min after D1"].split()[0])
     # built with a 15.25 min delay, resolved to within half a 5-min interval
     assert lag == pytest.approx(15.25, abs=2.5)
 
 
 def test_a_source_that_jams_too_early_and_too_far_fails(topology):
-    table = queue_table(_positions(topology), bottleneck_m=63_400.0, onset_min=100.0,
-                        front_speed_km_h=30.0)
+    table = queue_table(
+        _positions(topology), bottleneck_m=63_400.0, onset_min=100.0, front_speed_km_h=30.0
+    )
     analysis = analyse([_source("early", table, topology)], topology=topology)
     verdicts = dict(zip(analysis.claims["claim"], analysis.claims["early_verdict"], strict=True))
     assert verdicts["D17 is free before minute 135 and jammed by minute 140"] == FAILS
@@ -67,10 +75,10 @@ def test_a_source_that_jams_too_early_and_too_far_fails(topology):
 
 
 def test_variant_claims_are_judged_on_their_variant_only(topology):
-    free = queue_table(_positions(topology), bottleneck_m=0.0, onset_min=1e9,
-                       front_speed_km_h=12.0)
-    jam = queue_table(_positions(topology), bottleneck_m=63_400.0, onset_min=135.0,
-                      front_speed_km_h=12.0)
+    free = queue_table(_positions(topology), bottleneck_m=0.0, onset_min=1e9, front_speed_km_h=12.0)
+    jam = queue_table(
+        _positions(topology), bottleneck_m=63_400.0, onset_min=135.0, front_speed_km_h=12.0
+    )
     analysis = analyse(
         [_source("free", free, topology, "no_toll"), _source("jam", jam, topology, "extra_lane")],
         topology=topology,
@@ -79,8 +87,10 @@ def test_variant_claims_are_judged_on_their_variant_only(topology):
     assert claims.loc["Without the toll booth the road stays in free flow", "free_verdict"] == HOLDS
     assert claims.loc["Extra lanes do not remove the jam", "jam_verdict"] == HOLDS
     assert claims.loc["Extra lanes do not remove the jam", "free_verdict"] == NOT_APPLICABLE
-    assert claims.loc["D17 is free before minute 135 and jammed by minute 140",
-                      "jam_verdict"] == NOT_APPLICABLE
+    assert (
+        claims.loc["D17 is free before minute 135 and jammed by minute 140", "jam_verdict"]
+        == NOT_APPLICABLE
+    )
 
 
 def test_rise_time_is_the_halfway_crossing(topology):

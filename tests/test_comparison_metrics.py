@@ -61,8 +61,17 @@ def _tiny(values: dict[str, tuple[list[float], list[float], list[float]]]) -> pd
     positions = {"A": 1000.0, "B": 2000.0}
     for detector, (density, flow, speed) in values.items():
         for i in range(12):
-            rows.append((detector, positions[detector], 5.0 * i, 5.0 * i + 5.0, density[i],
-                         flow[i], speed[i]))
+            rows.append(
+                (
+                    detector,
+                    positions[detector],
+                    5.0 * i,
+                    5.0 * i + 5.0,
+                    density[i],
+                    flow[i],
+                    speed[i],
+                )
+            )
     return pd.DataFrame(rows, columns=list(DETECTOR_COLUMNS))
 
 
@@ -73,8 +82,9 @@ def test_pair_metrics_on_a_tiny_table_by_hand():
     other_jam = [10.0] * 8 + [60.0] * 4
     other_slow = [100.0] * 8 + [10.0] * 4
     other = _tiny({"A": (free, [1100.0] * 12, fast), "B": (other_jam, [1400.0] * 12, other_slow)})
-    analysis = analyse([Source("ref", check_table(ref, "ref")),
-                        Source("other", check_table(other, "other"))])
+    analysis = analyse(
+        [Source("ref", check_table(ref, "ref")), Source("other", check_table(other, "other"))]
+    )
     pair = analysis.pairs[0]
     rows = pair.per_detector.set_index("detector")
     # onset: B jams from 30 min in ref, 40 min in other; A never
@@ -93,7 +103,8 @@ def test_pair_metrics_on_a_tiny_table_by_hand():
     # speed: 2 intervals of 100 vs 10 at B
     a_speed, b_speed = np.array(slow), np.array(other_slow)
     expected_u = math.sqrt(np.mean((a_speed - b_speed) ** 2)) / (
-        math.sqrt(np.mean(a_speed**2)) + math.sqrt(np.mean(b_speed**2)))
+        math.sqrt(np.mean(a_speed**2)) + math.sqrt(np.mean(b_speed**2))
+    )
     assert rows.loc["B", "theil_u_speed"] == pytest.approx(expected_u)
     # the other source's density step comes 2 intervals (10 min) later
     assert rows.loc["B", "lag_density_min"] == 10.0
@@ -106,18 +117,19 @@ def test_front_speed_ratio_of_two_sources():
 
     positions = {f"D{i}": 55_000.0 + 1000.0 * i for i in range(9)}
     a = queue_table(positions, bottleneck_m=63_000.0, onset_min=100.0, front_speed_km_h=12.0)
-    b = queue_table(positions, bottleneck_m=63_000.0, onset_min=100.0, front_speed_km_h=6.0,
-                    duration_min=360.0)
+    b = queue_table(
+        positions, bottleneck_m=63_000.0, onset_min=100.0, front_speed_km_h=6.0, duration_min=360.0
+    )
     analysis = analyse([Source("a", check_table(a, "a")), Source("b", check_table(b, "b"))])
     assert analysis.pairs[0].overall["front_speed_ratio"] == pytest.approx(0.5)
     assert analysis.pairs[0].overall["front_speed_ratio_se"] > 0
 
 
 def test_aligned_values_sit_by_detector_and_interval():
-    table = _tiny({"A": ([1.0] * 12, [2.0] * 12, [3.0] * 12),
-                   "B": ([4.0] * 12, [5.0] * 12, [6.0] * 12)})
+    table = _tiny(
+        {"A": ([1.0] * 12, [2.0] * 12, [3.0] * 12), "B": ([4.0] * 12, [5.0] * 12, [6.0] * 12)}
+    )
     aligned = align({"x": check_table(table.sample(frac=1.0, random_state=1), "x")})
     assert aligned.detectors == ("A", "B")
     assert aligned.series("x", "flow_veh_h", "B")[0] == 5.0
-    pd.testing.assert_frame_equal(aligned.table("x"), check_table(table, "x"),
-                                  check_dtype=False)
+    pd.testing.assert_frame_equal(aligned.table("x"), check_table(table, "x"), check_dtype=False)

@@ -41,11 +41,16 @@ def test_pair_warmup_brings_the_ca_to_a_steady_state():
     the detectors past all ramps carry the inflow plus the ramps' net share."""
     from mchca._study import run_study
 
-    topology, _ = pair_topology(None, {"demand.periods": "[{duration_min = 60.0, inflow_veh_h "
-                                       "= 2000.0}]"}, None)
+    topology, _ = pair_topology(
+        None, {"demand.periods": "[{duration_min = 60.0, inflow_veh_h = 2000.0}]"}, None
+    )
     table = run_study(topology, seed=3, progress=False, options={}).detectors
-    halves = table.assign(half=table["t_start_min"] >= 30).groupby(["detector", "half"])[
-        "flow_veh_h"].mean().unstack()
+    halves = (
+        table.assign(half=table["t_start_min"] >= 30)
+        .groupby(["detector", "half"])["flow_veh_h"]
+        .mean()
+        .unstack()
+    )
     assert (abs(halves[True] / halves[False] - 1) < 0.1).all(), halves
     net_share = sum(r.share for r in topology.on_ramps) - sum(r.share for r in topology.off_ramps)
     tail = table[table["detector"].isin(["D14", "D15", "D16", "D17"])]
@@ -58,22 +63,37 @@ def test_pair_warmup_brings_the_ca_to_a_steady_state():
 def pair_dir(tmp_path_factory):
     pytest.importorskip("sumo_net")
     out = tmp_path_factory.mktemp("pair") / "out"
-    report = run_pair(topology_path=EXAMPLE, overrides=SHORT_EXAMPLE, out_dir=out, seed=2,
-                      car_following="krauss", variant=None, progress=False)
+    report = run_pair(
+        topology_path=EXAMPLE,
+        overrides=SHORT_EXAMPLE,
+        out_dir=out,
+        seed=2,
+        car_following="krauss",
+        variant=None,
+        progress=False,
+    )
     assert report == out / "report.html"
     return out
 
 
 def test_small_pair_run_writes_a_complete_report(pair_dir):
-    for name in ("ca/detectors.csv", "ca/run.json", "sumo/detectors.csv", "sumo/run.json",
-                 "comparison.csv", "summary.json", "report.html", "report.md"):
+    for name in (
+        "ca/detectors.csv",
+        "ca/run.json",
+        "sumo/detectors.csv",
+        "sumo/run.json",
+        "comparison.csv",
+        "summary.json",
+        "report.html",
+        "report.md",
+    ):
         assert (pair_dir / name).is_file(), name
     summary = check_report(pair_dir / "report.html")
     assert summary["figures"] == ["layout.png", "density.png", "spacetime.png", "fronts.png"]
     assert list(summary["comparisons"]) == ["sumo vs ca"]
     assert summary["pair"]["seed"] == 2
     table = pd.read_csv(pair_dir / "comparison.csv")
-    assert REQUIRED_COLUMNS <= set(table.columns)
+    assert set(table.columns) >= REQUIRED_COLUMNS
     assert list(table["detector"]) == ["D1", "D2", "D3", "D4"]
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import base64
 import json
 from html.parser import HTMLParser
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 import pytest
@@ -16,9 +16,20 @@ from comparison._synthetic import queue_table, write_run_dir
 from mchca import OptionError, load_topology
 from mchca._cli import main
 
+if TYPE_CHECKING:
+    from pathlib import Path
+
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-REQUIRED_COLUMNS = {"detector", "position_m", "onset_ca_min", "onset_sumo_min", "onset_diff_min",
-                    "geh_share_lt5", "rmse_density", "theil_u_speed"}
+REQUIRED_COLUMNS = {
+    "detector",
+    "position_m",
+    "onset_ca_min",
+    "onset_sumo_min",
+    "onset_diff_min",
+    "geh_share_lt5",
+    "rmse_density",
+    "theil_u_speed",
+}
 
 
 class _Collector(HTMLParser):
@@ -67,7 +78,7 @@ def check_report(html_path: Path) -> dict:
         assert len(sources) == 1, name
         prefix = "data:image/png;base64,"
         assert sources[0].startswith(prefix), name
-        assert base64.b64decode(sources[0][len(prefix):])[:8] == PNG_SIGNATURE, name
+        assert base64.b64decode(sources[0][len(prefix) :])[:8] == PNG_SIGNATURE, name
         assert (html_path.parent / "figures" / name).read_bytes()[:8] == PNG_SIGNATURE
     return summary
 
@@ -78,10 +89,12 @@ def runs(tmp_path_factory):
     positions = {d.id: d.position_m for d in topology.detectors}
     data = topology.model_dump(mode="json")
     root = tmp_path_factory.mktemp("runs")
-    ca = queue_table(positions, bottleneck_m=63_400.0, onset_min=135.0, front_speed_km_h=12.0,
-                     noise=0.05, seed=1)
-    sumo = queue_table(positions, bottleneck_m=63_400.0, onset_min=145.0, front_speed_km_h=9.0,
-                       noise=0.05, seed=2)
+    ca = queue_table(
+        positions, bottleneck_m=63_400.0, onset_min=135.0, front_speed_km_h=12.0, noise=0.05, seed=1
+    )
+    sumo = queue_table(
+        positions, bottleneck_m=63_400.0, onset_min=145.0, front_speed_km_h=9.0, noise=0.05, seed=2
+    )
     write_run_dir(root / "ca", ca, source="ca", topology=data)
     write_run_dir(root / "sumo", sumo, source="sumo", topology=data)
     ca.to_csv(root / "observed.csv", index=False)
@@ -89,13 +102,13 @@ def runs(tmp_path_factory):
 
 
 def test_report_from_two_runs(runs, tmp_path):
-    html_path = report_from_sources([runs / "ca", runs / "sumo"], out_dir=tmp_path / "rep",
-                                    topology_path=None)
+    html_path = report_from_sources(
+        [runs / "ca", runs / "sumo"], out_dir=tmp_path / "rep", topology_path=None
+    )
     summary = check_report(html_path)
-    assert set(summary["figures"]) == {"layout.png", "density.png", "spacetime.png",
-                                       "fronts.png"}
+    assert set(summary["figures"]) == {"layout.png", "density.png", "spacetime.png", "fronts.png"}
     table = pd.read_csv(tmp_path / "rep" / "comparison.csv")
-    assert REQUIRED_COLUMNS <= set(table.columns)
+    assert set(table.columns) >= REQUIRED_COLUMNS
     assert len(table) == 18
     assert len(summary["claims"]) == len(CLAIMS)
     assert summary["sources"]["ca"]["front"]["front_speed_km_h"] == pytest.approx(12.0, rel=0.1)
@@ -109,7 +122,8 @@ def test_report_from_two_runs(runs, tmp_path):
 
 def test_report_with_an_observed_csv_compares_each_source_with_the_first(runs, tmp_path):
     html_path = report_from_sources(
-        [runs / "observed.csv", runs / "ca", runs / "sumo"], out_dir=tmp_path / "rep",
+        [runs / "observed.csv", runs / "ca", runs / "sumo"],
+        out_dir=tmp_path / "rep",
         topology_path=None,
     )
     summary = check_report(html_path)
@@ -126,8 +140,9 @@ def test_report_command_refuses_mismatched_sources_without_writing(runs, tmp_pat
     shifted = pd.read_csv(runs / "observed.csv")
     shifted = shifted[shifted["t_start_min"] < 300]
     shifted.to_csv(tmp_path / "short.csv", index=False)
-    status = main(["report", str(runs / "ca"), str(tmp_path / "short.csv"),
-                   "--out", str(tmp_path / "rep")])
+    status = main(
+        ["report", str(runs / "ca"), str(tmp_path / "short.csv"), "--out", str(tmp_path / "rep")]
+    )
     assert status == 2
     error = capsys.readouterr().err
     assert "intervals do not match" in error

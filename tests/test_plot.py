@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pytest
-from matplotlib.figure import Figure
 
 from comparison._synthetic import queue_table, write_run_dir
 from mchca import OptionError, load_topology
@@ -20,16 +21,27 @@ from mchca._plot import (
     spacetime_figure,
 )
 
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     topology = load_topology()
-    table = queue_table({d.id: d.position_m for d in topology.detectors},
-                        bottleneck_m=63_400.0, onset_min=135.0, front_speed_km_h=12.0)
-    return write_run_dir(tmp_path_factory.mktemp("run") / "ca", table, source="ca",
-                         topology=topology.model_dump(mode="json"))
+    table = queue_table(
+        {d.id: d.position_m for d in topology.detectors},
+        bottleneck_m=63_400.0,
+        onset_min=135.0,
+        front_speed_km_h=12.0,
+    )
+    return write_run_dir(
+        tmp_path_factory.mktemp("run") / "ca",
+        table,
+        source="ca",
+        topology=topology.model_dump(mode="json"),
+    )
 
 
 def _labelled(fig: Figure) -> None:
