@@ -195,12 +195,13 @@ def test_detector_counts_every_vehicle_that_crossed_it():
         veh = sim.vehicles()
         now = dict(zip(veh["id"].tolist(), veh["x"].tolist(), strict=True))
         for vid, x in now.items():
-            before = tracked.get(vid, -10)  # a new vehicle came from the mini-system...
+            # a new vehicle came from the mini-system (x < 0), unless it first shows up
+            # beyond what one step from there reaches: then it came in by the on-ramp
+            before = tracked.get(vid, -10 if x <= sim.params.vmax_all else x)
             crossed += (before < starts) & (starts <= x)
         for d, (s, c) in enumerate(zip(starts, cells, strict=True)):
             occupancy[d] += int(((veh["x"] >= s) & (veh["x"] < s + c)).sum())
         tracked = now
-    # ...except on-ramp vehicles, inserted downstream of both detectors' first cells' reach
     assert np.array_equal(sim.det_crossings, crossed)
     assert np.array_equal(sim.det_occupancy, occupancy)
     assert crossed.min() > 50
