@@ -1,0 +1,31 @@
+"""sumo_net: the SUMO twin of a topology (network, demand, toll gate, detectors), run
+through libsumo, with outputs shaped like the CA's.
+
+Public API; the implementation lives in private modules.
+"""
+
+from __future__ import annotations
+
+from sumo_net._binaries import sumo_binary
+from sumo_net._demand import CAR_FOLLOWING_MODELS, dawdle_from_R, vehicle_types, write_routes
+from sumo_net._detectors import detector_plans, detector_table
+from sumo_net._network import Layout, TollGate, build_network, road_layout, toll_gate
+from sumo_net._run import SumoFiles, run_sumo_study, write_sumo_files
+
+__all__ = [
+    "CAR_FOLLOWING_MODELS",
+    "Layout",
+    "SumoFiles",
+    "TollGate",
+    "build_network",
+    "dawdle_from_R",
+    "detector_plans",
+    "detector_table",
+    "road_layout",
+    "run_sumo_study",
+    "sumo_binary",
+    "toll_gate",
+    "vehicle_types",
+    "write_routes",
+    "write_sumo_files",
+]

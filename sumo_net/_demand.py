@@ -1,0 +1,208 @@
+"""Vehicle types and demand of the SUMO twin, from the topology's mix and schedule.
+
+Vehicle types copy the CA's vehicles: one 7.5 m cell per vehicle (length + minGap), top
+speeds from the topology, no speed spread (speedFactor 1, speedDev 0), reaction time
+tau = 1 s = one step, acceleration one cell per step per step (7.5 m/s^2). The CA's
+dawdling probability R is mapped onto each car-following model's own random term:
+
+- ``krauss``: SUMO's Krauss slows every step by sigma x accel x U(0, 1) (U uniform), mean
+  sigma x accel / 2. The CA slows by one cell (7.5 m/s = accel x 1 s) with probability R,
+  mean R x accel. Equal means give sigma = 2 R (capped at 1, i.e. exact for R <= 0.5).
+- ``nasch``: SUMO's cellular NaSch model dawdles by exactly one cell with probability
+  sigma; its cell is the speed gained in one step (accel x 1 s = 7.5 m/s), so sigma = R.
+- ``idm``: SUMO's IDM has no random term; R is not used and only the demand is random.
+
+Demand: every schedule period (and the warm-up before it, at the first period's inflow)
+is one flow per entry lane and one per on-ramp. Each flow is a Bernoulli trial every 1 s
+step (SUMO's ``probability``), p = vehsPerHour / 3600, as the CA draws its inflow, so the
+mean is the schedule's vehsPerHour. Types come from a distribution with the topology's
+slow share; entrance vehicles take an off-ramp with the ramp's share, else drive to the
+end. Vehicles that cannot enter wait in SUMO's insertion queue (the backlog).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from mchca import _units
+from mchca._errors import OptionError
+from mchca._topology import Topology
+from sumo_net._network import Layout
+
+CAR_FOLLOWING_MODELS = {"krauss": "Krauss", "nasch": "NaSch", "idm": "IDM"}
+"""The ``--car-following`` choices and SUMO's names for them."""
+
+VEHICLE_LENGTH_M = 5.0
+"""Vehicle length (m); with the minimum gap it fills one CA cell."""
+
+MIN_GAP_M = _units.CELL_M - VEHICLE_LENGTH_M
+"""Standstill gap (m): length + minGap = one cell (7.5 m)."""
+
+ACCEL_M_S2 = _units.cells_per_step_to_m_s(1.0) / _units.STEP_S
+"""Acceleration: the CA's one cell per step per step (7.5 m/s^2)."""
+
+DECEL_M_S2 = ACCEL_M_S2
+"""Braking the model plans with (m/s^2)."""
+
+EMERGENCY_DECEL_M_S2 = 2 * ACCEL_M_S2
+"""Hardest physically possible braking (m/s^2); the CA itself brakes without a bound."""
+
+TAU_S = 1.0
+"""Driver reaction time = one step (s)."""
+
+
+def dawdle_from_R(R: float, car_following: str) -> float | None:
+    """The SUMO ``sigma`` that matches the CA's dawdling probability R (None: no random term)."""
+    if car_following == "krauss":
+        return min(1.0, 2.0 * R)
+    if car_following == "nasch":
+        return R
+    return None
+
+
+def check_car_following(car_following: str) -> str:
+    """The SUMO model name of ``car_following``, or an OptionError listing the choices."""
+    try:
+        return CAR_FOLLOWING_MODELS[car_following]
+    except KeyError:
+        choices = ", ".join(CAR_FOLLOWING_MODELS)
+        msg = f"car_following {car_following!r}: choose one of {choices}"
+        raise OptionError(msg) from None
+
+
+def vehicle_types(topology: Topology, car_following: str) -> dict[str, dict[str, Any]]:
+    """The two SUMO vehicle types as attribute mappings (units m, s, m/s), for the files and
+    for ``run.json``."""
+    model = check_car_following(car_following)
+    sigma = dawdle_from_R(topology.model.R, car_following)
+    mix = topology.vehicles
+    out: dict[str, dict[str, Any]] = {}
+    for name, vtype, share in (
+        ("fast", mix.fast, 1.0 - mix.slow_share),
+        ("slow", mix.slow, mix.slow_share),
+    ):
+        attrs: dict[str, Any] = {
+            "carFollowModel": model,
+            "laneChangeModel": "LC2013",
+            "length": VEHICLE_LENGTH_M,
+            "minGap": MIN_GAP_M,
+            "maxSpeed": _units.km_h_to_m_s(vtype.vmax_km_h),
+            "speedFactor": 1.0,
+            "speedDev": 0.0,
+            "accel": ACCEL_M_S2,
+            "decel": DECEL_M_S2,
+            "emergencyDecel": EMERGENCY_DECEL_M_S2,
+            "tau": TAU_S,
+            "probability": share,
+        }
+        if sigma is not None:
+            attrs["sigma"] = sigma
+        out[name] = attrs
+    return out
+
+
+@dataclass(frozen=True)
+class DemandPeriod:
+    """One flow period in SUMO time: [begin_s, end_s) at ``inflow_veh_h`` at the entrance."""
+
+    begin_s: int
+    end_s: int
+    inflow_veh_h: float
+    label: str
+
+
+def demand_periods(topology: Topology, begin_s: int) -> list[DemandPeriod]:
+    """The warm-up and the schedule's periods, starting at SUMO time ``begin_s``."""
+    periods: list[DemandPeriod] = []
+    t = begin_s
+    warmup = topology.warmup_steps
+    if warmup > 0:
+        first = topology.demand.periods[0].inflow_veh_h
+        periods.append(DemandPeriod(t, t + warmup, first, "warmup"))
+        t += warmup
+    for i, period in enumerate(topology.demand.periods):
+        steps = _units.min_to_steps(period.duration_min)
+        periods.append(DemandPeriod(t, t + steps, period.inflow_veh_h, f"p{i}"))
+        t += steps
+    return periods
+
+
+def _fmt(value: float) -> str:
+    return f"{value:.10g}"
+
+
+def write_routes(
+    topology: Topology, layout: Layout, path: Path, *, car_following: str, begin_s: int
+) -> Path:
+    """Write the vehicle types, routes and flows (``.rou.xml``) and return its path."""
+    root = ET.Element("routes")
+    dist = ET.SubElement(root, "vTypeDistribution", {"id": "mix"})
+    for name, attrs in vehicle_types(topology, car_following).items():
+        if attrs["probability"] <= 0:
+            continue
+        ET.SubElement(dist, "vType", {"id": name} | {k: _attr(v) for k, v in attrs.items()})
+
+    off_total = sum(r.share for r in topology.off_ramps)
+    if off_total > 1 + 1e-9:
+        msg = f"off_ramps: the shares add up to {off_total:g} > 1 of the main inflow"
+        raise OptionError(msg)
+    routes = ET.SubElement(root, "routeDistribution", {"id": "from_entrance"})
+    ET.SubElement(
+        routes,
+        "route",
+        {"id": "entrance_to_end", "edges": " ".join(layout.main_route()),
+         "probability": _fmt(max(0.0, 1.0 - off_total))},
+    )
+    for ramp in layout.off_ramps:
+        share = topology.off_ramps[ramp.index].share
+        edges = [*layout.main_route(0, layout.edge_index(ramp.main_edge)), ramp.id]
+        ET.SubElement(
+            routes,
+            "route",
+            {"id": f"entrance_to_{ramp.id}", "edges": " ".join(edges),
+             "probability": _fmt(share)},
+        )
+    for ramp in layout.on_ramps:
+        edges = [ramp.id, *layout.main_route(layout.edge_index(ramp.main_edge))]
+        ET.SubElement(root, "route", {"id": f"{ramp.id}_to_end", "edges": " ".join(edges)})
+
+    lanes = topology.entry_lanes
+    for period in demand_periods(topology, begin_s):
+        common = {
+            "begin": str(period.begin_s),
+            "end": str(period.end_s),
+            "type": "mix",
+            "departSpeed": "max",
+            "departPos": "base",
+        }
+        p_lane = _units.veh_h_to_veh_per_step(period.inflow_veh_h) / lanes
+        if p_lane > 0:
+            for lane in range(lanes):
+                ET.SubElement(
+                    root,
+                    "flow",
+                    {"id": f"entrance_{period.label}_lane{lane}", "route": "from_entrance",
+                     "departLane": str(lane), "probability": _fmt(p_lane)} | common,
+                )
+        for ramp in layout.on_ramps:
+            share = topology.on_ramps[ramp.index].share
+            p_ramp = _units.veh_h_to_veh_per_step(share * period.inflow_veh_h)
+            if p_ramp > 0:
+                ET.SubElement(
+                    root,
+                    "flow",
+                    {"id": f"{ramp.id}_{period.label}", "route": f"{ramp.id}_to_end",
+                     "departLane": "0", "probability": _fmt(p_ramp)} | common,
+                )
+    ET.indent(root)
+    ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)
+    return path
+
+
+def _attr(value: Any) -> str:
+    if isinstance(value, float):
+        return _fmt(value)
+    return str(value)

@@ -1,0 +1,544 @@
+"""The SUMO network of a topology: plain-XML nodes, edges, connections and the toll gate,
+turned into a ``.net.xml`` by ``netconvert``.
+
+The road runs along the x axis from x = 0. There is a node at every section boundary and
+at both ends of every ramp's auxiliary lane, each edge's length is set explicitly and the
+network has no internal (junction) lanes, so a distance along the main road in SUMO equals
+the position in metres in the topology file. Lanes are numbered from the right in both.
+
+- A narrowing: the leftmost lanes have no connection onward, so they end and their
+  vehicles must merge (the CA's "lane drop on the left").
+- A widening: the new leftmost lanes start empty; vehicles change into them.
+- An on-ramp: a one-lane ramp edge feeds an acceleration lane (SUMO lane 0, to the right of
+  the main lanes) that runs the ramp's length and then ends.
+- An off-ramp: a deceleration lane of the ramp's length, reached from the rightmost main
+  lane, leads to a one-lane off-ramp edge.
+- The toll: a traffic-light gate at the road end (see :class:`TollGate`), then a short exit
+  edge where vehicles leave.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+from typing import Literal
+
+from mchca import _units
+from mchca._errors import OptionError
+from mchca._topology import Topology
+from sumo_net._binaries import run_tool
+
+RAMP_EDGE_M = 100.0
+"""Length of the on-ramp feeder and off-ramp edges outside the road (m)."""
+
+EXIT_EDGE_M = 100.0
+"""Length of the edge after the road end (behind the toll gate) where vehicles leave (m)."""
+
+RAMP_OFFSET_M = 30.0
+"""Lateral offset of the ramps' far ends, only for drawing in sumo-gui / netedit (m)."""
+
+MAX_EDGE_M = 1000.0
+"""Longest main edge (m). Longer stretches are split: SUMO looks for leaders and followers
+on the neighbouring lanes by scanning a lane's vehicles, so long, crowded edges cost time
+that grows with the square of their vehicles."""
+
+MAX_CYCLE_S = 3600
+"""Longest toll-gate cycle tried when matching the capacity with whole-second phases (s)."""
+
+CAPACITY_TOLERANCE = 1e-3
+"""Largest relative error allowed between the gate's capacity and the topology's."""
+
+TOLL_TLS_ID = "toll"
+EXIT_EDGE_ID = "exit"
+
+AuxKind = Literal["on", "off"]
+
+
+@dataclass(frozen=True)
+class MainEdge:
+    """One edge of the main road: [start_m, end_m) of the topology, with its lanes.
+
+    ``main_lanes`` is the topology's lane count; an auxiliary (acceleration or
+    deceleration) lane, when present, is SUMO lane 0 and shifts the main lanes by one.
+    """
+
+    id: str
+    start_m: float
+    end_m: float
+    main_lanes: int
+    speed_m_s: float
+    section: str
+    aux: AuxKind | None = None
+    ramp_index: int | None = None
+
+    @property
+    def length_m(self) -> float:
+        """Edge length (m)."""
+        return self.end_m - self.start_m
+
+    @property
+    def lanes(self) -> int:
+        """SUMO lanes on the edge (main lanes plus the auxiliary lane, if any)."""
+        return self.main_lanes + (1 if self.aux else 0)
+
+    @property
+    def first_main_lane(self) -> int:
+        """SUMO index of the rightmost main lane (1 beside an auxiliary lane, else 0)."""
+        return 1 if self.aux else 0
+
+
+@dataclass(frozen=True)
+class RampEdge:
+    """A ramp edge outside the road: an on-ramp feeder or an off-ramp exit."""
+
+    id: str
+    kind: AuxKind
+    index: int
+    name: str
+    main_edge: str
+    """The first acceleration-lane edge (on-ramp) or last deceleration-lane edge (off)."""
+    speed_m_s: float
+
+
+@dataclass(frozen=True)
+class TollGate:
+    """The toll as a traffic light with a static program that releases one vehicle per
+    booth lane per release: ``releases`` releases (1 s green, 1 s yellow, then red) in a
+    cycle of ``cycle_s`` seconds, so capacity = booths x releases x 3600 / cycle_s veh/h.
+    """
+
+    booths: int
+    releases: int
+    cycle_s: int
+    red_s: tuple[int, ...]
+
+    @property
+    def capacity_veh_h(self) -> float:
+        """Capacity of the gate, all booths together (veh/h)."""
+        return self.booths * self.releases * 3600.0 / self.cycle_s
+
+    def phases(self) -> list[tuple[int, str]]:
+        """The program as (duration s, state) pairs, one state letter per booth lane."""
+        out: list[tuple[int, str]] = []
+        for red in self.red_s:
+            out.append((1, "G" * self.booths))
+            out.append((1, "y" * self.booths))
+            if red > 0:
+                out.append((red, "r" * self.booths))
+        return out
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Everything about the SUMO network that the demand, detectors and outputs need."""
+
+    edges: tuple[MainEdge, ...]
+    on_ramps: tuple[RampEdge, ...]
+    off_ramps: tuple[RampEdge, ...]
+    exit_lanes: int
+    exit_speed_m_s: float
+    toll: TollGate | None
+    road_length_m: float
+
+    def edge_index_at(self, position_m: float) -> int:
+        """Index of the main edge that holds ``position_m`` (the last one at the road end)."""
+        for i, edge in enumerate(self.edges):
+            if edge.start_m - 1e-9 <= position_m < edge.end_m - 1e-9:
+                return i
+        return len(self.edges) - 1
+
+    def edge_index(self, edge_id: str) -> int:
+        """Index of the main edge called ``edge_id``."""
+        for i, edge in enumerate(self.edges):
+            if edge.id == edge_id:
+                return i
+        msg = f"no main edge {edge_id!r}"
+        raise KeyError(msg)
+
+    def main_route(self, first: int = 0, last: int | None = None) -> list[str]:
+        """Main edges from index ``first`` to ``last`` (inclusive; default: to the exit)."""
+        if last is None:
+            return [e.id for e in self.edges[first:]] + [EXIT_EDGE_ID]
+        return [e.id for e in self.edges[first : last + 1]]
+
+    def edge_start_m(self) -> dict[str, float]:
+        """Topology position of the start of every main edge (m)."""
+        return {e.id: e.start_m for e in self.edges}
+
+
+# -- layout ----------------------------------------------------------------------------------
+
+
+def toll_gate(capacity_veh_h: float, booths: int) -> TollGate:
+    """The static gate program whose capacity matches ``capacity_veh_h`` (veh/h, all booths).
+
+    Releases per second per booth lane, rho = capacity / (3600 booths), is approximated by
+    a fraction k / C with whole seconds C <= MAX_CYCLE_S; each release takes 2 s (green
+    and yellow), so rho may be at most 1/2 (1800 veh/h per booth).
+    """
+    per_lane_per_s = capacity_veh_h / (3600.0 * booths)
+    if per_lane_per_s > 0.5 + 1e-12:
+        msg = (
+            f"toll.capacity_veh_h: {capacity_veh_h:g} veh/h over {booths} booth(s) is more "
+            "than the SUMO gate's 1800 veh/h per booth (one 1 s green + 1 s yellow release "
+            "every 2 s); add booths or lower the capacity"
+        )
+        raise OptionError(msg)
+    rate = Fraction(per_lane_per_s).limit_denominator(MAX_CYCLE_S)
+    releases, cycle = rate.numerator, rate.denominator
+    if releases == 0 or abs(float(rate) / per_lane_per_s - 1) > CAPACITY_TOLERANCE:
+        msg = (
+            f"toll.capacity_veh_h: {capacity_veh_h:g} veh/h cannot be matched within "
+            f"{CAPACITY_TOLERANCE:.1%} by a gate cycle of at most {MAX_CYCLE_S} s"
+        )
+        raise OptionError(msg)
+    red_total = cycle - 2 * releases
+    # Spread the red time as evenly as possible over the releases (Bresenham).
+    reds = tuple(
+        (red_total * (i + 1)) // releases - (red_total * i) // releases for i in range(releases)
+    )
+    return TollGate(booths=booths, releases=releases, cycle_s=cycle, red_s=reds)
+
+
+def _free_speed_m_s(topology: Topology) -> float:
+    fastest = max(topology.vehicles.fast.vmax_km_h, topology.vehicles.slow.vmax_km_h)
+    return _units.km_h_to_m_s(fastest)
+
+
+def _section_speed_m_s(topology: Topology, position_m: float) -> tuple[float, str]:
+    """Speed limit (m/s; the fastest type's top speed where none) and name of a section."""
+    index = len(topology.sections) - 1
+    for i, section in enumerate(topology.sections):
+        if section.start_m - 1e-9 <= position_m < section.end_m - 1e-9:
+            index = i
+            break
+    section = topology.sections[index]
+    name = section.name or f"section {index}"
+    if section.speed_limit_km_h is None:
+        return _free_speed_m_s(topology), name
+    return _units.km_h_to_m_s(section.speed_limit_km_h), name
+
+
+def _aux_stretches(topology: Topology) -> list[tuple[float, float, AuxKind, int]]:
+    """The auxiliary-lane stretches (start m, end m, kind, ramp index), checked for SUMO."""
+    stretches: list[tuple[float, float, AuxKind, int]] = []
+    for kind, ramps in (("on", topology.on_ramps), ("off", topology.off_ramps)):
+        for i, ramp in enumerate(ramps):
+            entry = f"{kind}_ramps[{i}] ({ramp.id!r})"
+            if ramp.lane != 0:
+                msg = (
+                    f"{entry}: lane = {ramp.lane}: the SUMO twin builds ramps only on the "
+                    "rightmost lane; set lane = 0 or leave this study to the CA"
+                )
+                raise OptionError(msg)
+            end = ramp.position_m + ramp.length_m
+            if end > topology.sections[-1].start_m + 1e-6:
+                msg = (
+                    f"{entry}: the ramp reaches into the last section (from "
+                    f"{topology.sections[-1].start_m:g} m); the SUMO twin needs it to end "
+                    "before the last section"
+                )
+                raise OptionError(msg)
+            stretches.append((ramp.position_m, end, kind, i))  # type: ignore[arg-type]
+    stretches.sort()
+    for (s0, e0, k0, i0), (s1, _e1, k1, i1) in zip(stretches, stretches[1:], strict=False):
+        if s1 < e0 - 1e-6:
+            msg = (
+                f"{k0}_ramps[{i0}] and {k1}_ramps[{i1}]: their auxiliary lanes overlap "
+                f"({s0:g}-{e0:g} m and from {s1:g} m); the SUMO twin needs them apart"
+            )
+            raise OptionError(msg)
+    return stretches
+
+
+def _split_long(points: list[float], max_edge_m: float) -> list[float]:
+    """Add evenly spaced break points to every gap longer than ``max_edge_m``."""
+    out = [points[0]]
+    for start, end in zip(points, points[1:], strict=False):
+        pieces = math.ceil((end - start) / max_edge_m - 1e-9)
+        out.extend(start + (end - start) * k / pieces for k in range(1, pieces))
+        out.append(end)
+    return out
+
+
+def road_layout(topology: Topology, max_edge_m: float = MAX_EDGE_M) -> Layout:
+    """Split the road into main edges and attach ramps and the toll (no files written).
+
+    Edges break at every section boundary, at both ends of every auxiliary lane, and
+    wherever else an edge would be longer than ``max_edge_m``.
+    """
+    stretches = _aux_stretches(topology)
+    cuts = {0.0, topology.road.length_m}
+    cuts.update(s.start_m for s in topology.sections)
+    for start, end, _kind, _i in stretches:
+        cuts.update((start, end))
+    points = _split_long(sorted(cuts), max_edge_m)
+    edges: list[MainEdge] = []
+    for k, (start, end) in enumerate(zip(points, points[1:], strict=False)):
+        middle = 0.5 * (start + end)
+        aux: AuxKind | None = None
+        ramp_index: int | None = None
+        for s, e, kind, i in stretches:
+            if s <= middle < e:
+                aux, ramp_index = kind, i
+        speed, section = _section_speed_m_s(topology, middle)
+        edges.append(
+            MainEdge(
+                id=f"road_{k:03d}",
+                start_m=start,
+                end_m=end,
+                main_lanes=topology.lanes_at(middle),
+                speed_m_s=speed,
+                section=section,
+                aux=aux,
+                ramp_index=ramp_index,
+            )
+        )
+    on: list[RampEdge] = []
+    off: list[RampEdge] = []
+    for start, end, kind, i in stretches:
+        if kind == "on":
+            first = next(e for e in edges if math.isclose(e.start_m, start))
+            name = topology.on_ramps[i].id
+            on.append(RampEdge(f"onramp_{i}", "on", i, name, first.id, first.speed_m_s))
+        else:
+            last = next(e for e in edges if math.isclose(e.end_m, end))
+            name = topology.off_ramps[i].id
+            off.append(RampEdge(f"offramp_{i}", "off", i, name, last.id, last.speed_m_s))
+    on.sort(key=lambda r: r.index)
+    off.sort(key=lambda r: r.index)
+    gate = None
+    if topology.toll is not None:
+        gate = toll_gate(topology.toll.capacity_veh_h, topology.toll.booths)
+    return Layout(
+        edges=tuple(edges),
+        on_ramps=tuple(on),
+        off_ramps=tuple(off),
+        exit_lanes=edges[-1].lanes,
+        exit_speed_m_s=edges[-1].speed_m_s,
+        toll=gate,
+        road_length_m=topology.road.length_m,
+    )
+
+
+# -- plain XML -------------------------------------------------------------------------------
+
+
+def _fmt(value: float) -> str:
+    return f"{value:.6g}" if abs(value) < 1e5 else f"{value:.2f}"  # noqa: PLR2004
+
+
+def _node_id(position_m: float) -> str:
+    return f"x{position_m:.2f}".rstrip("0").rstrip(".")
+
+
+def _connections(layout: Layout) -> list[dict[str, str]]:
+    """Lane-to-lane connections of the main road, the ramps and the road end."""
+    out: list[dict[str, str]] = []
+
+    def link(src: str, src_lane: int, dst: str, dst_lane: int) -> None:
+        out.append(
+            {"from": src, "to": dst, "fromLane": str(src_lane), "toLane": str(dst_lane)}
+        )
+
+    for a, b in zip(layout.edges, layout.edges[1:], strict=False):
+        same_aux = a.aux is not None and a.aux == b.aux and a.ramp_index == b.ramp_index
+        for k in range(min(a.main_lanes, b.main_lanes)):
+            link(a.id, a.first_main_lane + k, b.id, b.first_main_lane + k)
+        if same_aux:
+            link(a.id, 0, b.id, 0)
+        elif b.aux == "off":
+            link(a.id, a.first_main_lane, b.id, 0)  # into the deceleration lane
+    for ramp in layout.on_ramps:
+        link(ramp.id, 0, ramp.main_edge, 0)
+    for ramp in layout.off_ramps:
+        link(ramp.main_edge, 0, ramp.id, 0)
+    last = layout.edges[-1]
+    for k in range(last.lanes):
+        link(last.id, k, EXIT_EDGE_ID, k)
+    return out
+
+
+def _write_xml(root: ET.Element, path: Path) -> None:
+    ET.indent(root)
+    ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)
+
+
+def write_plain_xml(layout: Layout, directory: Path, name: str = "road") -> dict[str, Path]:
+    """Write ``name.nod.xml``, ``.edg.xml``, ``.con.xml`` and ``.tll.xml``; return them."""
+    nodes = ET.Element("nodes")
+    positions = [e.start_m for e in layout.edges] + [layout.road_length_m]
+    for x in positions:
+        attrs = {"id": _node_id(x), "x": _fmt(x), "y": "0", "type": "priority"}
+        if layout.toll is not None and math.isclose(x, layout.road_length_m):
+            attrs.update(type="traffic_light", tl=TOLL_TLS_ID)
+        ET.SubElement(nodes, "node", attrs)
+    end_x = layout.road_length_m + EXIT_EDGE_M
+    ET.SubElement(nodes, "node", {"id": "exit_end", "x": _fmt(end_x), "y": "0"})
+    edge_start = layout.edge_start_m()
+    edge_end = {e.id: e.end_m for e in layout.edges}
+    for ramp in layout.on_ramps:
+        x = edge_start[ramp.main_edge]
+        ET.SubElement(
+            nodes,
+            "node",
+            {"id": f"{ramp.id}_start", "x": _fmt(x - RAMP_EDGE_M), "y": _fmt(-RAMP_OFFSET_M)},
+        )
+    for ramp in layout.off_ramps:
+        x = edge_end[ramp.main_edge]
+        ET.SubElement(
+            nodes,
+            "node",
+            {"id": f"{ramp.id}_end", "x": _fmt(x + RAMP_EDGE_M), "y": _fmt(-RAMP_OFFSET_M)},
+        )
+
+    edges = ET.Element("edges")
+    for e in layout.edges:
+        ET.SubElement(
+            edges,
+            "edge",
+            {
+                "id": e.id,
+                "from": _node_id(e.start_m),
+                "to": _node_id(e.end_m),
+                "numLanes": str(e.lanes),
+                "speed": _fmt(e.speed_m_s),
+                "length": _fmt(e.length_m),
+                "priority": "2",
+                "name": e.section,
+            },
+        )
+    ET.SubElement(
+        edges,
+        "edge",
+        {
+            "id": EXIT_EDGE_ID,
+            "from": _node_id(layout.road_length_m),
+            "to": "exit_end",
+            "numLanes": str(layout.exit_lanes),
+            "speed": _fmt(layout.exit_speed_m_s),
+            "length": _fmt(EXIT_EDGE_M),
+            "priority": "2",
+            "name": "after the toll" if layout.toll else "after the road end",
+        },
+    )
+    for ramp in layout.on_ramps:
+        ET.SubElement(
+            edges,
+            "edge",
+            {
+                "id": ramp.id,
+                "from": f"{ramp.id}_start",
+                "to": _node_id(edge_start[ramp.main_edge]),
+                "numLanes": "1",
+                "speed": _fmt(ramp.speed_m_s),
+                "length": _fmt(RAMP_EDGE_M),
+                "priority": "1",
+                "name": f"on-ramp {ramp.name}",
+            },
+        )
+    for ramp in layout.off_ramps:
+        ET.SubElement(
+            edges,
+            "edge",
+            {
+                "id": ramp.id,
+                "from": _node_id(edge_end[ramp.main_edge]),
+                "to": f"{ramp.id}_end",
+                "numLanes": "1",
+                "speed": _fmt(ramp.speed_m_s),
+                "length": _fmt(RAMP_EDGE_M),
+                "priority": "1",
+                "name": f"off-ramp {ramp.name}",
+            },
+        )
+
+    connections = ET.Element("connections")
+    for attrs in _connections(layout):
+        ET.SubElement(connections, "connection", attrs)
+
+    tll = ET.Element("tlLogics")
+    if layout.toll is not None:
+        logic = ET.SubElement(
+            tll, "tlLogic", {"id": TOLL_TLS_ID, "type": "static", "programID": "0", "offset": "0"}
+        )
+        for duration, state in layout.toll.phases():
+            ET.SubElement(logic, "phase", {"duration": str(duration), "state": state})
+        last = layout.edges[-1]
+        for k in range(last.lanes):
+            ET.SubElement(
+                tll,
+                "connection",
+                {
+                    "from": last.id,
+                    "to": EXIT_EDGE_ID,
+                    "fromLane": str(k),
+                    "toLane": str(k),
+                    "tl": TOLL_TLS_ID,
+                    "linkIndex": str(k),
+                },
+            )
+
+    files = {
+        "nodes": directory / f"{name}.nod.xml",
+        "edges": directory / f"{name}.edg.xml",
+        "connections": directory / f"{name}.con.xml",
+        "tllogic": directory / f"{name}.tll.xml",
+    }
+    for key, root in (("nodes", nodes), ("edges", edges), ("connections", connections)):
+        _write_xml(root, files[key])
+    _write_xml(tll, files["tllogic"])
+    return files
+
+
+NETCONVERT_OPTIONS = (
+    "--no-internal-links",
+    "true",
+    "--no-turnarounds",
+    "true",
+    "--offset.disable-normalization",
+    "true",
+    "--tls.guess",
+    "false",
+    "--ramps.guess",
+    "false",
+    "--junctions.join",
+    "false",
+    "--geometry.remove",
+    "false",
+    "--edges.join",
+    "false",
+)
+"""netconvert options: no junction lanes (positions stay exact), coordinates as written,
+nothing guessed or joined (the topology says what there is)."""
+
+
+def build_network(topology: Topology, directory: str | Path, name: str = "road") -> Path:
+    """Write the plain-XML files of ``topology`` into ``directory`` and run netconvert on
+    them; return the ``.net.xml`` path. A netconvert failure is an OptionError with
+    netconvert's own message."""
+    target = Path(directory)
+    target.mkdir(parents=True, exist_ok=True)
+    layout = road_layout(topology)
+    files = write_plain_xml(layout, target, name)
+    net = target / f"{name}.net.xml"
+    args = [
+        "--node-files",
+        files["nodes"].name,
+        "--edge-files",
+        files["edges"].name,
+        "--connection-files",
+        files["connections"].name,
+        "--tllogic-files",
+        files["tllogic"].name,
+        "--output-file",
+        net.name,
+        *NETCONVERT_OPTIONS,
+        "--no-warnings",
+        "true",
+    ]
+    run_tool("netconvert", args, target)
+    return net

@@ -1,0 +1,433 @@
+"""Running the SUMO twin through libsumo and writing its outputs like the CA's.
+
+SUMO time starts at ``begin_s``, chosen so that the demand schedule starts on a detector
+interval boundary (SUMO aggregates detectors from the simulation begin); the warm-up runs
+before it. Every output's time 0 is the start of the schedule.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import tempfile
+import time
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from mchca import _units
+from mchca._errors import OptionError
+from mchca._output import package_versions, staged_output_dir, write_detectors_csv, write_json
+from mchca._topology import Topology
+from sumo_net._binaries import ensure_sumo_home, sumo_binary
+from sumo_net._demand import check_car_following, dawdle_from_R, vehicle_types, write_routes
+from sumo_net._detectors import (
+    DetectorPlan,
+    GateMeasurement,
+    GatePlan,
+    detector_plans,
+    detector_table,
+    gate_measurement,
+    gate_plan,
+    lane_count_per_bin,
+    write_additional,
+)
+from sumo_net._network import Layout, build_network, road_layout
+
+SPACETIME_BIN_M = 100.0
+"""Space bin of ``spacetime.npz`` (m)."""
+
+SPACETIME_STEP_S = 60
+"""Time bin of ``spacetime.npz`` (s); one FCD snapshot in the middle of each."""
+
+PROGRESS_CHUNK_S = 600
+"""Simulated seconds between progress-bar updates."""
+
+OUTPUT_DIR = "output"
+"""Folder (inside ``DIR/sumo``) of SUMO's own detector and statistics outputs."""
+
+
+@dataclass(frozen=True)
+class SumoFiles:
+    """The generated SUMO input files and the timing that goes with them."""
+
+    directory: Path
+    config: Path
+    net: Path
+    routes: Path
+    additional: Path
+    layout: Layout
+    plans: list[DetectorPlan]
+    gate: GatePlan | None
+    begin_s: int
+    schedule_start_s: int
+    end_s: int
+
+
+def _begin_s(topology: Topology) -> int:
+    """SUMO begin time that puts the schedule start on a detector interval boundary."""
+    interval = _units.s_to_steps(topology.detection.interval_s)
+    return (-topology.warmup_steps) % interval
+
+
+def sumo_options(topology: Topology, seed: int) -> list[tuple[str, str]]:
+    """SUMO options that carry the CA's rules (written into the .sumocfg)."""
+    overtake_right = "false" if topology.model.overtaking_ban else "true"
+    options = [
+        ("step-length", _fmt(_units.STEP_S)),
+        ("seed", str(seed)),
+        ("time-to-teleport", "-1"),
+        ("time-to-teleport.highways", "-1"),
+        ("lanechange.overtake-right", overtake_right),
+        ("collision.action", "warn"),
+        ("precision", "6"),
+        ("statistic-output", f"{OUTPUT_DIR}/statistics.xml"),
+        ("no-step-log", "true"),
+        ("duration-log.disable", "true"),
+    ]
+    if topology.model.blocked_inflow == "drop":
+        options.append(("max-depart-delay", "0"))
+    return options
+
+
+def _fmt(value: float) -> str:
+    return f"{value:g}"
+
+
+def write_sumo_files(
+    topology: Topology, directory: str | Path, *, seed: int = 1, car_following: str = "krauss"
+) -> SumoFiles:
+    """Write network, demand, detectors and a ``road.sumocfg`` into ``directory``.
+
+    ``sumo-gui -c directory/road.sumocfg`` replays the run (same seed, same outputs).
+    """
+    check_car_following(car_following)
+    target = Path(directory)
+    target.mkdir(parents=True, exist_ok=True)
+    (target / OUTPUT_DIR).mkdir(exist_ok=True)
+    layout = road_layout(topology)
+    net = build_network(topology, target)
+    begin = _begin_s(topology)
+    schedule_start = begin + topology.warmup_steps
+    end = schedule_start + _units.min_to_steps(topology.demand.duration_min)
+    routes = write_routes(
+        topology, layout, target / "road.rou.xml", car_following=car_following, begin_s=begin
+    )
+    plans = detector_plans(topology, layout)
+    gate = gate_plan(layout, topology.detection.interval_s)
+    additional = write_additional(
+        plans, gate, topology.detection.interval_s, target / "road.det.xml", OUTPUT_DIR
+    )
+    root = ET.Element("configuration")
+    inputs = ET.SubElement(root, "input")
+    ET.SubElement(inputs, "net-file", {"value": net.name})
+    ET.SubElement(inputs, "route-files", {"value": routes.name})
+    ET.SubElement(inputs, "additional-files", {"value": additional.name})
+    timing = ET.SubElement(root, "time")
+    ET.SubElement(timing, "begin", {"value": str(begin)})
+    ET.SubElement(timing, "end", {"value": str(end)})
+    processing = ET.SubElement(root, "processing")
+    for key, value in sumo_options(topology, seed):
+        ET.SubElement(processing, key, {"value": value})
+    config = target / "road.sumocfg"
+    ET.indent(root)
+    ET.ElementTree(root).write(config, encoding="UTF-8", xml_declaration=True)
+    return SumoFiles(
+        target, config, net, routes, additional, layout, plans, gate, begin, schedule_start, end
+    )
+
+
+@dataclass
+class _Counters:
+    vehicle_updates: int = 0
+    inserted_entrance: int = 0
+    inserted_on_ramps: int = 0
+    exited_off_ramps: int = 0
+    inserted_during_warmup: int = 0
+    backlog_at_end: int = 0
+    sumo_wall_s: float = 0.0
+    backlog_by_interval: list[dict[str, float]] = field(default_factory=list)
+
+
+def _simulate(files: SumoFiles, fcd: Path, interval_s: int, progress: bool) -> _Counters:
+    """Step SUMO through libsumo from begin to end, counting vehicles in the network."""
+    ensure_sumo_home()
+    import libsumo  # noqa: PLC0415 - loaded only for a run
+
+    command = [
+        str(sumo_binary("sumo")),
+        "-c",
+        str(files.config),
+        "--fcd-output",
+        str(fcd),
+        "--fcd-output.attributes",
+        "lane,pos,speed",
+        "--device.fcd.begin",
+        str(files.schedule_start_s + SPACETIME_STEP_S // 2),
+        "--device.fcd.period",
+        str(SPACETIME_STEP_S),
+        "--no-warnings",
+        "true",
+    ]
+    counters = _Counters()
+    off_ramp_routes = {f"entrance_to_{ramp.id}" for ramp in files.layout.off_ramps}
+    leaving_by_ramp: set[str] = set()
+    started = time.perf_counter()
+    try:
+        libsumo.start(command)
+    except libsumo.TraCIException as err:
+        msg = f"SUMO could not load the generated files in {files.directory}: {err}"
+        raise OptionError(msg) from None
+    total = files.end_s - files.begin_s
+    bar = tqdm(
+        total=total, unit="sim s", desc="SUMO", file=sys.stderr, disable=not progress,
+        mininterval=0.5,
+    )
+    try:
+        t = files.begin_s
+        updates = 0
+        while t < files.end_s:
+            libsumo.simulationStep()
+            t += 1
+            updates += libsumo.vehicle.getIDCount()
+            for vehicle in libsumo.simulation.getDepartedIDList():
+                if vehicle.startswith("entrance_"):
+                    counters.inserted_entrance += 1
+                    if off_ramp_routes and libsumo.vehicle.getRouteID(vehicle) in off_ramp_routes:
+                        leaving_by_ramp.add(vehicle)
+                else:
+                    counters.inserted_on_ramps += 1
+                if t <= files.schedule_start_s:
+                    counters.inserted_during_warmup += 1
+            if leaving_by_ramp:
+                for vehicle in libsumo.simulation.getArrivedIDList():
+                    if vehicle in leaving_by_ramp:
+                        leaving_by_ramp.discard(vehicle)
+                        counters.exited_off_ramps += 1
+            since = t - files.schedule_start_s
+            if since >= 0 and since % interval_s == 0:
+                pending = len(libsumo.simulation.getPendingVehicles())
+                counters.backlog_by_interval.append(
+                    {"t_min": _units.steps_to_min(since), "vehicles": pending}
+                )
+            if (t - files.begin_s) % PROGRESS_CHUNK_S == 0:
+                bar.update(PROGRESS_CHUNK_S)
+        bar.update(total - bar.n)
+        counters.vehicle_updates = updates
+        counters.backlog_at_end = len(libsumo.simulation.getPendingVehicles())
+    finally:
+        bar.close()
+        libsumo.close()
+    counters.sumo_wall_s = time.perf_counter() - started
+    return counters
+
+
+def _statistics(path: Path) -> dict[str, dict[str, float]]:
+    """SUMO's ``--statistic-output`` as {element: {attribute: value}}."""
+    root = ET.parse(path).getroot()  # noqa: S314 - a file SUMO has just written
+    out: dict[str, dict[str, float]] = {}
+    for child in root:
+        values: dict[str, float] = {}
+        for key, raw in child.attrib.items():
+            try:
+                values[key] = float(raw)
+            except ValueError:
+                continue
+        out[child.tag] = values
+    return out
+
+
+def spacetime(
+    fcd: Path, layout: Layout, *, schedule_start_s: int, duration_s: int
+) -> dict[str, np.ndarray]:
+    """Space-time density and speed, all lanes, from the FCD snapshots (one per minute).
+
+    Density: vehicles in the 100 m bin per km per main lane (vehicles on acceleration and
+    deceleration lanes included); speed: their mean, km/h, NaN in an empty bin.
+    """
+    bins = math.ceil(layout.road_length_m / SPACETIME_BIN_M - 1e-9)
+    steps = math.ceil(duration_s / SPACETIME_STEP_S)
+    counts = np.zeros((steps, bins))
+    speed_sum = np.zeros((steps, bins))
+    if fcd.exists() and fcd.stat().st_size > 0:
+        table = pd.read_csv(fcd, sep=";").dropna(subset=["vehicle_id"])
+        edge = table["vehicle_lane"].astype(str).str.rsplit("_", n=1).str[0]
+        start = edge.map(layout.edge_start_m())
+        keep = start.notna()
+        x = (start[keep] + table.loc[keep, "vehicle_pos"]).to_numpy()
+        t = table.loc[keep, "timestep_time"].to_numpy()
+        v = table.loc[keep, "vehicle_speed"].to_numpy()
+        ti = np.floor((t - schedule_start_s) / SPACETIME_STEP_S).astype(int)
+        bi = np.clip(np.floor(x / SPACETIME_BIN_M).astype(int), 0, bins - 1)
+        ok = (ti >= 0) & (ti < steps)
+        np.add.at(counts, (ti[ok], bi[ok]), 1.0)
+        np.add.at(speed_sum, (ti[ok], bi[ok]), v[ok])
+    lanes = lane_count_per_bin(layout, SPACETIME_BIN_M)
+    widths_km = np.minimum(
+        SPACETIME_BIN_M, layout.road_length_m - np.arange(bins) * SPACETIME_BIN_M
+    ) / 1000.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        density = counts / (widths_km * lanes)[None, :]
+        speed = np.where(counts > 0, speed_sum / counts * 3.6, np.nan)
+    return {
+        "position_m": np.arange(bins) * SPACETIME_BIN_M,
+        "t_start_min": np.arange(steps) * _units.steps_to_min(SPACETIME_STEP_S),
+        "density_veh_km_lane": density,
+        "speed_km_h": speed,
+    }
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    if value is None or isinstance(value, bool | int | float | str):
+        return value
+    return str(value)
+
+
+def _run_json(
+    topology: Topology,
+    files: SumoFiles,
+    *,
+    seed: int,
+    car_following: str,
+    options: Mapping[str, Any] | None,
+    counters: _Counters,
+    stats: dict[str, dict[str, float]],
+    gate: GateMeasurement | None,
+    wall_s: float,
+) -> dict[str, Any]:
+    vehicles = stats.get("vehicles", {})
+    inserted = int(vehicles.get("inserted", 0))
+    running = int(vehicles.get("running", 0))
+    sim_seconds = files.end_s - files.begin_s
+    toll: dict[str, Any] | None = None
+    if files.layout.toll is not None and files.gate is not None and topology.toll is not None:
+        toll = {
+            "capacity_veh_h": topology.toll.capacity_veh_h,
+            "gate_capacity_veh_h": files.layout.toll.capacity_veh_h,
+            "booths": files.layout.toll.booths,
+            "releases_per_cycle": files.layout.toll.releases,
+            "cycle_s": files.layout.toll.cycle_s,
+            "green_s": 1,
+            "yellow_s": 1,
+            "window_s": files.gate.window_s,
+            "saturated_windows": gate.saturated_windows if gate else 0,
+            "saturated_outflow_veh_h": gate.saturated_outflow_veh_h if gate else None,
+            "booth_saturated_windows": gate.booth_saturated_windows if gate else 0,
+            "booth_saturated_outflow_veh_h": (
+                gate.booth_saturated_outflow_veh_h if gate else None
+            ),
+            "max_window_outflow_veh_h": (
+                gate.max_window_passed * 3600.0 / gate.window_s if gate else None
+            ),
+            "passed": gate.passed_total if gate else 0,
+        }
+    sigma = dawdle_from_R(topology.model.R, car_following)
+    return {
+        "source": "sumo",
+        "seed": seed,
+        "options": _json_safe(dict(options or {})),
+        "car_following": car_following,
+        "topology_sha256": topology.sha256(),
+        "topology_name": topology.road.name,
+        "topology": topology.model_dump(mode="json"),
+        "versions": package_versions(),
+        "sim_seconds": sim_seconds,
+        "wall_seconds": wall_s,
+        "sumo_wall_seconds": counters.sumo_wall_s,
+        "vehicle_updates": counters.vehicle_updates,
+        "vehicle_updates_per_s": counters.vehicle_updates / max(counters.sumo_wall_s, 1e-9),
+        "inserted": inserted,
+        "inserted_entrance": counters.inserted_entrance,
+        "inserted_on_ramps": counters.inserted_on_ramps,
+        "inserted_during_warmup": counters.inserted_during_warmup,
+        "exited": inserted - running,
+        "exited_end": inserted - running - counters.exited_off_ramps,
+        "exited_off_ramps": counters.exited_off_ramps,
+        "present_at_end": running,
+        "backlog_at_end": counters.backlog_at_end,
+        "dropped": max(0, int(vehicles.get("loaded", 0)) - inserted - counters.backlog_at_end),
+        "backlog_by_interval": counters.backlog_by_interval,
+        "teleports": int(stats.get("teleports", {}).get("total", 0)),
+        "collisions": int(stats.get("safety", {}).get("collisions", 0)),
+        "emergency_braking": int(stats.get("safety", {}).get("emergencyBraking", 0)),
+        "toll_outflow_veh_h": gate.saturated_outflow_veh_h if gate else None,
+        "toll": toll,
+        "warmup_steps": topology.warmup_steps,
+        "sumo_begin_s": files.begin_s,
+        "sumo_schedule_start_s": files.schedule_start_s,
+        "vehicle_types": vehicle_types(topology, car_following),
+        "dawdling": {
+            "R": topology.model.R,
+            "sigma": sigma,
+            "mapping": {
+                "krauss": "sigma = min(1, 2 R): equal mean slowdown per step",
+                "nasch": "sigma = R: dawdle one cell with probability R",
+                "idm": "none: SUMO's IDM has no random term",
+            }[car_following],
+        },
+        "blocked_inflow": topology.model.blocked_inflow,
+        "sumo_files": "sumo/road.sumocfg",
+    }
+
+
+def run_sumo_study(
+    topology: Topology,
+    out_dir: str | Path,
+    *,
+    seed: int = 1,
+    car_following: str = "krauss",
+    progress: bool = False,
+    options: Mapping[str, Any] | None = None,
+) -> Path:
+    """Build the SUMO files, run SUMO through libsumo, write ``DIR/detectors.csv``,
+    ``DIR/run.json``, ``DIR/spacetime.npz`` and ``DIR/sumo/*``; return the directory.
+
+    Output is staged, so a failure leaves ``out_dir`` as it was.
+    """
+    started = time.perf_counter()
+    check_car_following(car_following)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
+        msg = f"seed {seed!r}: must be a whole number from 0 to {2**31 - 1}"
+        raise OptionError(msg)
+    road_layout(topology)  # fail on an unsupported topology before touching the disk
+    interval_s = _units.s_to_steps(topology.detection.interval_s)
+    with staged_output_dir(out_dir) as stage, tempfile.TemporaryDirectory() as scratch:
+        files = write_sumo_files(topology, stage / "sumo", seed=seed, car_following=car_following)
+        fcd = Path(scratch) / "fcd.csv"
+        counters = _simulate(files, fcd, interval_s, progress)
+        output = files.directory / OUTPUT_DIR
+        table = detector_table(files.plans, output, schedule_start_s=files.schedule_start_s)
+        write_detectors_csv(table, stage / "detectors.csv")
+        arrays = spacetime(
+            fcd,
+            files.layout,
+            schedule_start_s=files.schedule_start_s,
+            duration_s=files.end_s - files.schedule_start_s,
+        )
+        np.savez_compressed(stage / "spacetime.npz", **arrays)
+        gate = gate_measurement(files.gate, output) if files.gate is not None else None
+        stats = _statistics(output / "statistics.xml")
+        info = _run_json(
+            topology,
+            files,
+            seed=seed,
+            car_following=car_following,
+            options=options,
+            counters=counters,
+            stats=stats,
+            gate=gate,
+            wall_s=time.perf_counter() - started,
+        )
+        write_json(stage / "run.json", info)
+    return Path(out_dir)
+
