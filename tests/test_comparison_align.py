@@ -80,7 +80,7 @@ def test_refuses_duplicate_rows_and_text_in_number_columns():
         check_table(pd.concat([raw, raw.iloc[:1]]), "obs.csv")
     raw["flow_veh_h"] = raw["flow_veh_h"].astype(object)
     raw.loc[3, "flow_veh_h"] = "lots"
-    with pytest.raises(OptionError, match="obs.csv: column flow_veh_h holds 'lots'"):
+    with pytest.raises(OptionError, match=r"obs\.csv: column flow_veh_h holds 'lots'"):
         check_table(raw, "obs.csv")
 
 
@@ -99,7 +99,7 @@ def test_refuses_implausible_values_for_the_unit():
         POSITIONS, bottleneck_m=4500.0, onset_min=30.0, front_speed_km_h=10.0, duration_min=60.0
     )
     raw["density_veh_km_lane"] *= 1000.0  # veh/m read as veh/km, say
-    with pytest.raises(OptionError, match="density_veh_km_lane reaches .* other units"):
+    with pytest.raises(OptionError, match=r"density_veh_km_lane reaches .* other units"):
         check_table(raw, "obs.csv")
 
 

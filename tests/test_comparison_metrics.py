@@ -10,6 +10,7 @@ import pytest
 
 from comparison import align, analyse, best_lag, geh, hourly_flows, rmse, theil_u
 from comparison._align import Source, check_table
+from comparison._synthetic import queue_table
 from mchca._output import DETECTOR_COLUMNS
 
 
@@ -57,21 +58,12 @@ def test_best_lag_finds_a_known_shift():
 
 def _tiny(values: dict[str, tuple[list[float], list[float], list[float]]]) -> pd.DataFrame:
     """12 five-minute intervals (one hour) per detector: (density, flow, speed) lists."""
-    rows = []
     positions = {"A": 1000.0, "B": 2000.0}
-    for detector, (density, flow, speed) in values.items():
-        for i in range(12):
-            rows.append(
-                (
-                    detector,
-                    positions[detector],
-                    5.0 * i,
-                    5.0 * i + 5.0,
-                    density[i],
-                    flow[i],
-                    speed[i],
-                )
-            )
+    rows = [
+        (d, positions[d], 5.0 * i, 5.0 * i + 5.0, density[i], flow[i], speed[i])
+        for d, (density, flow, speed) in values.items()
+        for i in range(12)
+    ]
     return pd.DataFrame(rows, columns=list(DETECTOR_COLUMNS))
 
 
@@ -113,8 +105,6 @@ def test_pair_metrics_on_a_tiny_table_by_hand():
 
 
 def test_front_speed_ratio_of_two_sources():
-    from comparison._synthetic import queue_table
-
     positions = {f"D{i}": 55_000.0 + 1000.0 * i for i in range(9)}
     a = queue_table(positions, bottleneck_m=63_000.0, onset_min=100.0, front_speed_km_h=12.0)
     b = queue_table(

@@ -11,6 +11,7 @@ import pytest
 from comparison import pair_topology, pair_warmup_steps, run_pair
 from mchca import load_topology
 from mchca._cli import main
+from mchca._study import run_study
 from mchca._topology import packaged_topology_path
 from tests.test_comparison_report import REQUIRED_COLUMNS, check_report
 
@@ -23,7 +24,7 @@ SHORT_EXAMPLE = {
 }
 
 
-def test_pair_warmup_replaces_10L_unless_the_user_sets_one():
+def test_pair_warmup_replaces_10_l_unless_the_user_sets_one():
     topology, note = pair_topology(None, {}, None)
     # two crossings of 64 km at 81 km/h: 5689 s, rounded up to 95 min
     assert topology.warmup_steps == pair_warmup_steps(topology) == 5700
@@ -39,17 +40,12 @@ def test_pair_warmup_brings_the_ca_to_a_steady_state():
     """After the pair's warm-up, the first hour of Table 1 (2000 veh/h) is already
     stationary: every detector carries the same flow in its first and second half-hour, and
     the detectors past all ramps carry the inflow plus the ramps' net share."""
-    from mchca._study import run_study
-
     topology, _ = pair_topology(
         None, {"demand.periods": "[{duration_min = 60.0, inflow_veh_h = 2000.0}]"}, None
     )
     table = run_study(topology, seed=3, progress=False, options={}).detectors
-    halves = (
-        table.assign(half=table["t_start_min"] >= 30)
-        .groupby(["detector", "half"])["flow_veh_h"]
-        .mean()
-        .unstack()
+    halves = table.assign(half=table["t_start_min"] >= 30).pivot_table(
+        index="detector", columns="half", values="flow_veh_h", aggfunc="mean"
     )
     assert (abs(halves[True] / halves[False] - 1) < 0.1).all(), halves
     net_share = sum(r.share for r in topology.on_ramps) - sum(r.share for r in topology.off_ramps)

@@ -59,7 +59,8 @@ class _Collector(HTMLParser):
                 self.external.append(value)
 
     def handle_endtag(self, tag):
-        assert self.open_tags and self.open_tags[-1] == tag, f"unbalanced </{tag}>"
+        assert self.open_tags, f"unbalanced </{tag}>"
+        assert self.open_tags[-1] == tag, f"unbalanced </{tag}>"
         self.open_tags.pop()
         if tag == "figure":
             self.current = None

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import matplotlib.pyplot as plt
+
 from mchca import load_topology
 from mchca._schematic import draw_schematic, main, schematic_figure, write_layout_png
 from mchca._topology import packaged_topology_path
@@ -28,8 +30,6 @@ def test_default_schematic_shows_every_detector_ramp_and_the_toll():
 
 
 def test_lanes_are_drawn_per_section():
-    import matplotlib.pyplot as plt
-
     topology = load_topology(packaged_topology_path("example_toll.toml"))
     fig, ax = plt.subplots()
     draw_schematic(topology, ax)

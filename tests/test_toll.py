@@ -1,0 +1,59 @@
+"""The toll booth realises its capacity: one booth lane, and whole plazas."""
+
+import tomllib
+
+import numpy as np
+import pytest
+from conftest import SMALL_TOLL_TOML
+
+from mchca import ModelParams, RoadLayout, load_topology, topology_from_dict
+from mchca._study import toll_q_out
+from mchca._toll import calibrate_q_out, plaza_outflow, saturated_outflow_per_lane
+
+PAPER = ModelParams(vmax=(5, 3), alpha=(0.75, 0.75), R=0.2, slow_share=0.2)
+
+
+@pytest.mark.parametrize("capacity", [214.0, 600.0, 1000.0])
+def test_one_booth_lane_discharges_its_capacity(capacity):
+    q_out = calibrate_q_out(capacity, PAPER, 3)
+    assert 0.0 < q_out < 1.0
+    # measured again with fresh random numbers, not the calibration's
+    measured = saturated_outflow_per_lane(q_out, PAPER, 3, steps=60_000, seed=99)
+    assert abs(measured - capacity) < 0.05 * capacity
+
+
+def test_outflow_falls_as_the_booth_is_blocked_more_often():
+    flows = [saturated_outflow_per_lane(q, PAPER, 3, steps=20_000) for q in (0.0, 0.4, 0.8)]
+    assert flows[0] > flows[1] > flows[2]
+
+
+def _plaza(topology, stretch_cells: int) -> RoadLayout:
+    full = RoadLayout.from_topology(topology)
+    return RoadLayout(
+        cells=stretch_cells,
+        lane_count=full.lane_count[-stretch_cells:],
+        vlimit=full.vlimit[-stretch_cells:],
+        keep_lane=full.keep_lane[-stretch_cells:],
+    )
+
+
+@pytest.mark.parametrize("which", ["small", "mexico_cuernavaca"])
+def test_saturated_plaza_discharges_the_toll_capacity(which):
+    if which == "small":
+        topology = topology_from_dict(tomllib.loads(SMALL_TOLL_TOML))
+    else:
+        topology = load_topology()
+    params = ModelParams.from_topology(topology)
+    q_out = toll_q_out(topology, params, RoadLayout.from_topology(topology))
+    measured = plaza_outflow(_plaza(topology, 120), params, q_out, seed=4242)
+    capacity = topology.toll.capacity_veh_h
+    assert abs(measured - capacity) < 0.05 * capacity, measured
+
+
+def test_without_the_plaza_rule_right_lane_preference_starves_booths():
+    topology = load_topology(overrides={"model.plaza_keep_right": "true"})
+    params = ModelParams.from_topology(topology)
+    q_out = toll_q_out(topology, params, RoadLayout.from_topology(topology))
+    measured = plaza_outflow(_plaza(topology, 120), params, q_out, seed=4242)
+    assert measured < 0.9 * topology.toll.capacity_veh_h
+    assert np.isfinite(measured)
