@@ -1,5 +1,7 @@
-"""Paired studies: align detector tables of the CA, SUMO and observed data, find jam onsets
-and fronts, score the agreement, and write the validation report.
+"""Paired studies of the CA and SUMO, and their validation report.
+
+Align detector tables of the CA, SUMO and observed data, find jam onsets and fronts, score
+the agreement, and write the report.
 
 Public API; the implementation lives in private modules.
 """

@@ -7,10 +7,8 @@ with a one-line :class:`~mchca.OptionError` that names the source and the mismat
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -19,7 +17,12 @@ import pandas as pd
 from mchca._errors import OptionError
 from mchca._output import DETECTOR_COLUMNS, read_detectors_csv
 from mchca._plot import SpaceTime, read_run_dir
-from mchca._topology import Topology
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping, Sequence
+    from pathlib import Path
+
+    from mchca._topology import Topology
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -55,7 +58,7 @@ class Source:
 
 @dataclass(frozen=True)
 class Aligned:
-    """Detector tables of several sources on one grid: ``values[source][quantity][d, t]``.
+    """Detector tables of several sources on one grid: ``grids[source][quantity][d, t]``.
 
     Detectors are ordered by position (upstream first); intervals by start time (min).
     """
@@ -65,7 +68,7 @@ class Aligned:
     t_start_min: FloatArray
     t_end_min: FloatArray
     sources: tuple[str, ...]
-    values: dict[str, dict[str, FloatArray]]
+    grids: dict[str, dict[str, FloatArray]]
 
     @property
     def interval_min(self) -> float:
@@ -74,10 +77,11 @@ class Aligned:
 
     def series(self, source: str, quantity: str, detector: str) -> FloatArray:
         """One detector's series of ``quantity`` from ``source``."""
-        return self.values[source][quantity][self.detectors.index(detector)]
+        series: FloatArray = self.grids[source][quantity][self.detectors.index(detector)]
+        return series
 
     def table(self, source: str) -> pd.DataFrame:
-        """The aligned rows of one source as a detector table."""
+        """Return the aligned rows of one source as a detector table."""
         d, t = len(self.detectors), self.t_start_min.size
         frame: dict[str, Any] = {
             "detector": np.repeat(np.asarray(self.detectors, dtype=object), t),
@@ -86,12 +90,12 @@ class Aligned:
             "t_end_min": np.tile(self.t_end_min, d),
         }
         for quantity in QUANTITIES:
-            frame[quantity] = self.values[source][quantity].reshape(-1)
+            frame[quantity] = self.grids[source][quantity].reshape(-1)
         return pd.DataFrame(frame, columns=list(DETECTOR_COLUMNS))
 
 
 def load_source(path: Path) -> Source:
-    """A run directory (``detectors.csv`` and ``run.json``) or an observed CSV file."""
+    """Load a run directory (``detectors.csv`` and ``run.json``) or an observed CSV file."""
     if path.is_dir():
         data = read_run_dir(path)
         name = str((data.run or {}).get("source", path.name))
@@ -144,10 +148,36 @@ def _check_header_units(path: Path) -> None:
 
 
 def check_table(table: pd.DataFrame, where: str) -> pd.DataFrame:
-    """Check one detector table: numbers, plausible units, one row per detector and interval,
-    and the same intervals at every detector. Returns it sorted by position and time."""
+    """Check one detector table and return it sorted by position and time.
+
+    It must hold numbers in plausible ranges for its units, one row per detector and
+    interval, intervals of one length, and the same intervals at every detector.
+    """
+    if table.empty:
+        msg = f"{where}: no rows"
+        raise OptionError(msg)
     table = table.loc[:, list(DETECTOR_COLUMNS)].copy()
     table["detector"] = table["detector"].astype(str)
+    _check_numbers(table, where)
+    duplicated = table.duplicated(["detector", "t_start_min"])
+    if duplicated.any():
+        row = table.loc[duplicated].iloc[0]
+        msg = (
+            f"{where}: detector {row['detector']} has two rows for the interval starting at "
+            f"{row['t_start_min']:g} min"
+        )
+        raise OptionError(msg)
+    positions = table.groupby("detector")["position_m"].nunique()
+    if (positions > 1).any():
+        msg = f"{where}: detector {positions[positions > 1].index[0]} has several positions"
+        raise OptionError(msg)
+    table = table.sort_values(["position_m", "detector", "t_start_min"], ignore_index=True)
+    _check_interval_grid(table, where)
+    return table
+
+
+def _check_numbers(table: pd.DataFrame, where: str) -> None:
+    """Convert the number columns in place; refuse text, gaps and values out of range."""
     for column in DETECTOR_COLUMNS[1:]:
         converted = pd.to_numeric(table[column], errors="coerce")
         bad = converted.isna() & table[column].notna()
@@ -156,8 +186,7 @@ def check_table(table: pd.DataFrame, where: str) -> pd.DataFrame:
             msg = f"{where}: column {column} holds {value!r}, not a number"
             raise OptionError(msg)
         table[column] = converted.astype(float)
-    for column in ("position_m", "t_start_min", "t_end_min", "density_veh_km_lane", "flow_veh_h"):
-        if table[column].isna().any():
+        if column != "speed_km_h" and table[column].isna().any():
             msg = f"{where}: column {column} has empty cells (only speed_km_h may be empty)"
             raise OptionError(msg)
     for column in QUANTITIES:
@@ -175,19 +204,10 @@ def check_table(table: pd.DataFrame, where: str) -> pd.DataFrame:
     if (table["t_end_min"] <= table["t_start_min"]).any():
         msg = f"{where}: some intervals end before they start (t_end_min <= t_start_min)"
         raise OptionError(msg)
-    duplicated = table.duplicated(["detector", "t_start_min"])
-    if duplicated.any():
-        row = table.loc[duplicated].iloc[0]
-        msg = (
-            f"{where}: detector {row['detector']} has two rows for the interval starting at "
-            f"{row['t_start_min']:g} min"
-        )
-        raise OptionError(msg)
-    positions = table.groupby("detector")["position_m"].nunique()
-    if (positions > 1).any():
-        msg = f"{where}: detector {positions[positions > 1].index[0]} has several positions"
-        raise OptionError(msg)
-    table = table.sort_values(["position_m", "detector", "t_start_min"], ignore_index=True)
+
+
+def _check_interval_grid(table: pd.DataFrame, where: str) -> None:
+    """Refuse intervals of several lengths, or detectors that report different intervals."""
     lengths = (table["t_end_min"] - table["t_start_min"]).round(6).unique()
     if lengths.size > 1:
         msg = (
@@ -196,12 +216,11 @@ def check_table(table: pd.DataFrame, where: str) -> pd.DataFrame:
         )
         raise OptionError(msg)
     grids = table.groupby("detector", sort=False)["t_start_min"].apply(tuple)
-    if grids.nunique() > 1:
-        first = grids.index[0]
-        other = next(d for d in grids.index if grids[d] != grids[first])
+    first = grids.index[0]
+    other = next((d for d in grids.index if grids[d] != grids[first]), None)
+    if other is not None:
         msg = f"{where}: detectors {first} and {other} report different intervals"
         raise OptionError(msg)
-    return table
 
 
 def align(sources: Mapping[str, pd.DataFrame]) -> Aligned:
@@ -220,13 +239,13 @@ def align(sources: Mapping[str, pd.DataFrame]) -> Aligned:
     first = reference[reference["detector"] == detectors[0]]
     t_start = first["t_start_min"].to_numpy(dtype=float)
     t_end = first["t_end_min"].to_numpy(dtype=float)
-    values: dict[str, dict[str, FloatArray]] = {}
+    grids: dict[str, dict[str, FloatArray]] = {}
     for name in names:
         table = sources[name]
         _same_detectors(reference_name, detectors, positions, name, table)
         _same_intervals(reference_name, t_start, t_end, name, table)
         indexed = table.set_index(["detector", "t_start_min"])
-        values[name] = {
+        grids[name] = {
             quantity: np.stack([indexed.loc[d, quantity].to_numpy(dtype=float) for d in detectors])
             for quantity in QUANTITIES
         }
@@ -236,7 +255,7 @@ def align(sources: Mapping[str, pd.DataFrame]) -> Aligned:
         t_start,
         t_end,
         tuple(names),
-        values,
+        grids,
     )
 
 

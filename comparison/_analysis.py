@@ -6,9 +6,8 @@ The first source is the reference; every other source is compared against it.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 
@@ -17,7 +16,11 @@ from comparison._claims import SourceView, claims_table
 from comparison._jams import FrontFit, JamCriteria, detector_jams, fit_front
 from comparison._metrics import PairResult, compare_pair
 from mchca._errors import OptionError
-from mchca._topology import Topology
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from mchca._topology import Topology
 
 
 @dataclass(frozen=True)
@@ -36,8 +39,11 @@ class Analysis:
 
 
 def scenario_of(source: Source, topology: Topology | None) -> str:
-    """``default``, ``no_toll`` or ``extra_lane``: the variant named in run.json, else
-    ``no_toll`` for a road without a toll booth, else ``default``."""
+    """Return the scenario of a source: ``default``, ``no_toll`` or ``extra_lane``.
+
+    The variant named in run.json, else ``no_toll`` for a road without a toll booth, else
+    ``default``.
+    """
     options = (source.run or {}).get("options") or {}
     variant = options.get("variant") if isinstance(options, dict) else None
     if isinstance(variant, str) and variant:
@@ -54,8 +60,10 @@ def analyse(
     topology: Topology | None = None,
     criteria: JamCriteria | None = None,
 ) -> Analysis:
-    """Align ``sources``, find their jams and fronts, compare each with the first, and
-    check the paper's claims. ``topology`` defaults to the first source's own."""
+    """Align ``sources``, find jams and fronts, compare each with the first, check claims.
+
+    ``topology`` defaults to the first source's own.
+    """
     if not sources:
         msg = "nothing to compare: give at least one source"
         raise OptionError(msg)
@@ -63,17 +71,7 @@ def analyse(
     named = unique_names(sources)
     topology = topology or next((s.topology for s in named if s.topology is not None), None)
     aligned = align({s.name: s.table for s in named})
-    jams = {
-        name: detector_jams(
-            aligned.detectors,
-            aligned.positions_m,
-            aligned.t_start_min,
-            aligned.values[name]["density_veh_km_lane"],
-            aligned.values[name]["speed_km_h"],
-            criteria,
-        )
-        for name in aligned.sources
-    }
+    jams = {name: detector_jams(aligned, name, criteria) for name in aligned.sources}
     fronts = {name: fit_front(jams[name], aligned.interval_min) for name in aligned.sources}
     reference = aligned.sources[0]
     pairs = tuple(
@@ -126,7 +124,7 @@ def comparison_table(analysis: Analysis) -> pd.DataFrame:
 
 
 def front_summary(fit: FrontFit) -> dict[str, Any]:
-    """A front fit as plain numbers (km/h, m, min)."""
+    """Return a front fit as plain numbers (km/h, m, min)."""
     return {
         "detectors": list(fit.detectors),
         "front_speed_km_h": fit.speed_km_h,
@@ -139,7 +137,7 @@ def front_summary(fit: FrontFit) -> dict[str, Any]:
 
 
 def summary(analysis: Analysis) -> dict[str, Any]:
-    """The machine-readable summary (``summary.json``)."""
+    """Return the machine-readable summary (``summary.json``)."""
     sources: dict[str, Any] = {}
     for source in analysis.sources:
         run = source.run or {}

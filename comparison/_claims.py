@@ -9,16 +9,20 @@ elsewhere its figure is still measured and shown, marked "n/a". Time claims allo
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from comparison._align import Aligned
 from mchca._plot import inflow_schedule
-from mchca._topology import Topology
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from comparison._align import Aligned
+    from mchca._topology import Topology
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -91,8 +95,11 @@ def _never_jam(
 
 
 def rise_time_min(flow_veh_h: FloatArray, t_mid_min: FloatArray, topology: Topology) -> float:
-    """When a detector's flow first crosses halfway from its first-period level to its
-    level in the busiest period (min; linear between interval midpoints; NaN if never)."""
+    """Return when a detector's flow rises with the inflow (min; NaN if never).
+
+    That is when it first crosses halfway from its first-period level to its level in the
+    busiest period, linearly between interval midpoints.
+    """
     starts, flows = inflow_schedule(topology)
     if flows.size < 2:  # noqa: PLR2004 - a rise needs two periods
         return math.nan
@@ -218,7 +225,7 @@ CLAIMS: tuple[Claim, ...] = (
 
 
 def evaluate(claim: Claim, view: SourceView) -> Verdict:
-    """The claim's figure in ``view`` and whether it holds there."""
+    """Measure the claim's figure in ``view`` and judge whether it holds there."""
     measured, holds, value = claim.check(view)
     if holds is None:
         return Verdict(measured, NOT_MEASURABLE, value)
@@ -228,8 +235,11 @@ def evaluate(claim: Claim, view: SourceView) -> Verdict:
 
 
 def claims_table(views: list[SourceView]) -> pd.DataFrame:
-    """One row per claim: its text, scenario, the paper's figure, and per source the
-    measured figure and verdict (columns ``<source>_measured``, ``<source>_verdict``)."""
+    """Tabulate the claims: one row per claim, one pair of columns per source.
+
+    Columns: the claim's text, scenario, the paper's figure, and per source the measured
+    figure and verdict (``<source>_measured``, ``<source>_verdict``).
+    """
     rows = []
     for claim in CLAIMS:
         row: dict[str, object] = {

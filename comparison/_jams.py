@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -18,6 +19,9 @@ import pandas as pd
 
 from mchca._errors import OptionError
 from mchca._units import km_h_to_m_s
+
+if TYPE_CHECKING:
+    from comparison._align import Aligned
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -61,8 +65,10 @@ def jammed_intervals(density: FloatArray, speed: FloatArray, criteria: JamCriter
 
 
 def first_run(flags: BoolArray, length: int, start: int = 0) -> int:
-    """Index of the first element of the first run of ``length`` True values at or after
-    ``start``; -1 if there is none."""
+    """Return where the first run of ``length`` True values at or after ``start`` begins.
+
+    -1 if there is none.
+    """
     run = 0
     for index in range(start, flags.size):
         run = run + 1 if flags[index] else 0
@@ -71,20 +77,17 @@ def first_run(flags: BoolArray, length: int, start: int = 0) -> int:
     return -1
 
 
-def detector_jams(
-    detectors: tuple[str, ...],
-    positions_m: FloatArray,
-    t_start_min: FloatArray,
-    density: FloatArray,
-    speed: FloatArray,
-    criteria: JamCriteria,
-) -> pd.DataFrame:
-    """Per detector: ``onset_min``, ``dissolution_min`` (NaN if none) and ``jammed_min``
-    (total jammed time, min). ``density`` and ``speed`` are (detectors, intervals)."""
-    interval = float(t_start_min[1] - t_start_min[0]) if t_start_min.size > 1 else math.nan
-    flags = jammed_intervals(density, speed, criteria)
+def detector_jams(aligned: Aligned, source: str, criteria: JamCriteria) -> pd.DataFrame:
+    """Find each detector's jam in one source of ``aligned``.
+
+    Returns one row per detector: ``detector``, ``position_m``, ``onset_min``,
+    ``dissolution_min`` (NaN if none) and ``jammed_min`` (total jammed time, min).
+    """
+    grid = aligned.grids[source]
+    t_start_min = aligned.t_start_min
+    flags = jammed_intervals(grid["density_veh_km_lane"], grid["speed_km_h"], criteria)
     rows = []
-    for index, detector in enumerate(detectors):
+    for index, detector in enumerate(aligned.detectors):
         row = flags[index]
         onset_index = first_run(row, criteria.min_intervals)
         onset = dissolution = math.nan
@@ -96,10 +99,10 @@ def detector_jams(
         rows.append(
             {
                 "detector": detector,
-                "position_m": float(positions_m[index]),
+                "position_m": float(aligned.positions_m[index]),
                 "onset_min": onset,
                 "dissolution_min": dissolution,
-                "jammed_min": float(row.sum()) * interval,
+                "jammed_min": float(row.sum()) * aligned.interval_min,
             }
         )
     return pd.DataFrame(rows)
@@ -139,8 +142,10 @@ NO_FRONT = FrontFit((), math.nan, math.nan, math.nan, math.nan, math.nan, math.n
 
 
 def jam_chain(jams: pd.DataFrame, tolerance_min: float) -> list[int]:
-    """Row indices (downstream first) of the longest run of neighbouring detectors that all
-    jam with onsets that do not get earlier going upstream (within ``tolerance_min``).
+    """Return the row indices (downstream first) of the detectors of the main jam.
+
+    That is the longest run of neighbouring detectors that all jam, with onsets that do not
+    get earlier going upstream (within ``tolerance_min``).
 
     A queue growing from a bottleneck looks like this; an unrelated jam elsewhere does not
     join it. Ties go to the most downstream run.

@@ -7,14 +7,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from comparison._align import Aligned
-from comparison._jams import FrontFit
+if TYPE_CHECKING:
+    from comparison._align import Aligned
+    from comparison._jams import FrontFit
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -105,7 +106,7 @@ def lagged_correlation(a: FloatArray, b: FloatArray, lag: int) -> float:
 
 
 def best_lag(a: FloatArray, b: FloatArray, max_lag: int) -> tuple[int | None, float]:
-    """The lag (intervals; > 0 when b runs behind a) of the highest correlation, and it.
+    """Return the lag (intervals; > 0 when b runs behind a) of best correlation, and it.
 
     ``a`` and ``b`` may be 2-D (detectors, intervals): then the lag that maximises the mean
     correlation over detectors is returned. (None, NaN) if no lag gives a correlation.
@@ -150,9 +151,9 @@ def compare_pair(
     max_lag_min: float = MAX_LAG_MIN,
 ) -> PairResult:
     """All agreement metrics of ``other`` against ``ref``."""
-    a, b = aligned.values[ref], aligned.values[other]
+    a, b = aligned.grids[ref], aligned.grids[other]
     interval = aligned.interval_min
-    max_lag = max(0, int(round(max_lag_min / interval)))
+    max_lag = max(0, round(max_lag_min / interval))
     hourly_a = hourly_flows(a["flow_veh_h"], aligned.t_start_min, aligned.t_end_min)
     hourly_b = hourly_flows(b["flow_veh_h"], aligned.t_start_min, aligned.t_end_min)
     geh_values = geh(hourly_b, hourly_a)
@@ -217,7 +218,7 @@ def compare_pair(
 
 
 def _ratio(top: float, top_se: float, bottom: float, bottom_se: float) -> tuple[float, float]:
-    """top / bottom with its first-order standard error (NaN where undefined)."""
+    """Top / bottom with its first-order standard error (NaN where undefined)."""
     if not (np.isfinite(top) and np.isfinite(bottom)) or bottom == 0:
         return math.nan, math.nan
     ratio = top / bottom

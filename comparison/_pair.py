@@ -41,7 +41,7 @@ PAIR_WARMUP_TRAVERSALS = 2
 
 
 def pair_warmup_steps(topology: Topology) -> int:
-    """The pair's shorter warm-up for ``topology`` (steps, a whole number of minutes)."""
+    """Return the pair's shorter warm-up for ``topology`` (steps, whole minutes)."""
     slow_m_s = km_h_to_m_s(topology.vehicles.slow.vmax_km_h)
     seconds = PAIR_WARMUP_TRAVERSALS * topology.road.length_m / slow_m_s
     return s_to_steps(60.0 * math.ceil(seconds / 60.0))
@@ -50,7 +50,7 @@ def pair_warmup_steps(topology: Topology) -> int:
 def pair_topology(
     topology_path: Path | None, overrides: dict[str, str], variant: str | None
 ) -> tuple[Topology, dict[str, Any]]:
-    """The topology both models run: file (or default), overrides, variant, pair warm-up.
+    """Build the topology both models run: file, overrides, variant, pair warm-up.
 
     Returns it and a note of what the pair changed (for run.json and the report).
     """
@@ -122,9 +122,11 @@ def run_pair(
     variant: str | None,
     progress: bool,
 ) -> Path:
-    """Run the CA and SUMO on one topology (SUMO in its own process), compare them and
-    write ``out_dir/{ca,sumo}/``, ``comparison.csv``, ``summary.json``, ``report.html``
-    and ``report.md``. Returns the path of ``report.html``."""
+    """Run the CA and SUMO on one topology (SUMO in its own process) and compare them.
+
+    Writes ``out_dir/{ca,sumo}/``, ``comparison.csv``, ``summary.json``, ``report.html``
+    and ``report.md``; returns the path of ``report.html``.
+    """
     topology, note = pair_topology(topology_path, overrides, variant)
     options: dict[str, Any] = {
         "topology": str(topology_path or "<default>"),
@@ -160,8 +162,10 @@ def run_pair(
         analysis = analyse(sources, topology=topology)
         warmup = note.get("warmup_note", f"{note['warmup_steps']} s as the topology says")
         intro = [
-            f"The cellular automaton (ca) and SUMO ({car_following}) on "
-            f"{topology.road.name}; seed {seed}.",
+            (
+                f"The cellular automaton (ca) and SUMO ({car_following}) on "
+                f"{topology.road.name}; seed {seed}."
+            ),
             f"Variant: {describe_variant(variant)}.",
             f"Warm-up: {warmup}.",
             "Sources are compared against the first one (ca).",
@@ -182,8 +186,10 @@ def run_pair(
 
 
 def report_from_sources(sources: list[Path], *, out_dir: Path, topology_path: Path | None) -> Path:
-    """Compare finished runs and observed CSVs (the first is the reference) and write the
-    report into ``out_dir``. Returns the path of ``report.html``."""
+    """Compare finished runs and observed CSVs (the first is the reference).
+
+    Writes the report into ``out_dir``; returns the path of ``report.html``.
+    """
     loaded = [load_source(Path(p)) for p in sources]
     topology = load_topology(topology_path) if topology_path is not None else None
     analysis = analyse(loaded, topology=topology)

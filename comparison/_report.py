@@ -1,6 +1,7 @@
-"""The validation report: one self-contained HTML file (figures embedded as PNG data URIs),
-a Markdown summary beside it (figures as files in ``figures/``), ``comparison.csv`` and
-``summary.json``.
+"""The validation report of a comparison.
+
+One self-contained HTML file (figures embedded as PNG data URIs), a Markdown summary beside
+it (figures as files in ``figures/``), ``comparison.csv`` and ``summary.json``.
 """
 
 from __future__ import annotations
@@ -9,10 +10,8 @@ import base64
 import html
 import io
 import math
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib as mpl
 
@@ -20,8 +19,6 @@ mpl.use("Agg")
 
 import matplotlib.pyplot as plt
 import numpy as np
-import pandas as pd
-from matplotlib.figure import Figure
 
 from comparison._analysis import Analysis, comparison_table, summary
 from comparison._claims import FAILS, HOLDS, TOLERANCE_MIN
@@ -35,7 +32,15 @@ from mchca._plot import (
     spacetime_from_detectors,
 )
 from mchca._schematic import schematic_figure
-from mchca._topology import Topology
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping, Sequence
+    from pathlib import Path
+
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from mchca._topology import Topology
 
 REPORT_HTML = "report.html"
 REPORT_MD = "report.md"
@@ -176,8 +181,11 @@ def build_figures(analysis: Analysis) -> list[ReportFigure]:
 
 # -- tables -------------------------------------------------------------------------------
 
+_PLAIN_BELOW = 1e4
+"""Numbers below this are shown to 3 significant digits, larger ones as integers."""
 
-def _fmt(value: Any) -> str:
+
+def _fmt(value: object) -> str:
     if value is None:
         return "-"
     if isinstance(value, bool):
@@ -187,7 +195,7 @@ def _fmt(value: Any) -> str:
     if isinstance(value, float | np.floating):
         if not math.isfinite(float(value)):
             return "-"
-        return f"{float(value):.3g}" if abs(float(value)) < 1e4 else f"{float(value):.0f}"
+        return f"{float(value):.3g}" if abs(float(value)) < _PLAIN_BELOW else f"{float(value):.0f}"
     return str(value)
 
 
@@ -206,7 +214,7 @@ def _rows_html(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
 
 
 def _rows_md(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    def cell(value: Any) -> str:
+    def cell(value: object) -> str:
         return _fmt(value).replace("|", "\\|")
 
     lines = ["| " + " | ".join(cell(h) for h in header) + " |", "|" + "---|" * len(header)]
@@ -238,8 +246,10 @@ def _parameters_table(topology: Topology) -> Table:
     rows: list[tuple[Any, ...]] = [
         (
             "road",
-            f"{topology.road.name}, {topology.road.length_m / 1e3:g} km, "
-            f"{len(topology.sections)} sections",
+            (
+                f"{topology.road.name}, {topology.road.length_m / 1e3:g} km, "
+                f"{len(topology.sections)} sections"
+            ),
         ),
         ("lanes per section", ", ".join(str(s.lanes) for s in topology.sections)),
         (
@@ -256,19 +266,25 @@ def _parameters_table(topology: Topology) -> Table:
         ),
         (
             "detectors",
-            f"{len(topology.detectors)}, {topology.detection.length_m:g} m long, "
-            f"{topology.detection.interval_s / 60:g}-min intervals",
+            (
+                f"{len(topology.detectors)}, {topology.detection.length_m:g} m long, "
+                f"{topology.detection.interval_s / 60:g}-min intervals"
+            ),
         ),
         (
             "vehicles",
-            f"{vehicles.slow_share:.0%} slow ({vehicles.slow.vmax_km_h:g} km/h, "
-            f"alpha {vehicles.slow.alpha:g}), fast {vehicles.fast.vmax_km_h:g} km/h "
-            f"(alpha {vehicles.fast.alpha:g})",
+            (
+                f"{vehicles.slow_share:.0%} slow ({vehicles.slow.vmax_km_h:g} km/h, "
+                f"alpha {vehicles.slow.alpha:g}), fast {vehicles.fast.vmax_km_h:g} km/h "
+                f"(alpha {vehicles.fast.alpha:g})"
+            ),
         ),
         (
             "model",
-            f"R = {model.R:g}, update {model.update}, blocked inflow "
-            f"{model.blocked_inflow}, overtaking ban {model.overtaking_ban}",
+            (
+                f"R = {model.R:g}, update {model.update}, blocked inflow "
+                f"{model.blocked_inflow}, overtaking ban {model.overtaking_ban}"
+            ),
         ),
         ("warm-up", f"{topology.warmup_steps} s ({topology.demand.warmup!s})"),
         ("demand (veh/h)", schedule),
@@ -432,7 +448,7 @@ figcaption{font-size:.85em;color:#444}.note{font-size:.85em;color:#555}
 def render_html(
     title: str, intro: Sequence[str], figures: Sequence[ReportFigure], tables: Sequence[Table]
 ) -> str:
-    """The self-contained HTML report (no external resources)."""
+    """Render the self-contained HTML report (no external resources)."""
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -496,7 +512,7 @@ def _table_html(table: Table) -> str:
 def render_markdown(
     title: str, intro: Sequence[str], figures: Sequence[ReportFigure], tables: Sequence[Table]
 ) -> str:
-    """The Markdown summary (figures linked from ``figures/``)."""
+    """Render the Markdown summary (figures linked from ``figures/``)."""
     parts = [f"# {title}", "", *[f"{line}\n" for line in intro]]
     for table in tables:
         if table.title == "Per detector":
@@ -507,8 +523,10 @@ def render_markdown(
     parts += ["## Figures", ""]
     parts += [f"![{f.caption}]({FIGURES_DIR}/{f.name})\n" for f in figures]
     parts += [
-        f"Per-detector metrics: [{COMPARISON_CSV}]({COMPARISON_CSV}); the full report "
-        f"with every table: [{REPORT_HTML}]({REPORT_HTML}).",
+        (
+            f"Per-detector metrics: [{COMPARISON_CSV}]({COMPARISON_CSV}); the full report "
+            f"with every table: [{REPORT_HTML}]({REPORT_HTML})."
+        ),
         "",
     ]
     return "\n".join(parts)
@@ -522,8 +540,10 @@ def write_report(
     intro: Sequence[str] = (),
     extra_summary: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Write report.html, report.md, figures/, comparison.csv and summary.json into
-    ``directory`` (a staging directory); returns the HTML path."""
+    """Write report.html, report.md, figures/, comparison.csv and summary.json.
+
+    ``directory`` is a staging directory; returns the HTML path.
+    """
     figures = build_figures(analysis)
     tables = build_tables(analysis)
     (directory / FIGURES_DIR).mkdir(exist_ok=True)

@@ -9,14 +9,16 @@ mixes free and jammed traffic in proportion to the time spent in each. Used by t
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
 from mchca._output import DETECTOR_COLUMNS, write_detectors_csv, write_json
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+    from pathlib import Path
 
 FREE_DENSITY = 10.0
 """Free-flow density of the synthetic road (veh/km/lane)."""
@@ -51,7 +53,7 @@ def queue_table(
     seed: int = 0,
     reach_m: float | None = None,
 ) -> pd.DataFrame:
-    """A detector table (``DETECTOR_COLUMNS``) with a queue; ``reach_m`` caps its extent.
+    """Build a detector table (``DETECTOR_COLUMNS``) with a queue; ``reach_m`` caps it.
 
     ``dissolve_min`` clears the whole queue at once; ``noise`` adds relative Gaussian noise.
     """

@@ -1,5 +1,7 @@
-"""The paper's what-ifs as ready variants of a topology, applied to the raw mapping before
-validation (so the result is checked like any topology file).
+"""The paper's what-ifs as ready variants of a topology.
+
+They apply to the raw mapping before validation, so the result is checked like any
+topology file.
 
 - ``no_toll``: the toll booth is removed; the plaza section stays, so the road's geometry
   is unchanged and only the booth's capacity limit goes.
@@ -11,10 +13,12 @@ validation (so the result is checked like any topology file).
 from __future__ import annotations
 
 import copy
-from collections.abc import Callable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mchca._errors import OptionError
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Mapping
 
 
 def _no_toll(data: dict[str, Any]) -> dict[str, Any]:
@@ -42,7 +46,7 @@ VARIANTS: dict[str, tuple[Callable[[dict[str, Any]], dict[str, Any]], str]] = {
 
 
 def apply_variant(data: Mapping[str, Any], variant: str | None) -> dict[str, Any]:
-    """A copy of the raw topology mapping with ``variant`` applied (None: unchanged)."""
+    """Return a copy of the raw topology mapping with ``variant`` applied (None: as is)."""
     result = copy.deepcopy(dict(data))
     if variant is None:
         return result

@@ -8,10 +8,8 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib as mpl
 
@@ -20,14 +18,20 @@ mpl.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import numpy.typing as npt
-import pandas as pd
-from matplotlib.axes import Axes
 from matplotlib.colors import Normalize
-from matplotlib.figure import Figure
 
 from mchca._errors import MchcaError, OptionError
 from mchca._output import read_detectors_csv, staged_output_dir
 from mchca._topology import Topology, topology_from_dict
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping, Sequence
+    from pathlib import Path
+
+    import pandas as pd
+    from matplotlib.axes import Axes
+    from matplotlib.collections import QuadMesh
+    from matplotlib.figure import Figure
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -66,7 +70,7 @@ class RunData:
 
 
 def source_colour(index: int) -> str:
-    """A stable colour for the ``index``-th source of a figure."""
+    """Return a stable colour for the ``index``-th source of a figure."""
     return _SOURCE_COLOURS[index % len(_SOURCE_COLOURS)]
 
 
@@ -116,7 +120,7 @@ def _step(values: FloatArray, default: float) -> float:
 
 
 def spacetime_from_detectors(table: pd.DataFrame) -> SpaceTime:
-    """A coarse space-time grid from a detector table (one row of cells per detector)."""
+    """Build a coarse space-time grid from a detector table (one row per detector)."""
     pivot = table.pivot_table(
         index="t_start_min", columns="position_m", values="speed_km_h", dropna=False
     )
@@ -203,7 +207,7 @@ def density_figure(
     return fig
 
 
-def draw_spacetime(ax: Axes, spacetime: SpaceTime, norm: Normalize, title: str) -> Any:
+def draw_spacetime(ax: Axes, spacetime: SpaceTime, norm: Normalize, title: str) -> QuadMesh:
     """Draw a space-time speed diagram; returns the mesh (for a shared colour bar)."""
     t_edges = np.append(spacetime.t_start_min, spacetime.t_start_min[-1] + spacetime.t_step_min)
     x_edges = np.append(spacetime.position_m, spacetime.position_m[-1] + spacetime.bin_m) / 1e3

@@ -11,18 +11,25 @@ as its lanes, detectors are ticks above the road, the toll booth a bar at the en
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib as mpl
 
 mpl.use("Agg")
 
+from typing import TYPE_CHECKING
+
 import matplotlib.pyplot as plt
-from matplotlib.axes import Axes
-from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrowPatch, Rectangle
 
-from mchca._topology import Topology, load_topology
+from mchca._topology import Ramp, Topology, load_topology
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 LANE_HEIGHT = 1.0
 """Height of one lane in the drawing (axis units)."""
@@ -37,6 +44,22 @@ _ZOOM_SHARE = 0.05
 """A final section shorter than this share of the road gets a zoomed panel."""
 
 
+@dataclass(frozen=True)
+class _View:
+    """The stretch drawn (km) and how many lanes fit in the drawing."""
+
+    lo_km: float
+    hi_km: float
+    lanes: int
+
+    @property
+    def span_km(self) -> float:
+        return self.hi_km - self.lo_km
+
+    def inside(self, position_m: float) -> bool:
+        return self.lo_km <= position_m / 1e3 <= self.hi_km
+
+
 def draw_schematic(
     topology: Topology, ax: Axes, *, x_range_km: tuple[float, float] | None = None
 ) -> None:
@@ -45,22 +68,32 @@ def draw_schematic(
     ``x_range_km`` restricts the view (labels are drawn only for what is inside it).
     """
     lo_km, hi_km = x_range_km if x_range_km is not None else (0.0, topology.road.length_m / 1e3)
-    span_km = hi_km - lo_km
     visible = [
-        s
+        s.lanes
         for s in topology.sections
-        if min(s.end_m / 1e3, hi_km) - max(s.start_m / 1e3, lo_km) > 0.02 * span_km
+        if min(s.end_m / 1e3, hi_km) - max(s.start_m / 1e3, lo_km) > 0.02 * (hi_km - lo_km)
     ]
-    shown_lanes = max(s.lanes for s in visible) if visible else topology.max_lanes
-    top = shown_lanes * LANE_HEIGHT
+    view = _View(lo_km, hi_km, max(visible, default=topology.max_lanes))
+    _draw_sections(topology, ax, view)
+    _draw_ramps(topology.on_ramps, ax, view, joining=True)
+    _draw_ramps(topology.off_ramps, ax, view, joining=False)
+    _draw_detectors(topology, ax, view)
+    _draw_toll(topology, ax, view)
+    ax.set_xlim(lo_km, hi_km + 0.1 * view.span_km)
+    ax.set_ylim(-4.4, view.lanes * LANE_HEIGHT + 3.2)
+    ax.set_yticks([(lane + 0.46) * LANE_HEIGHT for lane in range(view.lanes)])
+    ax.set_yticklabels([str(lane) for lane in range(view.lanes)], fontsize=6)
+    ax.set_ylabel("lane (0 = rightmost)")
+    ax.set_xlabel("position from the entrance (km); traffic runs left to right")
+    for side in ("top", "right", "left"):
+        ax.spines[side].set_visible(False)
 
-    def inside(position_m: float) -> bool:
-        return lo_km <= position_m / 1e3 <= hi_km
 
+def _draw_sections(topology: Topology, ax: Axes, view: _View) -> None:
     for section in topology.sections:
         start_km, end_km = section.start_m / 1e3, section.end_m / 1e3
         colour = _LIMIT_COLOUR if section.speed_limit_km_h is not None else _ROAD_COLOUR
-        for lane in range(min(section.lanes, shown_lanes)):
+        for lane in range(min(section.lanes, view.lanes)):
             ax.add_patch(
                 Rectangle(
                     (start_km, lane * LANE_HEIGHT),
@@ -71,100 +104,79 @@ def draw_schematic(
                     linewidth=0.3,
                 )
             )
-        mid_km = (max(start_km, lo_km) + min(end_km, hi_km)) / 2
-        if end_km > lo_km and start_km < hi_km and (end_km - start_km) > 0.06 * span_km:
+        shown = min(end_km, view.hi_km) - max(start_km, view.lo_km)
+        if shown > 0.06 * view.span_km:
             label = f"{section.name}\n{section.lanes} lanes"
             if section.speed_limit_km_h is not None:
                 label += f", {section.speed_limit_km_h:g} km/h"
+            mid_km = (max(start_km, view.lo_km) + min(end_km, view.hi_km)) / 2
             ax.text(mid_km, -2.9, label, ha="center", va="top", fontsize=7)
 
-    for ramp in topology.on_ramps:
-        if inside(ramp.position_m):
-            x = ramp.position_m / 1e3
-            ax.add_patch(
-                FancyArrowPatch(
-                    (x - 0.012 * span_km, -1.3),
-                    (x + ramp.length_m / 1e3, ramp.lane * LANE_HEIGHT + 0.1),
-                    arrowstyle="-|>",
-                    mutation_scale=9,
-                    color=_ON_COLOUR,
-                    linewidth=1.4,
-                )
-            )
-            ax.text(
-                x,
-                -1.45,
-                f"in: {ramp.id}\n{ramp.share:.0%}",
-                color=_ON_COLOUR,
-                ha="left",
-                va="top",
-                fontsize=6,
-            )
-    for ramp in topology.off_ramps:
-        if inside(ramp.position_m):
-            x = ramp.position_m / 1e3
-            ax.add_patch(
-                FancyArrowPatch(
-                    (x, ramp.lane * LANE_HEIGHT + 0.1),
-                    (x + ramp.length_m / 1e3 + 0.012 * span_km, -1.3),
-                    arrowstyle="-|>",
-                    mutation_scale=9,
-                    color=_OFF_COLOUR,
-                    linewidth=1.4,
-                )
-            )
-            ax.text(
-                x,
-                -1.45,
-                f"out: {ramp.id}\n{ramp.share:.1%}",
-                color=_OFF_COLOUR,
-                ha="right",
-                va="top",
-                fontsize=6,
-            )
 
+def _draw_ramps(ramps: Sequence[Ramp], ax: Axes, view: _View, *, joining: bool) -> None:
+    """On-ramps (``joining``) arrive from below and to the left; off-ramps leave downwards."""
+    colour = _ON_COLOUR if joining else _OFF_COLOUR
+    for ramp in ramps:
+        if not view.inside(ramp.position_m):
+            continue
+        x = ramp.position_m / 1e3
+        road = (x + ramp.length_m / 1e3 if joining else x, ramp.lane * LANE_HEIGHT + 0.1)
+        side = (
+            x - 0.012 * view.span_km if joining else x + ramp.length_m / 1e3 + 0.012 * view.span_km,
+            -1.3,
+        )
+        ax.add_patch(
+            FancyArrowPatch(
+                side if joining else road,
+                road if joining else side,
+                arrowstyle="-|>",
+                mutation_scale=9,
+                color=colour,
+                linewidth=1.4,
+            )
+        )
+        label = (
+            f"in: {ramp.id}\n{ramp.share:.0%}" if joining else (f"out: {ramp.id}\n{ramp.share:.1%}")
+        )
+        ax.text(
+            x, -1.45, label, color=colour, ha="left" if joining else "right", va="top", fontsize=6
+        )
+
+
+def _draw_detectors(topology: Topology, ax: Axes, view: _View) -> None:
+    top = view.lanes * LANE_HEIGHT
     for index, detector in enumerate(topology.detectors):
-        if not inside(detector.position_m):
+        if not view.inside(detector.position_m):
             continue
         x = detector.position_m / 1e3
         ax.plot([x, x], [0, top + 0.6], color=_DETECTOR_COLOUR, linewidth=0.8)
-        lift = 0.8 + 0.75 * (index % 3)
+        lift = 0.8 + 0.75 * (index % 3)  # three label heights, so neighbours do not collide
         ax.text(
             x, top + lift, detector.id, ha="center", va="bottom", fontsize=7, color=_DETECTOR_COLOUR
         )
 
-    if topology.toll is not None and inside(topology.road.length_m):
-        end_km = topology.road.length_m / 1e3
-        last_lanes = min(topology.sections[-1].lanes, shown_lanes)
-        ax.add_patch(
-            Rectangle(
-                (end_km, 0), 0.006 * span_km, last_lanes * LANE_HEIGHT, facecolor=_TOLL_COLOUR
-            )
-        )
-        ax.text(
-            end_km + 0.008 * span_km,
-            last_lanes * LANE_HEIGHT * 0.5,
-            f"toll\n{topology.toll.booths} booths\n{topology.toll.capacity_veh_h:g} veh/h",
-            ha="left",
-            va="center",
-            fontsize=7,
-            color="white",
-            fontweight="bold",
-            bbox={"facecolor": _TOLL_COLOUR, "edgecolor": "none", "alpha": 0.85},
-        )
 
-    ax.set_xlim(lo_km, hi_km + 0.1 * span_km)
-    ax.set_ylim(-4.4, top + 3.2)
-    ax.set_yticks([(lane + 0.46) * LANE_HEIGHT for lane in range(shown_lanes)])
-    ax.set_yticklabels([str(lane) for lane in range(shown_lanes)], fontsize=6)
-    ax.set_ylabel("lane (0 = rightmost)")
-    ax.set_xlabel("position from the entrance (km); traffic runs left to right")
-    for side in ("top", "right", "left"):
-        ax.spines[side].set_visible(False)
+def _draw_toll(topology: Topology, ax: Axes, view: _View) -> None:
+    if topology.toll is None or not view.inside(topology.road.length_m):
+        return
+    end_km = topology.road.length_m / 1e3
+    height = min(topology.sections[-1].lanes, view.lanes) * LANE_HEIGHT
+    ax.add_patch(Rectangle((end_km, 0), 0.006 * view.span_km, height, facecolor=_TOLL_COLOUR))
+    ax.text(
+        end_km + 0.008 * view.span_km,
+        height * 0.5,
+        f"toll\n{topology.toll.booths} booths\n{topology.toll.capacity_veh_h:g} veh/h",
+        ha="left",
+        va="center",
+        fontsize=7,
+        color="white",
+        fontweight="bold",
+        bbox={"facecolor": _TOLL_COLOUR, "edgecolor": "none", "alpha": 0.85},
+    )
 
 
 def schematic_figure(topology: Topology) -> Figure:
-    """A figure of the whole road, plus a zoom on the last section when it is short."""
+    """Draw the whole road, plus a zoom on the last section when it is short."""
     length_km = topology.road.length_m / 1e3
     last = topology.sections[-1]
     zoom = len(topology.sections) > 1 and (last.end_m - last.start_m) < (
