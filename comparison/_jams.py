@@ -81,7 +81,9 @@ def detector_jams(aligned: Aligned, source: str, criteria: JamCriteria) -> pd.Da
     """Find each detector's jam in one source of ``aligned``.
 
     Returns one row per detector: ``detector``, ``position_m``, ``onset_min``,
-    ``dissolution_min`` (NaN if none) and ``jammed_min`` (total jammed time, min).
+    ``dissolution_min`` (NaN if none), ``jammed_min`` (total jammed time, min) and
+    ``jammed_from_start`` (jammed in the first interval already: a standing bottleneck, such
+    as the booths themselves, rather than a queue that arrived).
     """
     grid = aligned.grids[source]
     t_start_min = aligned.t_start_min
@@ -103,6 +105,7 @@ def detector_jams(aligned: Aligned, source: str, criteria: JamCriteria) -> pd.Da
                 "onset_min": onset,
                 "dissolution_min": dissolution,
                 "jammed_min": float(row.sum()) * aligned.interval_min,
+                "jammed_from_start": onset_index == 0,
             }
         )
     return pd.DataFrame(rows)
@@ -148,10 +151,14 @@ def jam_chain(jams: pd.DataFrame, tolerance_min: float) -> list[int]:
     get earlier going upstream (within ``tolerance_min``).
 
     A queue growing from a bottleneck looks like this; an unrelated jam elsewhere does not
-    join it. Ties go to the most downstream run.
+    join it. Detectors jammed from the first interval (a standing bottleneck such as the
+    booths themselves) have no onset to fit and are left out. Ties go to the most
+    downstream run.
     """
     order = np.argsort(jams["position_m"].to_numpy(dtype=float))[::-1]
     onsets = jams["onset_min"].to_numpy(dtype=float)
+    if "jammed_from_start" in jams:
+        onsets = np.where(jams["jammed_from_start"].to_numpy(dtype=bool), np.nan, onsets)
     best: list[int] = []
     for start, head in enumerate(order):
         if not np.isfinite(onsets[head]):

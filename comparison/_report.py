@@ -102,9 +102,12 @@ def fronts_figure(analysis: Analysis) -> Figure:
                 label=f"{name} front: {fit.speed_km_h:.1f} +- {fit.speed_se_km_h:.1f} km/h "
                 "upstream",
             )
+    lo_km, hi_km = _jammed_range_km(analysis)
     for detector, position in zip(
         analysis.aligned.detectors, analysis.aligned.positions_m, strict=True
     ):
+        if not lo_km <= position / 1e3 <= hi_km:
+            continue
         ax.axvline(position / 1e3, color="0.85", linewidth=0.6, zorder=0)
         ax.text(
             position / 1e3,
@@ -116,6 +119,7 @@ def fronts_figure(analysis: Analysis) -> Figure:
             va="bottom",
             color="0.4",
         )
+    ax.set_xlim(lo_km, hi_km)
     ax.set_xlabel("detector position from the entrance (km)")
     ax.set_ylabel("jam onset (min since the first demand period)")
     ax.grid(visible=True, alpha=0.3)
@@ -134,6 +138,22 @@ def fronts_figure(analysis: Analysis) -> Figure:
     ax.set_title(f"Jam onsets ({analysis.criteria.describe()})", fontsize=9, pad=14)
     fig.tight_layout()
     return fig
+
+
+def _jammed_range_km(analysis: Analysis) -> tuple[float, float]:
+    """Return the stretch (km) of the onset figure: the jammed detectors, with a margin."""
+    positions = analysis.aligned.positions_m / 1e3
+    jammed = [
+        positions[i]
+        for jams in analysis.jams.values()
+        for i, onset in enumerate(jams["onset_min"].to_numpy(dtype=float))
+        if np.isfinite(onset)
+    ]
+    if not jammed:
+        return float(positions.min()) - 0.5, float(positions.max()) + 0.5
+    margin = max(1.0, 0.15 * (max(jammed) - min(jammed)))
+    low = max(float(positions.min()) - 0.5, min(jammed) - margin)
+    return low, max(jammed) + 0.3 * margin
 
 
 def build_figures(analysis: Analysis) -> list[ReportFigure]:

@@ -183,3 +183,20 @@ def test_jam_onset_formula():
 def test_criteria_refuse_nonsense():
     with pytest.raises(OptionError, match="min_intervals"):
         JamCriteria(min_intervals=0)
+
+
+def test_a_detector_jammed_from_the_start_is_left_out_of_the_front():
+    positions = {"a": 61_000.0, "b": 62_000.0, "c": 63_000.0, "booth": 63_800.0}
+    table = queue_table(
+        positions, bottleneck_m=BOTTLENECK_M, onset_min=135.0, front_speed_km_h=12.0
+    )
+    booth = table["detector"] == "booth"
+    table.loc[booth, ["speed_km_h", "density_veh_km_lane"]] = (15.0, 50.0)
+    aligned, jams = _jams(table)
+    rows = jams.set_index("detector")
+    assert rows.loc["booth", "onset_min"] == 0.0
+    assert bool(rows.loc["booth", "jammed_from_start"])
+    assert not rows.loc["a", "jammed_from_start"]
+    fit = fit_front(jams, aligned.interval_min)
+    assert fit.detectors == ("c", "b", "a")
+    assert fit.speed_km_h == pytest.approx(12.0)
