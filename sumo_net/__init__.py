@@ -1,5 +1,6 @@
-"""sumo_net: the SUMO twin of a topology (network, demand, toll gate, detectors), run
-through libsumo, with outputs shaped like the CA's.
+"""sumo_net: the SUMO twin of a topology, run through libsumo, with the CA's outputs.
+
+Network, demand, toll gate and detectors all come from the same topology file.
 
 Public API; the implementation lives in private modules.
 """
@@ -7,7 +8,7 @@ Public API; the implementation lives in private modules.
 from __future__ import annotations
 
 from sumo_net._binaries import sumo_binary
-from sumo_net._demand import CAR_FOLLOWING_MODELS, dawdle_from_R, vehicle_types, write_routes
+from sumo_net._demand import CAR_FOLLOWING_MODELS, dawdle_sigma, vehicle_types, write_routes
 from sumo_net._detectors import detector_plans, detector_table
 from sumo_net._network import Layout, TollGate, build_network, road_layout, toll_gate
 from sumo_net._run import SumoFiles, run_sumo_study, write_sumo_files
@@ -18,7 +19,7 @@ __all__ = [
     "SumoFiles",
     "TollGate",
     "build_network",
-    "dawdle_from_R",
+    "dawdle_sigma",
     "detector_plans",
     "detector_table",
     "road_layout",

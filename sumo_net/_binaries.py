@@ -6,6 +6,7 @@ installed, so it is set here (only when unset) rather than by hand.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 from pathlib import Path
@@ -23,12 +24,11 @@ def ensure_sumo_home() -> str:
     home = os.environ.get("SUMO_HOME")
     if home:
         return home
-    try:
-        import sumo  # noqa: PLC0415 - optional until a SUMO run is asked for
-    except ImportError:
+    spec = importlib.util.find_spec("sumo")
+    if spec is None or spec.origin is None:
         msg = f"SUMO cannot be found: no SUMO_HOME and no 'eclipse-sumo' package; {_INSTALL_HINT}"
-        raise OptionError(msg) from None
-    home = str(Path(sumo.__file__).parent)
+        raise OptionError(msg)
+    home = str(Path(spec.origin).parent)
     os.environ["SUMO_HOME"] = home
     return home
 

@@ -22,15 +22,19 @@ end. Vehicles that cannot enter wait in SUMO's insertion queue (the backlog).
 
 from __future__ import annotations
 
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mchca import _units
 from mchca._errors import OptionError
-from mchca._topology import Topology
-from sumo_net._network import Layout
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from mchca._topology import Topology
+    from sumo_net._network import Layout
 
 CAR_FOLLOWING_MODELS = {"krauss": "Krauss", "nasch": "NaSch", "idm": "IDM"}
 """The ``--car-following`` choices and SUMO's names for them."""
@@ -54,8 +58,8 @@ TAU_S = 1.0
 """Driver reaction time = one step (s)."""
 
 
-def dawdle_from_R(R: float, car_following: str) -> float | None:
-    """The SUMO ``sigma`` that matches the CA's dawdling probability R (None: no random term)."""
+def dawdle_sigma(R: float, car_following: str) -> float | None:
+    """Return the SUMO ``sigma`` for the CA's dawdling probability R (None: no random term)."""
     if car_following == "krauss":
         return min(1.0, 2.0 * R)
     if car_following == "nasch":
@@ -64,7 +68,7 @@ def dawdle_from_R(R: float, car_following: str) -> float | None:
 
 
 def check_car_following(car_following: str) -> str:
-    """The SUMO model name of ``car_following``, or an OptionError listing the choices."""
+    """Return SUMO's name of ``car_following``, or raise an OptionError with the choices."""
     try:
         return CAR_FOLLOWING_MODELS[car_following]
     except KeyError:
@@ -74,10 +78,12 @@ def check_car_following(car_following: str) -> str:
 
 
 def vehicle_types(topology: Topology, car_following: str) -> dict[str, dict[str, Any]]:
-    """The two SUMO vehicle types as attribute mappings (units m, s, m/s), for the files and
-    for ``run.json``."""
+    """Return the two SUMO vehicle types as attribute mappings (m, s, m/s, m/s^2).
+
+    Written into the route file and into ``run.json``.
+    """
     model = check_car_following(car_following)
-    sigma = dawdle_from_R(topology.model.R, car_following)
+    sigma = dawdle_sigma(topology.model.R, car_following)
     mix = topology.vehicles
     out: dict[str, dict[str, Any]] = {}
     for name, vtype, share in (
@@ -114,11 +120,22 @@ class DemandPeriod:
     label: str
 
 
-def demand_periods(topology: Topology, begin_s: int) -> list[DemandPeriod]:
-    """The warm-up and the schedule's periods, starting at SUMO time ``begin_s``."""
+def sumo_warmup_s(topology: Topology) -> int:
+    """Return the warm-up in SUMO (s): the topology's, rounded up to whole intervals.
+
+    SUMO aggregates detectors from the simulation begin (time 0, it cannot be negative),
+    so the schedule must start on an interval boundary; the warm-up runs at most one
+    interval longer than the topology asks, at the same inflow.
+    """
+    interval = _units.s_to_steps(topology.detection.interval_s)
+    return math.ceil(topology.warmup_steps / interval) * interval
+
+
+def demand_periods(topology: Topology) -> list[DemandPeriod]:
+    """List the warm-up and the schedule's periods in SUMO time (from 0)."""
     periods: list[DemandPeriod] = []
-    t = begin_s
-    warmup = topology.warmup_steps
+    t = 0
+    warmup = sumo_warmup_s(topology)
     if warmup > 0:
         first = topology.demand.periods[0].inflow_veh_h
         periods.append(DemandPeriod(t, t + warmup, first, "warmup"))
@@ -134,43 +151,29 @@ def _fmt(value: float) -> str:
     return f"{value:.10g}"
 
 
-def write_routes(
-    topology: Topology, layout: Layout, path: Path, *, car_following: str, begin_s: int
-) -> Path:
-    """Write the vehicle types, routes and flows (``.rou.xml``) and return its path."""
-    root = ET.Element("routes")
-    dist = ET.SubElement(root, "vTypeDistribution", {"id": "mix"})
-    for name, attrs in vehicle_types(topology, car_following).items():
-        if attrs["probability"] <= 0:
-            continue
-        ET.SubElement(dist, "vType", {"id": name} | {k: _attr(v) for k, v in attrs.items()})
-
+def _routes(root: ET.Element, topology: Topology, layout: Layout) -> None:
+    """Add the entrance's route choice (off-ramps by share, else the end), on-ramp routes."""
     off_total = sum(r.share for r in topology.off_ramps)
     if off_total > 1 + 1e-9:
         msg = f"off_ramps: the shares add up to {off_total:g} > 1 of the main inflow"
         raise OptionError(msg)
     routes = ET.SubElement(root, "routeDistribution", {"id": "from_entrance"})
-    ET.SubElement(
-        routes,
-        "route",
-        {"id": "entrance_to_end", "edges": " ".join(layout.main_route()),
-         "probability": _fmt(max(0.0, 1.0 - off_total))},
-    )
+    choices = [("entrance_to_end", layout.main_route(), max(0.0, 1.0 - off_total))]
     for ramp in layout.off_ramps:
-        share = topology.off_ramps[ramp.index].share
         edges = [*layout.main_route(0, layout.edge_index(ramp.main_edge)), ramp.id]
-        ET.SubElement(
-            routes,
-            "route",
-            {"id": f"entrance_to_{ramp.id}", "edges": " ".join(edges),
-             "probability": _fmt(share)},
-        )
+        choices.append((f"entrance_to_{ramp.id}", edges, topology.off_ramps[ramp.index].share))
+    for route_id, edges, probability in choices:
+        attrs = {"id": route_id, "edges": " ".join(edges), "probability": _fmt(probability)}
+        ET.SubElement(routes, "route", attrs)
     for ramp in layout.on_ramps:
         edges = [ramp.id, *layout.main_route(layout.edge_index(ramp.main_edge))]
         ET.SubElement(root, "route", {"id": f"{ramp.id}_to_end", "edges": " ".join(edges)})
 
+
+def _flows(root: ET.Element, topology: Topology, layout: Layout) -> None:
+    """Add one Bernoulli flow per entry lane and per on-ramp for every period."""
     lanes = topology.entry_lanes
-    for period in demand_periods(topology, begin_s):
+    for period in demand_periods(topology):
         common = {
             "begin": str(period.begin_s),
             "end": str(period.end_s),
@@ -178,31 +181,49 @@ def write_routes(
             "departSpeed": "max",
             "departPos": "base",
         }
-        p_lane = _units.veh_h_to_veh_per_step(period.inflow_veh_h) / lanes
-        if p_lane > 0:
-            for lane in range(lanes):
-                ET.SubElement(
-                    root,
-                    "flow",
-                    {"id": f"entrance_{period.label}_lane{lane}", "route": "from_entrance",
-                     "departLane": str(lane), "probability": _fmt(p_lane)} | common,
-                )
-        for ramp in layout.on_ramps:
-            share = topology.on_ramps[ramp.index].share
-            p_ramp = _units.veh_h_to_veh_per_step(share * period.inflow_veh_h)
-            if p_ramp > 0:
-                ET.SubElement(
-                    root,
-                    "flow",
-                    {"id": f"{ramp.id}_{period.label}", "route": f"{ramp.id}_to_end",
-                     "departLane": "0", "probability": _fmt(p_ramp)} | common,
-                )
+        flows = [
+            (
+                f"entrance_{period.label}_lane{lane}",
+                "from_entrance",
+                lane,
+                _units.veh_h_to_veh_per_step(period.inflow_veh_h) / lanes,
+            )
+            for lane in range(lanes)
+        ]
+        flows.extend(
+            (
+                f"{ramp.id}_{period.label}",
+                f"{ramp.id}_to_end",
+                0,
+                _units.veh_h_to_veh_per_step(
+                    topology.on_ramps[ramp.index].share * period.inflow_veh_h
+                ),
+            )
+            for ramp in layout.on_ramps
+        )
+        for flow_id, route, lane, probability in flows:
+            if probability <= 0:
+                continue
+            attrs = {
+                "id": flow_id,
+                "route": route,
+                "departLane": str(lane),
+                "probability": _fmt(probability),
+            }
+            ET.SubElement(root, "flow", attrs | common)
+
+
+def write_routes(topology: Topology, layout: Layout, path: Path, *, car_following: str) -> Path:
+    """Write the vehicle types, routes and flows (``.rou.xml``) and return its path."""
+    root = ET.Element("routes")
+    dist = ET.SubElement(root, "vTypeDistribution", {"id": "mix"})
+    for name, attrs in vehicle_types(topology, car_following).items():
+        if attrs["probability"] <= 0:
+            continue
+        values = {k: _fmt(v) if isinstance(v, float) else str(v) for k, v in attrs.items()}
+        ET.SubElement(dist, "vType", {"id": name} | values)
+    _routes(root, topology, layout)
+    _flows(root, topology, layout)
     ET.indent(root)
     ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)
     return path
-
-
-def _attr(value: Any) -> str:
-    if isinstance(value, float):
-        return _fmt(value)
-    return str(value)

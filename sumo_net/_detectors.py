@@ -1,5 +1,4 @@
-"""SUMO detectors at every topology detector, and the CA's detector table built from
-SUMO's own detector output files.
+"""SUMO detectors at every topology detector, and the CA's detector table from their files.
 
 A topology detector at x covers all lanes of [x, x + length). In SUMO it is:
 
@@ -21,15 +20,20 @@ from __future__ import annotations
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
 from mchca import _units
-from mchca._topology import Topology
+from mchca._output import DETECTOR_COLUMNS
 from sumo_net._demand import VEHICLE_LENGTH_M
 from sumo_net._network import EXIT_EDGE_ID, Layout
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    from mchca._topology import Topology
 
 E2_FILE = "detectors_e2.csv"
 E1_FILE = "detectors_e1.csv"
@@ -99,7 +103,9 @@ def detector_plans(topology: Topology, layout: Layout) -> list[DetectorPlan]:
                 continue
             main_lanes_m += (hi - lo) * edge.main_lanes
             areas.extend(
-                AreaPiece(f"d{i}_area_e{k}_l{lane}", f"{edge.id}_{lane}", lo - edge.start_m, hi - lo)
+                AreaPiece(
+                    f"d{i}_area_e{k}_l{lane}", f"{edge.id}_{lane}", lo - edge.start_m, hi - lo
+                )
                 for lane in range(edge.lanes)
             )
         edge = layout.edges[layout.edge_index_at(start)]
@@ -112,7 +118,7 @@ def detector_plans(topology: Topology, layout: Layout) -> list[DetectorPlan]:
 
 
 def gate_plan(layout: Layout, detection_interval_s: float) -> GatePlan | None:
-    """The gate's detectors, with a window of whole cycles close to the detection interval."""
+    """Place the gate's detectors, with a window of whole cycles near the detection interval."""
     if layout.toll is None:
         return None
     cycle = layout.toll.cycle_s
@@ -150,32 +156,52 @@ def write_additional(
             ET.SubElement(
                 root,
                 "laneAreaDetector",
-                {"id": area.id, "lane": area.lane, "pos": _fmt(area.pos_m),
-                 "length": _fmt(area.length_m), "period": period,
-                 "file": f"{output_dir}/{E2_FILE}"},
+                {
+                    "id": area.id,
+                    "lane": area.lane,
+                    "pos": _fmt(area.pos_m),
+                    "length": _fmt(area.length_m),
+                    "period": period,
+                    "file": f"{output_dir}/{E2_FILE}",
+                },
             )
         for loop_id, lane, pos in plan.loops:
             ET.SubElement(
                 root,
                 "inductionLoop",
-                {"id": loop_id, "lane": lane, "pos": _fmt(pos), "period": period,
-                 "file": f"{output_dir}/{E1_FILE}"},
+                {
+                    "id": loop_id,
+                    "lane": lane,
+                    "pos": _fmt(pos),
+                    "period": period,
+                    "file": f"{output_dir}/{E1_FILE}",
+                },
             )
     if gate is not None:
         for area in gate.queues:
             ET.SubElement(
                 root,
                 "laneAreaDetector",
-                {"id": area.id, "lane": area.lane, "pos": _fmt(area.pos_m),
-                 "length": _fmt(area.length_m), "period": str(gate.window_s),
-                 "file": f"{output_dir}/{GATE_E2_FILE}"},
+                {
+                    "id": area.id,
+                    "lane": area.lane,
+                    "pos": _fmt(area.pos_m),
+                    "length": _fmt(area.length_m),
+                    "period": str(gate.window_s),
+                    "file": f"{output_dir}/{GATE_E2_FILE}",
+                },
             )
         for loop_id, lane, pos in gate.loops:
             ET.SubElement(
                 root,
                 "inductionLoop",
-                {"id": loop_id, "lane": lane, "pos": _fmt(pos), "period": str(gate.window_s),
-                 "file": f"{output_dir}/{GATE_E1_FILE}"},
+                {
+                    "id": loop_id,
+                    "lane": lane,
+                    "pos": _fmt(pos),
+                    "period": str(gate.window_s),
+                    "file": f"{output_dir}/{GATE_E1_FILE}",
+                },
             )
     ET.indent(root)
     ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)
@@ -194,7 +220,7 @@ def read_sumo_csv(path: Path) -> pd.DataFrame:
 def detector_table(
     plans: list[DetectorPlan], output_dir: Path, *, schedule_start_s: float
 ) -> pd.DataFrame:
-    """The CA's detector table (``mchca._output.DETECTOR_COLUMNS``) from SUMO's outputs.
+    """Build the CA's detector table (``DETECTOR_COLUMNS``) from SUMO's output files.
 
     Density: vehicles in the stretch, as the time average of the length they occupy on
     the E2 detectors divided by the vehicle length (a vehicle half on the stretch counts
@@ -207,17 +233,13 @@ def detector_table(
     area_owner = {a.id: p.detector for p in plans for a in p.areas}
     area_len = {a.id: a.length_m for p in plans for a in p.areas}
     loop_owner = {lid: p.detector for p in plans for lid, _lane, _pos in p.loops}
-    columns = [
-        "detector", "position_m", "t_start_min", "t_end_min",
-        "density_veh_km_lane", "flow_veh_h", "speed_km_h",
-    ]
     if areas.empty or loops.empty:
-        return pd.DataFrame(columns=columns)
+        return pd.DataFrame(columns=list(DETECTOR_COLUMNS))
     areas = areas[areas["begin"] >= schedule_start_s - 1e-6].copy()
     loops = loops[loops["begin"] >= schedule_start_s - 1e-6].copy()
     areas["detector"] = areas["id"].map(area_owner)
-    areas["vehicles"] = areas["meanOccupancy"] / 100.0 * areas["id"].map(area_len) / (
-        VEHICLE_LENGTH_M
+    areas["vehicles"] = (
+        areas["meanOccupancy"] / 100.0 * areas["id"].map(area_len) / (VEHICLE_LENGTH_M)
     )
     areas["speed_seconds"] = np.where(
         areas["sampledSeconds"] > 0, areas["meanSpeed"] * areas["sampledSeconds"], 0.0
@@ -241,9 +263,9 @@ def detector_table(
             "flow_veh_h": table["nVehContrib"].fillna(0) * 3600.0 / duration,
             "speed_km_h": np.where(
                 table["sampledSeconds"] > 0,
-                table["speed_seconds"] / table["sampledSeconds"].where(
-                    table["sampledSeconds"] > 0
-                ) * 3.6,
+                table["speed_seconds"]
+                / table["sampledSeconds"].where(table["sampledSeconds"] > 0)
+                * 3.6,
                 np.nan,
             ),
         }
@@ -283,8 +305,8 @@ class GateMeasurement:
         """Mean outflow of a saturated booth lane times the booths (veh/h), or None."""
         if self.booth_saturated_windows == 0:
             return None
-        per_booth = self.booth_saturated_passed * 3600.0 / (
-            self.booth_saturated_windows * self.window_s
+        per_booth = (
+            self.booth_saturated_passed * 3600.0 / (self.booth_saturated_windows * self.window_s)
         )
         return per_booth * self.booths
 

@@ -1,10 +1,11 @@
-"""The SUMO network of a topology: plain-XML nodes, edges, connections and the toll gate,
-turned into a ``.net.xml`` by ``netconvert``.
+"""The SUMO network of a topology, turned into a ``.net.xml`` by ``netconvert``.
 
-The road runs along the x axis from x = 0. There is a node at every section boundary and
-at both ends of every ramp's auxiliary lane, each edge's length is set explicitly and the
-network has no internal (junction) lanes, so a distance along the main road in SUMO equals
-the position in metres in the topology file. Lanes are numbered from the right in both.
+Plain-XML nodes, edges, connections and the toll gate are written first. The road runs
+along the x axis from x = 0. There is a node at every section boundary and at both ends
+of every ramp's auxiliary lane (and every kilometre or so, see :data:`MAX_EDGE_M`), each
+edge's length is set explicitly and the network has no internal (junction) lanes, so a
+distance along the main road in SUMO equals the position in metres in the topology file.
+Lanes are numbered from the right in both.
 
 - A narrowing: the leftmost lanes have no connection onward, so they end and their
   vehicles must merge (the CA's "lane drop on the left").
@@ -19,17 +20,20 @@ the position in metres in the topology file. Lanes are numbered from the right i
 
 from __future__ import annotations
 
+import itertools
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from mchca import _units
 from mchca._errors import OptionError
-from mchca._topology import Topology
 from sumo_net._binaries import run_tool
+
+if TYPE_CHECKING:
+    from mchca._topology import Topology
 
 RAMP_EDGE_M = 100.0
 """Length of the on-ramp feeder and off-ramp edges outside the road (m)."""
@@ -105,9 +109,10 @@ class RampEdge:
 
 @dataclass(frozen=True)
 class TollGate:
-    """The toll as a traffic light with a static program that releases one vehicle per
-    booth lane per release: ``releases`` releases (1 s green, 1 s yellow, then red) in a
-    cycle of ``cycle_s`` seconds, so capacity = booths x releases x 3600 / cycle_s veh/h.
+    """The toll as a traffic light whose static program releases one vehicle per booth lane.
+
+    ``releases`` releases (1 s green, 1 s yellow, then red) in a cycle of ``cycle_s``
+    seconds, so capacity = booths x releases x 3600 / cycle_s veh/h.
     """
 
     booths: int
@@ -121,7 +126,7 @@ class TollGate:
         return self.booths * self.releases * 3600.0 / self.cycle_s
 
     def phases(self) -> list[tuple[int, str]]:
-        """The program as (duration s, state) pairs, one state letter per booth lane."""
+        """Return the program as (duration s, state) pairs, one state letter per booth lane."""
         out: list[tuple[int, str]] = []
         for red in self.red_s:
             out.append((1, "G" * self.booths))
@@ -159,7 +164,7 @@ class Layout:
         raise KeyError(msg)
 
     def main_route(self, first: int = 0, last: int | None = None) -> list[str]:
-        """Main edges from index ``first`` to ``last`` (inclusive; default: to the exit)."""
+        """Return the main edges from ``first`` to ``last`` (inclusive; default: to the exit)."""
         if last is None:
             return [e.id for e in self.edges[first:]] + [EXIT_EDGE_ID]
         return [e.id for e in self.edges[first : last + 1]]
@@ -173,7 +178,7 @@ class Layout:
 
 
 def toll_gate(capacity_veh_h: float, booths: int) -> TollGate:
-    """The static gate program whose capacity matches ``capacity_veh_h`` (veh/h, all booths).
+    """Build the static gate program whose capacity is ``capacity_veh_h`` (veh/h, all booths).
 
     Releases per second per booth lane, rho = capacity / (3600 booths), is approximated by
     a fraction k / C with whole seconds C <= MAX_CYCLE_S; each release takes 2 s (green
@@ -223,7 +228,7 @@ def _section_speed_m_s(topology: Topology, position_m: float) -> tuple[float, st
 
 
 def _aux_stretches(topology: Topology) -> list[tuple[float, float, AuxKind, int]]:
-    """The auxiliary-lane stretches (start m, end m, kind, ramp index), checked for SUMO."""
+    """List the auxiliary-lane stretches (start m, end m, kind, ramp index), checked."""
     stretches: list[tuple[float, float, AuxKind, int]] = []
     for kind, ramps in (("on", topology.on_ramps), ("off", topology.off_ramps)):
         for i, ramp in enumerate(ramps):
@@ -235,16 +240,22 @@ def _aux_stretches(topology: Topology) -> list[tuple[float, float, AuxKind, int]
                 )
                 raise OptionError(msg)
             end = ramp.position_m + ramp.length_m
-            if end > topology.sections[-1].start_m + 1e-6:
+            if end > topology.road.length_m - 1e-6:
                 msg = (
-                    f"{entry}: the ramp reaches into the last section (from "
-                    f"{topology.sections[-1].start_m:g} m); the SUMO twin needs it to end "
-                    "before the last section"
+                    f"{entry}: the ramp ends at the road end ({topology.road.length_m:g} m); "
+                    "the SUMO twin needs some road after it: move it upstream"
+                )
+                raise OptionError(msg)
+            plaza = topology.sections[-1].start_m
+            if topology.toll is not None and end > plaza + 1e-6:
+                msg = (
+                    f"{entry}: the ramp reaches into the toll plaza (the last section, from "
+                    f"{plaza:g} m); the SUMO twin needs it to end before the plaza"
                 )
                 raise OptionError(msg)
             stretches.append((ramp.position_m, end, kind, i))  # type: ignore[arg-type]
     stretches.sort()
-    for (s0, e0, k0, i0), (s1, _e1, k1, i1) in zip(stretches, stretches[1:], strict=False):
+    for (s0, e0, k0, i0), (s1, _e1, k1, i1) in itertools.pairwise(stretches):
         if s1 < e0 - 1e-6:
             msg = (
                 f"{k0}_ramps[{i0}] and {k1}_ramps[{i1}]: their auxiliary lanes overlap "
@@ -257,7 +268,7 @@ def _aux_stretches(topology: Topology) -> list[tuple[float, float, AuxKind, int]
 def _split_long(points: list[float], max_edge_m: float) -> list[float]:
     """Add evenly spaced break points to every gap longer than ``max_edge_m``."""
     out = [points[0]]
-    for start, end in zip(points, points[1:], strict=False):
+    for start, end in itertools.pairwise(points):
         pieces = math.ceil((end - start) / max_edge_m - 1e-9)
         out.extend(start + (end - start) * k / pieces for k in range(1, pieces))
         out.append(end)
@@ -277,7 +288,7 @@ def road_layout(topology: Topology, max_edge_m: float = MAX_EDGE_M) -> Layout:
         cuts.update((start, end))
     points = _split_long(sorted(cuts), max_edge_m)
     edges: list[MainEdge] = []
-    for k, (start, end) in enumerate(zip(points, points[1:], strict=False)):
+    for k, (start, end) in enumerate(itertools.pairwise(points)):
         middle = 0.5 * (start + end)
         aux: AuxKind | None = None
         ramp_index: int | None = None
@@ -340,11 +351,9 @@ def _connections(layout: Layout) -> list[dict[str, str]]:
     out: list[dict[str, str]] = []
 
     def link(src: str, src_lane: int, dst: str, dst_lane: int) -> None:
-        out.append(
-            {"from": src, "to": dst, "fromLane": str(src_lane), "toLane": str(dst_lane)}
-        )
+        out.append({"from": src, "to": dst, "fromLane": str(src_lane), "toLane": str(dst_lane)})
 
-    for a, b in zip(layout.edges, layout.edges[1:], strict=False):
+    for a, b in itertools.pairwise(layout.edges):
         same_aux = a.aux is not None and a.aux == b.aux and a.ramp_index == b.ramp_index
         for k in range(min(a.main_lanes, b.main_lanes)):
             link(a.id, a.first_main_lane + k, b.id, b.first_main_lane + k)
@@ -367,11 +376,10 @@ def _write_xml(root: ET.Element, path: Path) -> None:
     ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)
 
 
-def write_plain_xml(layout: Layout, directory: Path, name: str = "road") -> dict[str, Path]:
-    """Write ``name.nod.xml``, ``.edg.xml``, ``.con.xml`` and ``.tll.xml``; return them."""
+def _nodes_xml(layout: Layout) -> ET.Element:
+    """Build the nodes: every main edge boundary (the toll's is a traffic light), ramp ends."""
     nodes = ET.Element("nodes")
-    positions = [e.start_m for e in layout.edges] + [layout.road_length_m]
-    for x in positions:
+    for x in [e.start_m for e in layout.edges] + [layout.road_length_m]:
         attrs = {"id": _node_id(x), "x": _fmt(x), "y": "0", "type": "priority"}
         if layout.toll is not None and math.isclose(x, layout.road_length_m):
             attrs.update(type="traffic_light", tl=TOLL_TLS_ID)
@@ -381,116 +389,130 @@ def write_plain_xml(layout: Layout, directory: Path, name: str = "road") -> dict
     edge_start = layout.edge_start_m()
     edge_end = {e.id: e.end_m for e in layout.edges}
     for ramp in layout.on_ramps:
-        x = edge_start[ramp.main_edge]
-        ET.SubElement(
-            nodes,
-            "node",
-            {"id": f"{ramp.id}_start", "x": _fmt(x - RAMP_EDGE_M), "y": _fmt(-RAMP_OFFSET_M)},
-        )
+        x = edge_start[ramp.main_edge] - RAMP_EDGE_M
+        attrs = {"id": f"{ramp.id}_start", "x": _fmt(x), "y": _fmt(-RAMP_OFFSET_M)}
+        ET.SubElement(nodes, "node", attrs)
     for ramp in layout.off_ramps:
-        x = edge_end[ramp.main_edge]
-        ET.SubElement(
-            nodes,
-            "node",
-            {"id": f"{ramp.id}_end", "x": _fmt(x + RAMP_EDGE_M), "y": _fmt(-RAMP_OFFSET_M)},
-        )
+        x = edge_end[ramp.main_edge] + RAMP_EDGE_M
+        attrs = {"id": f"{ramp.id}_end", "x": _fmt(x), "y": _fmt(-RAMP_OFFSET_M)}
+        ET.SubElement(nodes, "node", attrs)
+    return nodes
 
-    edges = ET.Element("edges")
-    for e in layout.edges:
-        ET.SubElement(
-            edges,
-            "edge",
-            {
-                "id": e.id,
-                "from": _node_id(e.start_m),
-                "to": _node_id(e.end_m),
-                "numLanes": str(e.lanes),
-                "speed": _fmt(e.speed_m_s),
-                "length": _fmt(e.length_m),
-                "priority": "2",
-                "name": e.section,
-            },
-        )
+
+def _edge(
+    parent: ET.Element,
+    edge_id: str,
+    ends: tuple[str, str],
+    *,
+    lanes: int,
+    speed_m_s: float,
+    length_m: float,
+    name: str,
+) -> None:
+    """Append one plain-XML edge (speed m/s, length m)."""
     ET.SubElement(
-        edges,
+        parent,
         "edge",
         {
-            "id": EXIT_EDGE_ID,
-            "from": _node_id(layout.road_length_m),
-            "to": "exit_end",
-            "numLanes": str(layout.exit_lanes),
-            "speed": _fmt(layout.exit_speed_m_s),
-            "length": _fmt(EXIT_EDGE_M),
-            "priority": "2",
-            "name": "after the toll" if layout.toll else "after the road end",
+            "id": edge_id,
+            "from": ends[0],
+            "to": ends[1],
+            "numLanes": str(lanes),
+            "speed": _fmt(speed_m_s),
+            "length": _fmt(length_m),
+            "priority": "1" if edge_id.startswith(("onramp", "offramp")) else "2",
+            "name": name,
         },
     )
-    for ramp in layout.on_ramps:
-        ET.SubElement(
-            edges,
-            "edge",
-            {
-                "id": ramp.id,
-                "from": f"{ramp.id}_start",
-                "to": _node_id(edge_start[ramp.main_edge]),
-                "numLanes": "1",
-                "speed": _fmt(ramp.speed_m_s),
-                "length": _fmt(RAMP_EDGE_M),
-                "priority": "1",
-                "name": f"on-ramp {ramp.name}",
-            },
-        )
-    for ramp in layout.off_ramps:
-        ET.SubElement(
-            edges,
-            "edge",
-            {
-                "id": ramp.id,
-                "from": _node_id(edge_end[ramp.main_edge]),
-                "to": f"{ramp.id}_end",
-                "numLanes": "1",
-                "speed": _fmt(ramp.speed_m_s),
-                "length": _fmt(RAMP_EDGE_M),
-                "priority": "1",
-                "name": f"off-ramp {ramp.name}",
-            },
-        )
 
+
+def _edges_xml(layout: Layout) -> ET.Element:
+    """Build the edges, lengths explicit: the main road, the exit behind its end, ramps."""
+    edges = ET.Element("edges")
+    for e in layout.edges:
+        ends = (_node_id(e.start_m), _node_id(e.end_m))
+        _edge(
+            edges,
+            e.id,
+            ends,
+            lanes=e.lanes,
+            speed_m_s=e.speed_m_s,
+            length_m=e.length_m,
+            name=e.section,
+        )
+    end_name = "after the toll" if layout.toll else "after the road end"
+    ends = (_node_id(layout.road_length_m), "exit_end")
+    _edge(
+        edges,
+        EXIT_EDGE_ID,
+        ends,
+        lanes=layout.exit_lanes,
+        speed_m_s=layout.exit_speed_m_s,
+        length_m=EXIT_EDGE_M,
+        name=end_name,
+    )
+    edge_start = layout.edge_start_m()
+    edge_end = {e.id: e.end_m for e in layout.edges}
+    ramps = [
+        (r, (f"{r.id}_start", _node_id(edge_start[r.main_edge])), "on-ramp")
+        for r in layout.on_ramps
+    ] + [
+        (r, (_node_id(edge_end[r.main_edge]), f"{r.id}_end"), "off-ramp") for r in layout.off_ramps
+    ]
+    for ramp, ends, kind in ramps:
+        _edge(
+            edges,
+            ramp.id,
+            ends,
+            lanes=1,
+            speed_m_s=ramp.speed_m_s,
+            length_m=RAMP_EDGE_M,
+            name=f"{kind} {ramp.name}",
+        )
+    return edges
+
+
+def _tll_xml(layout: Layout) -> ET.Element:
+    """Build the toll gate's static program and the booth connections it controls."""
+    tll = ET.Element("tlLogics")
+    if layout.toll is None:
+        return tll
+    attrs = {"id": TOLL_TLS_ID, "type": "static", "programID": "0", "offset": "0"}
+    logic = ET.SubElement(tll, "tlLogic", attrs)
+    for duration, state in layout.toll.phases():
+        ET.SubElement(logic, "phase", {"duration": str(duration), "state": state})
+    last = layout.edges[-1]
+    for k in range(last.lanes):
+        ET.SubElement(
+            tll,
+            "connection",
+            {
+                "from": last.id,
+                "to": EXIT_EDGE_ID,
+                "fromLane": str(k),
+                "toLane": str(k),
+                "tl": TOLL_TLS_ID,
+                "linkIndex": str(k),
+            },
+        )
+    return tll
+
+
+def write_plain_xml(layout: Layout, directory: Path, name: str = "road") -> dict[str, Path]:
+    """Write ``name.nod.xml``, ``.edg.xml``, ``.con.xml`` and ``.tll.xml``; return them."""
     connections = ET.Element("connections")
     for attrs in _connections(layout):
         ET.SubElement(connections, "connection", attrs)
-
-    tll = ET.Element("tlLogics")
-    if layout.toll is not None:
-        logic = ET.SubElement(
-            tll, "tlLogic", {"id": TOLL_TLS_ID, "type": "static", "programID": "0", "offset": "0"}
-        )
-        for duration, state in layout.toll.phases():
-            ET.SubElement(logic, "phase", {"duration": str(duration), "state": state})
-        last = layout.edges[-1]
-        for k in range(last.lanes):
-            ET.SubElement(
-                tll,
-                "connection",
-                {
-                    "from": last.id,
-                    "to": EXIT_EDGE_ID,
-                    "fromLane": str(k),
-                    "toLane": str(k),
-                    "tl": TOLL_TLS_ID,
-                    "linkIndex": str(k),
-                },
-            )
-
-    files = {
-        "nodes": directory / f"{name}.nod.xml",
-        "edges": directory / f"{name}.edg.xml",
-        "connections": directory / f"{name}.con.xml",
-        "tllogic": directory / f"{name}.tll.xml",
+    roots = {
+        "nodes": (_nodes_xml(layout), "nod"),
+        "edges": (_edges_xml(layout), "edg"),
+        "connections": (connections, "con"),
+        "tllogic": (_tll_xml(layout), "tll"),
     }
-    for key, root in (("nodes", nodes), ("edges", edges), ("connections", connections)):
+    files: dict[str, Path] = {}
+    for key, (root, suffix) in roots.items():
+        files[key] = directory / f"{name}.{suffix}.xml"
         _write_xml(root, files[key])
-    _write_xml(tll, files["tllogic"])
     return files
 
 
@@ -517,9 +539,10 @@ nothing guessed or joined (the topology says what there is)."""
 
 
 def build_network(topology: Topology, directory: str | Path, name: str = "road") -> Path:
-    """Write the plain-XML files of ``topology`` into ``directory`` and run netconvert on
-    them; return the ``.net.xml`` path. A netconvert failure is an OptionError with
-    netconvert's own message."""
+    """Write the plain-XML files of ``topology`` and run netconvert; return the .net.xml.
+
+    A netconvert failure is an OptionError with netconvert's own message.
+    """
     target = Path(directory)
     target.mkdir(parents=True, exist_ok=True)
     layout = road_layout(topology)

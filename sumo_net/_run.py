@@ -1,8 +1,8 @@
 """Running the SUMO twin through libsumo and writing its outputs like the CA's.
 
-SUMO time starts at ``begin_s``, chosen so that the demand schedule starts on a detector
-interval boundary (SUMO aggregates detectors from the simulation begin); the warm-up runs
-before it. Every output's time 0 is the start of the schedule.
+SUMO time starts at 0 with the warm-up, rounded up to whole detector intervals so that the
+schedule starts on an interval boundary (:func:`sumo_net._demand.sumo_warmup_s`). Every
+output's time 0 is the start of the schedule.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -24,9 +24,14 @@ from tqdm import tqdm
 from mchca import _units
 from mchca._errors import OptionError
 from mchca._output import package_versions, staged_output_dir, write_detectors_csv, write_json
-from mchca._topology import Topology
 from sumo_net._binaries import ensure_sumo_home, sumo_binary
-from sumo_net._demand import check_car_following, dawdle_from_R, vehicle_types, write_routes
+from sumo_net._demand import (
+    check_car_following,
+    dawdle_sigma,
+    sumo_warmup_s,
+    vehicle_types,
+    write_routes,
+)
 from sumo_net._detectors import (
     DetectorPlan,
     GateMeasurement,
@@ -39,6 +44,11 @@ from sumo_net._detectors import (
     write_additional,
 )
 from sumo_net._network import Layout, build_network, road_layout
+
+if TYPE_CHECKING:
+    from types import ModuleType
+
+    from mchca._topology import Topology
 
 SPACETIME_BIN_M = 100.0
 """Space bin of ``spacetime.npz`` (m)."""
@@ -68,12 +78,6 @@ class SumoFiles:
     begin_s: int
     schedule_start_s: int
     end_s: int
-
-
-def _begin_s(topology: Topology) -> int:
-    """SUMO begin time that puts the schedule start on a detector interval boundary."""
-    interval = _units.s_to_steps(topology.detection.interval_s)
-    return (-topology.warmup_steps) % interval
 
 
 def sumo_options(topology: Topology, seed: int) -> list[tuple[str, str]]:
@@ -113,12 +117,10 @@ def write_sumo_files(
     (target / OUTPUT_DIR).mkdir(exist_ok=True)
     layout = road_layout(topology)
     net = build_network(topology, target)
-    begin = _begin_s(topology)
-    schedule_start = begin + topology.warmup_steps
+    begin = 0
+    schedule_start = sumo_warmup_s(topology)
     end = schedule_start + _units.min_to_steps(topology.demand.duration_min)
-    routes = write_routes(
-        topology, layout, target / "road.rou.xml", car_following=car_following, begin_s=begin
-    )
+    routes = write_routes(topology, layout, target / "road.rou.xml", car_following=car_following)
     plans = detector_plans(topology, layout)
     gate = gate_plan(layout, topology.detection.interval_s)
     additional = write_additional(
@@ -145,6 +147,8 @@ def write_sumo_files(
 
 @dataclass
 class _Counters:
+    """What one run counted while stepping (vehicles, vehicle-seconds, wall time)."""
+
     vehicle_updates: int = 0
     inserted_entrance: int = 0
     inserted_on_ramps: int = 0
@@ -153,14 +157,33 @@ class _Counters:
     backlog_at_end: int = 0
     sumo_wall_s: float = 0.0
     backlog_by_interval: list[dict[str, float]] = field(default_factory=list)
+    leaving_by_ramp: set[str] = field(default_factory=set)
+
+    def count_step(self, sim: ModuleType, off_ramps: set[str], *, warming_up: bool) -> None:
+        """Count one step: vehicles present, departures by origin, off-ramp arrivals.
+
+        One aggregate call per step plus one per departing vehicle (its route's last
+        edge), never a call per vehicle per step.
+        """
+        self.vehicle_updates += sim.vehicle.getIDCount()
+        for vehicle in sim.simulation.getDepartedIDList():
+            if vehicle.startswith("entrance_"):
+                self.inserted_entrance += 1
+                if off_ramps and sim.vehicle.getRoute(vehicle)[-1] in off_ramps:
+                    self.leaving_by_ramp.add(vehicle)
+            else:
+                self.inserted_on_ramps += 1
+            self.inserted_during_warmup += int(warming_up)
+        if self.leaving_by_ramp:
+            for vehicle in sim.simulation.getArrivedIDList():
+                if vehicle in self.leaving_by_ramp:
+                    self.leaving_by_ramp.discard(vehicle)
+                    self.exited_off_ramps += 1
 
 
-def _simulate(files: SumoFiles, fcd: Path, interval_s: int, progress: bool) -> _Counters:
-    """Step SUMO through libsumo from begin to end, counting vehicles in the network."""
-    ensure_sumo_home()
-    import libsumo  # noqa: PLC0415 - loaded only for a run
-
-    command = [
+def _sumo_command(files: SumoFiles, fcd: Path) -> list[str]:
+    """Return the SUMO command line: the config plus FCD snapshots for ``spacetime.npz``."""
+    return [
         str(sumo_binary("sumo")),
         "-c",
         str(files.config),
@@ -175,41 +198,34 @@ def _simulate(files: SumoFiles, fcd: Path, interval_s: int, progress: bool) -> _
         "--no-warnings",
         "true",
     ]
+
+
+def _simulate(files: SumoFiles, fcd: Path, interval_s: int, progress: bool) -> _Counters:
+    """Step SUMO through libsumo from begin to end, counting vehicles in the network."""
+    ensure_sumo_home()
+    import libsumo  # noqa: PLC0415 - loaded only for a run
+
     counters = _Counters()
-    off_ramp_routes = {f"entrance_to_{ramp.id}" for ramp in files.layout.off_ramps}
-    leaving_by_ramp: set[str] = set()
+    off_ramps = {ramp.id for ramp in files.layout.off_ramps}
     started = time.perf_counter()
     try:
-        libsumo.start(command)
+        libsumo.start(_sumo_command(files, fcd))
     except libsumo.TraCIException as err:
         msg = f"SUMO could not load the generated files in {files.directory}: {err}"
         raise OptionError(msg) from None
     total = files.end_s - files.begin_s
     bar = tqdm(
-        total=total, unit="sim s", desc="SUMO", file=sys.stderr, disable=not progress,
+        total=total,
+        unit="sim s",
+        desc="SUMO",
+        file=sys.stderr,
+        disable=not progress,
         mininterval=0.5,
     )
     try:
-        t = files.begin_s
-        updates = 0
-        while t < files.end_s:
+        for t in range(files.begin_s + 1, files.end_s + 1):
             libsumo.simulationStep()
-            t += 1
-            updates += libsumo.vehicle.getIDCount()
-            for vehicle in libsumo.simulation.getDepartedIDList():
-                if vehicle.startswith("entrance_"):
-                    counters.inserted_entrance += 1
-                    if off_ramp_routes and libsumo.vehicle.getRouteID(vehicle) in off_ramp_routes:
-                        leaving_by_ramp.add(vehicle)
-                else:
-                    counters.inserted_on_ramps += 1
-                if t <= files.schedule_start_s:
-                    counters.inserted_during_warmup += 1
-            if leaving_by_ramp:
-                for vehicle in libsumo.simulation.getArrivedIDList():
-                    if vehicle in leaving_by_ramp:
-                        leaving_by_ramp.discard(vehicle)
-                        counters.exited_off_ramps += 1
+            counters.count_step(libsumo, off_ramps, warming_up=t <= files.schedule_start_s)
             since = t - files.schedule_start_s
             if since >= 0 and since % interval_s == 0:
                 pending = len(libsumo.simulation.getPendingVehicles())
@@ -219,7 +235,6 @@ def _simulate(files: SumoFiles, fcd: Path, interval_s: int, progress: bool) -> _
             if (t - files.begin_s) % PROGRESS_CHUNK_S == 0:
                 bar.update(PROGRESS_CHUNK_S)
         bar.update(total - bar.n)
-        counters.vehicle_updates = updates
         counters.backlog_at_end = len(libsumo.simulation.getPendingVehicles())
     finally:
         bar.close()
@@ -269,9 +284,10 @@ def spacetime(
         np.add.at(counts, (ti[ok], bi[ok]), 1.0)
         np.add.at(speed_sum, (ti[ok], bi[ok]), v[ok])
     lanes = lane_count_per_bin(layout, SPACETIME_BIN_M)
-    widths_km = np.minimum(
-        SPACETIME_BIN_M, layout.road_length_m - np.arange(bins) * SPACETIME_BIN_M
-    ) / 1000.0
+    widths_km = (
+        np.minimum(SPACETIME_BIN_M, layout.road_length_m - np.arange(bins) * SPACETIME_BIN_M)
+        / 1000.0
+    )
     with np.errstate(invalid="ignore", divide="ignore"):
         density = counts / (widths_km * lanes)[None, :]
         speed = np.where(counts > 0, speed_sum / counts * 3.6, np.nan)
@@ -283,7 +299,7 @@ def spacetime(
     }
 
 
-def _json_safe(value: Any) -> Any:
+def _json_safe(value: object) -> object:
     if isinstance(value, Mapping):
         return {str(k): _json_safe(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
@@ -323,15 +339,13 @@ def _run_json(
             "saturated_windows": gate.saturated_windows if gate else 0,
             "saturated_outflow_veh_h": gate.saturated_outflow_veh_h if gate else None,
             "booth_saturated_windows": gate.booth_saturated_windows if gate else 0,
-            "booth_saturated_outflow_veh_h": (
-                gate.booth_saturated_outflow_veh_h if gate else None
-            ),
+            "booth_saturated_outflow_veh_h": (gate.booth_saturated_outflow_veh_h if gate else None),
             "max_window_outflow_veh_h": (
                 gate.max_window_passed * 3600.0 / gate.window_s if gate else None
             ),
             "passed": gate.passed_total if gate else 0,
         }
-    sigma = dawdle_from_R(topology.model.R, car_following)
+    sigma = dawdle_sigma(topology.model.R, car_following)
     return {
         "source": "sumo",
         "seed": seed,
@@ -363,8 +377,7 @@ def _run_json(
         "toll_outflow_veh_h": gate.saturated_outflow_veh_h if gate else None,
         "toll": toll,
         "warmup_steps": topology.warmup_steps,
-        "sumo_begin_s": files.begin_s,
-        "sumo_schedule_start_s": files.schedule_start_s,
+        "sumo_warmup_s": files.schedule_start_s - files.begin_s,
         "vehicle_types": vehicle_types(topology, car_following),
         "dawdling": {
             "R": topology.model.R,
@@ -389,8 +402,11 @@ def run_sumo_study(
     progress: bool = False,
     options: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Build the SUMO files, run SUMO through libsumo, write ``DIR/detectors.csv``,
-    ``DIR/run.json``, ``DIR/spacetime.npz`` and ``DIR/sumo/*``; return the directory.
+    """Build and run the SUMO twin of ``topology``; write its outputs into ``out_dir``.
+
+    ``DIR/detectors.csv`` (the CA's columns), ``DIR/run.json``, ``DIR/spacetime.npz`` and
+    the SUMO files in ``DIR/sumo/`` (``sumo-gui -c DIR/sumo/road.sumocfg`` replays it);
+    returns the directory.
 
     Output is staged, so a failure leaves ``out_dir`` as it was.
     """
@@ -414,7 +430,13 @@ def run_sumo_study(
             schedule_start_s=files.schedule_start_s,
             duration_s=files.end_s - files.schedule_start_s,
         )
-        np.savez_compressed(stage / "spacetime.npz", **arrays)
+        np.savez_compressed(
+            stage / "spacetime.npz",
+            position_m=arrays["position_m"],
+            t_start_min=arrays["t_start_min"],
+            density_veh_km_lane=arrays["density_veh_km_lane"],
+            speed_km_h=arrays["speed_km_h"],
+        )
         gate = gate_measurement(files.gate, output) if files.gate is not None else None
         stats = _statistics(output / "statistics.xml")
         info = _run_json(
@@ -430,4 +452,3 @@ def run_sumo_study(
         )
         write_json(stage / "run.json", info)
     return Path(out_dir)
-

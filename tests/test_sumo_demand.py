@@ -6,17 +6,19 @@ from __future__ import annotations
 import json
 import math
 import xml.etree.ElementTree as ET
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 import pytest
 
 from mchca import OptionError, Topology, topology_from_dict
-from sumo_net import dawdle_from_R, road_layout, run_sumo_study, vehicle_types, write_routes
+from sumo_net import dawdle_sigma, road_layout, run_sumo_study, vehicle_types, write_routes
 
 PERIODS = [(8.0, 700.0), (8.0, 1400.0), (4.0, 0.0)]
 """(minutes, veh/h) of the demand test: two free-flow periods, then an empty one."""
+
+if TYPE_CHECKING:
+    from pathlib import Path
 
 
 def _free_road(**model: Any) -> dict[str, Any]:
@@ -65,25 +67,26 @@ def test_vehicle_types_copy_the_ca_vehicles(topology: Topology) -> None:
 
 
 @pytest.mark.parametrize("R", [0.0, 0.2, 0.45])
-def test_dawdling_mapping_from_R(R: float) -> None:
+def test_dawdling_mapping_from_r(R: float) -> None:
     # Krauss dawdles sigma * accel * U(0,1) every step; the CA one cell (= accel * 1 s)
     # with probability R. Equal mean slowdowns: sigma * accel / 2 = R * accel.
-    assert dawdle_from_R(R, "krauss") / 2 == pytest.approx(R)
-    assert dawdle_from_R(R, "nasch") == pytest.approx(R)
-    assert dawdle_from_R(R, "idm") is None
-    assert dawdle_from_R(0.8, "krauss") == 1.0  # SUMO's sigma cannot exceed 1
+    sigma = dawdle_sigma(R, "krauss")
+    assert sigma is not None
+    assert sigma / 2 == pytest.approx(R)
+    assert dawdle_sigma(R, "nasch") == pytest.approx(R)
+    assert dawdle_sigma(R, "idm") is None
+    assert dawdle_sigma(0.8, "krauss") == 1.0  # SUMO's sigma cannot exceed 1
 
 
 def test_flows_cover_the_schedule_with_its_rates(topology: Topology, tmp_path: Path) -> None:
     layout = road_layout(topology)
-    path = write_routes(topology, layout, tmp_path / "r.rou.xml", car_following="nasch",
-                        begin_s=100)
+    path = write_routes(topology, layout, tmp_path / "r.rou.xml", car_following="nasch")
     flows = ET.parse(path).getroot().findall("flow")
     rate: dict[tuple[int, int], float] = {}
     for flow in flows:
         key = (int(flow.get("begin", "")), int(flow.get("end", "")))
         rate[key] = rate.get(key, 0.0) + float(flow.get("probability", "")) * 3600
-    t = 100
+    t = 0
     for minutes, inflow in PERIODS:
         end = t + round(minutes * 60)
         if inflow > 0:
@@ -97,9 +100,9 @@ def test_flows_cover_the_schedule_with_its_rates(topology: Topology, tmp_path: P
     assert sum(probabilities.values()) == pytest.approx(1.0)
 
 
-def _binomial_sigma(topology: Topology, ramp_share: float, off_share: float = 0.0) -> tuple[
-    float, float
-]:
+def _binomial_sigma(
+    topology: Topology, ramp_share: float, off_share: float = 0.0
+) -> tuple[float, float]:
     """Mean and standard deviation of the vehicles the schedule asks for (Bernoulli
     trials every second on each entry lane, and on the ramp)."""
     mean = var = 0.0
@@ -127,7 +130,9 @@ def test_entrance_flow_per_period_matches_the_schedule(run_dir: Path) -> None:
     at_entrance = table[table["detector"] == "entrance"]
     t = 0.0
     for minutes, inflow in PERIODS:
-        rows = at_entrance[(at_entrance["t_start_min"] >= t) & (at_entrance["t_end_min"] <= t + minutes)]
+        rows = at_entrance[
+            (at_entrance["t_start_min"] >= t) & (at_entrance["t_end_min"] <= t + minutes)
+        ]
         count = float((rows["flow_veh_h"] * (rows["t_end_min"] - rows["t_start_min"]) / 60).sum())
         expected = inflow * minutes / 60
         p = inflow / 3600 / 2
@@ -151,12 +156,11 @@ def test_dropped_inflow_is_counted_not_queued(tmp_path: Path) -> None:
     data["demand"]["periods"] = [{"duration_min": 5.0, "inflow_veh_h": 3600.0}]
     info_dir = run_sumo_study(topology_from_dict(data), tmp_path / "drop")
     info = json.loads((info_dir / "run.json").read_text())
-    assert info["backlog_at_end"] == 0
+    assert info["backlog_at_end"] <= 2  # at most the last step's vehicle of each flow
     assert info["dropped"] > 0
     assert info["dropped"] + info["inserted"] > 0.9 * 3600 * 5 / 60
 
 
 def test_unknown_car_following_model_is_refused(topology: Topology, tmp_path: Path) -> None:
     with pytest.raises(OptionError, match="krauss, nasch, idm"):
-        write_routes(topology, road_layout(topology), tmp_path / "r.xml",
-                     car_following="wiedemann", begin_s=0)
+        write_routes(topology, road_layout(topology), tmp_path / "r.xml", car_following="wiedemann")

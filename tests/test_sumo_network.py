@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import math
 from fractions import Fraction
-from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import pytest
 import sumolib
@@ -16,6 +15,9 @@ from mchca import OptionError, Topology, topology_from_dict
 from sumo_net import build_network, detector_plans, road_layout, sumo_binary, toll_gate
 from sumo_net._binaries import run_tool
 from sumo_net._network import EXIT_EDGE_ID, MAX_EDGE_M, TOLL_TLS_ID
+
+if TYPE_CHECKING:
+    from pathlib import Path
 
 
 def _road(**changes: Any) -> dict[str, Any]:
@@ -130,14 +132,13 @@ def test_on_ramp_feeds_an_acceleration_lane_that_ends(
     assert froms == list(range(1, last.lanes))
 
 
-def test_off_ramp_leaves_from_a_deceleration_lane(
-    net: sumolib.net.Net, topology: Topology
-) -> None:
+def test_off_ramp_leaves_from_a_deceleration_lane(net: sumolib.net.Net, topology: Topology) -> None:
     layout = road_layout(topology)
     ramp = layout.off_ramps[0]
     last = layout.edges[layout.edge_index(ramp.main_edge)]
-    assert last.end_m == pytest.approx(sum(topology.off_ramps[0].model_dump(
-        include={"position_m", "length_m"}).values()))
+    assert last.end_m == pytest.approx(
+        sum(topology.off_ramps[0].model_dump(include={"position_m", "length_m"}).values())
+    )
     assert (0, ramp.id, 0) in _outgoing(net.getEdge(last.id))
     first = min((e for e in layout.edges if e.aux == "off"), key=lambda e: e.start_m)
     before = layout.edges[layout.edge_index(first.id) - 1]
