@@ -17,9 +17,9 @@ import math
 import multiprocessing
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+import traceback
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from comparison._align import load_source
 from comparison._analysis import analyse
@@ -35,6 +35,9 @@ from mchca._topology import (
     topology_from_dict,
 )
 from mchca._units import km_h_to_m_s, s_to_steps
+
+if TYPE_CHECKING:
+    from multiprocessing.connection import Connection
 
 PAIR_WARMUP_TRAVERSALS = 2
 """The pair's warm-up: this many road crossings by a slow vehicle at its top speed."""
@@ -78,29 +81,60 @@ def pair_topology(
     return topology, note
 
 
-def _run_sumo(
-    topology_data: dict[str, Any],
-    out_dir: str,
-    seed: int,
-    car_following: str,
-    options: dict[str, Any],
-) -> str:
-    """Worker of the second process: run SUMO; errors come back as one-line OptionErrors."""
-    from sumo_net import run_sumo_study  # noqa: PLC0415 - only the worker needs SUMO
-
+def _sumo_worker(connection: Connection, job: dict[str, Any]) -> None:
+    """Body of the second process: run SUMO and send back ("ok", path) or ("error", text)."""
     try:
-        topology = topology_from_dict(topology_data, "<pair topology>")
+        from sumo_net import run_sumo_study  # noqa: PLC0415 - only the worker needs SUMO
+
+        topology = topology_from_dict(job["topology"], "<pair topology>")
         path = run_sumo_study(
             topology,
-            Path(out_dir),
-            seed=seed,
-            car_following=car_following,
+            Path(job["out_dir"]),
+            seed=job["seed"],
+            car_following=job["car_following"],
             progress=False,
-            options=options,
+            options=job["options"],
         )
+        connection.send(("ok", str(path)))
     except MchcaError as err:
-        raise OptionError(f"SUMO: {err}") from None
-    return str(path)
+        connection.send(("error", str(err)))
+    except Exception as err:  # noqa: BLE001 - any failure must reach the parent as text
+        connection.send(("crash", "".join(traceback.format_exception(err))))
+    finally:
+        connection.close()
+
+
+class _SumoProcess:
+    """SUMO in a spawned process (it shares no state with this one); killed on failure."""
+
+    def __init__(self, job: dict[str, Any]) -> None:
+        context = multiprocessing.get_context("spawn")
+        self._receiver, sender = context.Pipe(duplex=False)
+        self._process = context.Process(target=_sumo_worker, args=(sender, job), daemon=True)
+        self._process.start()
+        sender.close()
+
+    def result(self) -> Path:
+        """Wait for SUMO; its errors become one-line OptionErrors."""
+        try:
+            status, text = self._receiver.recv()
+        except EOFError:
+            self._process.join()
+            msg = f"SUMO: its process ended without a result (exit code {self._process.exitcode})"
+            raise OptionError(msg) from None
+        self._process.join()
+        if status == "ok":
+            return Path(text)
+        if status == "error":
+            raise OptionError(f"SUMO: {text}")
+        msg = f"SUMO failed in its process:\n{text}"
+        raise RuntimeError(msg)
+
+    def stop(self) -> None:
+        """Kill SUMO (when the CA failed or the user interrupted)."""
+        if self._process.is_alive():
+            self._process.terminate()
+        self._process.join()
 
 
 def _run_ca(
@@ -137,22 +171,24 @@ def run_pair(
     sumo_options = {**options, "car_following": car_following}
     started = time.perf_counter()
     with staged_output_dir(out_dir) as staging:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=1, mp_context=context) as pool:
-            sumo_future = pool.submit(
-                _run_sumo,
-                topology.model_dump(mode="json"),
-                str(staging / "sumo"),
-                seed,
-                car_following,
-                sumo_options,
-            )
+        sumo = _SumoProcess(
+            {
+                "topology": topology.model_dump(mode="json"),
+                "out_dir": str(staging / "sumo"),
+                "seed": seed,
+                "car_following": car_following,
+                "options": sumo_options,
+            }
+        )
+        try:
             if progress:
                 sys.stderr.write("mchca pair: SUMO runs in a second process; CA here\n")
             ca_started = time.perf_counter()
             _run_ca(topology, staging / "ca", seed, progress, options)
             ca_wall = time.perf_counter() - ca_started
-            sumo_future.result()
+            sumo.result()
+        finally:
+            sumo.stop()
         sumo_wall = time.perf_counter() - started
         if progress:
             sys.stderr.write(

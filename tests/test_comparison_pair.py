@@ -37,22 +37,29 @@ def test_pair_warmup_replaces_10_l_unless_the_user_sets_one():
 
 
 def test_pair_warmup_brings_the_ca_to_a_steady_state():
-    """After the pair's warm-up, the first hour of Table 1 (2000 veh/h) is already
-    stationary: every detector carries the same flow in its first and second half-hour, and
-    the detectors past all ramps carry the inflow plus the ramps' net share."""
+    """After the pair's warm-up the whole road already carries the first period's flow.
+
+    Every detector, from the entrance to the toll, carries the inflow plus the net share of
+    the ramps upstream of it in the first 15 minutes already, and over the first hour.
+    A road still filling would show low or no flow at the far detectors at first.
+    """
     topology, _ = pair_topology(
         None, {"demand.periods": "[{duration_min = 60.0, inflow_veh_h = 2000.0}]"}, None
     )
     table = run_study(topology, seed=3, progress=False, options={}).detectors
-    halves = table.assign(half=table["t_start_min"] >= 30).pivot_table(
-        index="detector", columns="half", values="flow_veh_h", aggfunc="mean"
-    )
-    assert (abs(halves[True] / halves[False] - 1) < 0.1).all(), halves
-    net_share = sum(r.share for r in topology.on_ramps) - sum(r.share for r in topology.off_ramps)
-    tail = table[table["detector"].isin(["D14", "D15", "D16", "D17"])]
-    assert tail["flow_veh_h"].mean() == pytest.approx(2000 * (1 + net_share), rel=0.1)
-    first = table[table["t_start_min"] == 0].set_index("detector")["density_veh_km_lane"]
-    assert (first > 0).all(), "some detector still empty when the schedule starts"
+
+    def expected(position_m: float) -> float:
+        on = sum(r.share for r in topology.on_ramps if r.position_m < position_m)
+        off = sum(r.share for r in topology.off_ramps if r.position_m < position_m)
+        return 2000.0 * (1 + on - off)
+
+    for detector, rows in table.groupby("detector"):
+        local = expected(float(rows["position_m"].iloc[0]))
+        first = rows[rows["t_start_min"] < 15]
+        # platoons make 5-min flows vary by tens of percent; a 15-min mean much less
+        assert first["flow_veh_h"].mean() > 0.6 * local, detector
+        assert (first["density_veh_km_lane"] > 0).all(), detector
+        assert rows["flow_veh_h"].mean() == pytest.approx(local, rel=0.1), detector
 
 
 @pytest.fixture(scope="module")
