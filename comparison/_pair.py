@@ -13,6 +13,7 @@ and settle (tests/test_comparison_pair.py checks it), short enough for ``make de
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import multiprocessing
 import sys
@@ -194,7 +195,10 @@ def run_pair(
             sys.stderr.write(
                 f"mchca pair: CA {ca_wall:.0f} s, both done after {sumo_wall:.0f} s; comparing\n"
             )
-        sources = [load_source(staging / "ca"), load_source(staging / "sumo")]
+        sources = [
+            dataclasses.replace(load_source(staging / name), path=out_dir / name)
+            for name in ("ca", "sumo")
+        ]
         analysis = analyse(sources, topology=topology)
         warmup = note.get("warmup_note", f"{note['warmup_steps']} s as the topology says")
         intro = [

@@ -419,7 +419,9 @@ def _overall_table(analysis: Analysis) -> Table | None:
 
 
 def _claims_tables(analysis: Analysis) -> Table:
-    frame = analysis.claims
+    frame = analysis.claims.rename(
+        columns=lambda c: c.replace("_measured", ": measured").replace("_verdict", ": verdict")
+    )
     return _frame_table(
         "The paper's claims",
         frame,
@@ -430,7 +432,7 @@ def _claims_tables(analysis: Analysis) -> Table:
 
 
 def build_tables(analysis: Analysis) -> list[Table]:
-    """Every table of the report, in order (the per-detector metrics last)."""
+    """Build every table of the report, in order (the per-detector metrics last)."""
     tables: list[Table | None] = []
     if analysis.topology is not None:
         tables.append(_parameters_table(analysis.topology))

@@ -95,6 +95,7 @@ def test_small_pair_run_writes_a_complete_report(pair_dir):
     assert summary["figures"] == ["layout.png", "density.png", "spacetime.png", "fronts.png"]
     assert list(summary["comparisons"]) == ["sumo vs ca"]
     assert summary["pair"]["seed"] == 2
+    assert summary["sources"]["ca"]["path"] == str(pair_dir / "ca")  # not the staging path
     table = pd.read_csv(pair_dir / "comparison.csv")
     assert set(table.columns) >= REQUIRED_COLUMNS
     assert list(table["detector"]) == ["D1", "D2", "D3", "D4"]
