@@ -53,14 +53,15 @@ def ring_flow(
     pos, vel, typ = ring_state(length, vehicles, rng)
     counters = np.zeros(_kernel.N_COUNTERS, np.int64)
     mode = _kernel.UPDATE_ORDERED if update == "ordered" else _kernel.UPDATE_PARALLEL
-    _kernel.ring_advance(pos, vel, vmax_arr, antic, typ, length, R, mode, warmup, rng, counters)
+    stream = _kernel.seed_stream(rng)
+    _kernel.ring_advance(pos, vel, vmax_arr, antic, typ, length, R, mode, warmup, stream, counters)
     counters[:] = 0
     batches = 20
     per_batch = max(1, steps // batches)
     flows = np.empty(batches)
     for b in range(batches):
         moved, _ = _kernel.ring_advance(
-            pos, vel, vmax_arr, antic, typ, length, R, mode, per_batch, rng, counters
+            pos, vel, vmax_arr, antic, typ, length, R, mode, per_batch, stream, counters
         )
         flows[b] = moved / (length * per_batch)
     density = vehicles / length

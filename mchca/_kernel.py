@@ -2,8 +2,10 @@
 
 Units inside: cells, steps, cells/step. Vehicles are kept per lane in arrays ordered
 downstream first (index 0 = the lane's leader), so every rule is a pass over arrays: no
-Python runs per vehicle or per step. All random numbers come from one numpy ``Generator``
-passed in by the caller.
+Python runs per vehicle or per step. All random numbers come from one xoshiro256+ stream
+inside the kernel (``rs``, four uint64 words), seeded from the run's numpy ``Generator``
+by :func:`seed_stream`: one seed drives a run, and a draw costs about 1.5 ns instead of
+the 6 to 17 ns of calling the ``Generator`` from compiled code.
 
 This module does no I/O. Its arrays are built and owned by :mod:`mchca._model`.
 """
@@ -13,7 +15,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numba import njit
+from numba import njit, uint64
 
 FAR = 1 << 40
 """A gap that never binds (cells)."""
@@ -44,14 +46,48 @@ SATURATION_CELLS = 5
 """An exit lane counts as saturated while its leader is within this many cells of the end."""
 
 
+def seed_stream(rng: np.random.Generator) -> np.ndarray:
+    """The kernel's random stream state (4 x uint64, not all zero), drawn from ``rng``."""
+    state = rng.integers(1, np.iinfo(np.uint64).max, size=4, dtype=np.uint64, endpoint=True)
+    return state.astype(np.uint64)
+
+
 @njit(cache=True, inline="always")
-def _accelerate_randomise(v: int, vmax_local: int, R: float, rng: Any) -> int:
-    """R1 then R2: v -> min(v + 1, vmax_local), then v -> v - 1 with probability R."""
-    u = v + 1
-    u = min(u, vmax_local)
-    if u > 0 and rng.random() < R:
-        u -= 1
-    return u
+def _rotl(x: Any, k: Any) -> Any:
+    return (x << k) | (x >> (uint64(64) - k))
+
+
+@njit(cache=True, inline="always")
+def uniform(rs: np.ndarray) -> float:
+    """Next draw in [0, 1) from the xoshiro256+ stream ``rs`` (advanced in place)."""
+    s0 = rs[0]
+    s1 = rs[1]
+    s2 = rs[2]
+    s3 = rs[3]
+    result = s0 + s3
+    t = s1 << uint64(17)
+    s2 ^= s0
+    s3 ^= s1
+    s1 ^= s2
+    s0 ^= s3
+    s2 ^= t
+    s3 = _rotl(s3, uint64(45))
+    rs[0] = s0
+    rs[1] = s1
+    rs[2] = s2
+    rs[3] = s3
+    return float(result >> uint64(11)) * (1.0 / 9007199254740992.0)
+
+
+@njit(cache=True, inline="always")
+def _accelerate_randomise(v: int, vmax_local: int, R: float, rs: np.ndarray) -> int:
+    """R1 then R2: v -> min(v + 1, vmax_local), then v -> v - 1 with probability R.
+
+    Branch-free (one draw per vehicle, whatever its speed): several times faster compiled.
+    """
+    u = min(v + 1, vmax_local)
+    dawdle = uniform(rs) < R
+    return u - int(dawdle and u > 0)
 
 
 # ==========================================================================================
@@ -70,7 +106,7 @@ def ring_advance(
     R: float,
     update: int,
     steps: int,
-    rng: Any,
+    rs: np.ndarray,
     counters: np.ndarray,
 ) -> tuple[int, int]:
     """Advance a one-lane ring ``steps`` steps in place; return (moved cells, vehicle-steps).
@@ -101,7 +137,7 @@ def ring_advance(
             if d > widest:
                 widest = d
                 start = i
-            cap[i] = _accelerate_randomise(vel[i], vmax[typ[i]], R, rng)
+            cap[i] = _accelerate_randomise(vel[i], vmax[typ[i]], R, rs)
             if update == UPDATE_PARALLEL:
                 cap[i] = min(cap[i], d + antic[typ[i], vel[j]])
         # Sweep upstream from `start`; its predecessor's new speed is first assumed maximal.
@@ -203,9 +239,9 @@ def _remove_at(
 
 
 @njit(cache=True, inline="always")
-def _draw_type(slow_share: float, rng: Any) -> int:
+def _draw_type(slow_share: float, rs: np.ndarray) -> int:
     """Vehicle type: 1 (slow) with probability ``slow_share``, else 0 (fast)."""
-    return 1 if rng.random() < slow_share else 0
+    return 1 if uniform(rs) < slow_share else 0
 
 
 @njit(cache=True)
@@ -251,12 +287,12 @@ def ramps(
     queue: int,
     cells: int,
     next_id: np.ndarray,
-    rng: Any,
+    rs: np.ndarray,
     counters: np.ndarray,
 ) -> None:
     """Off-ramps remove, then on-ramps insert (MODEL.md, "Ramps")."""
     for r in range(off_ramps.shape[0]):
-        if rng.random() >= q_off[r]:
+        if uniform(rs) >= q_off[r]:
             continue
         lane, first, end = off_ramps[r, 0], off_ramps[r, 1], off_ramps[r, 2]
         # The first vehicle from the ramp's first cell downstream leaves.
@@ -274,7 +310,7 @@ def ramps(
             _remove_at(pos, vel, typ, vid, n, lane, found)
             counters[EXITED_RAMPS] += 1
     for r in range(on_ramps.shape[0]):
-        arrived = rng.random() < q_on[r]
+        arrived = uniform(rs) < q_on[r]
         if arrived:
             counters[ARRIVED_RAMPS] += 1
             on_backlog[r] += 1
@@ -297,7 +333,7 @@ def ramps(
         k_insert = 0  # entries before it lie downstream of `cell`
         while k_insert < n[lane] and pos[lane, k_insert] > cell:
             k_insert += 1
-        t = _draw_type(slow_share, rng)
+        t = _draw_type(slow_share, rs)
         d = _gap_ahead(pos, n, lane, cell, obstacle, exit_lane, cells)
         v = min(vmax[t], d)
         _insert_at(pos, vel, typ, vid, n, lane, k_insert, cell, v, t, next_id[0])
@@ -318,7 +354,8 @@ def lane_changes(
     buf_typ: np.ndarray,
     buf_vid: np.ndarray,
     target: np.ndarray,
-    claim: np.ndarray,
+    arrivals: np.ndarray,
+    n_arr: np.ndarray,
     lane_ok: np.ndarray,
     obstacle: np.ndarray,
     exit_lane: np.ndarray,
@@ -326,7 +363,6 @@ def lane_changes(
     antic: np.ndarray,
     cells: int,
     overtaker_first: int,
-    stamp: int,
     counters: np.ndarray,
 ) -> None:
     """Sub-step 1: every vehicle decides on the same snapshot; nobody moves.
@@ -338,142 +374,169 @@ def lane_changes(
     existing lane; a cell wanted from both sides goes to one vehicle (``overtaker_first``:
     the one moving left), the other stays. Where ``keep_lane[x]`` is 1 (the toll plaza,
     unless ``plaza_keep_right``), vehicles do not return right: queues spread over the booths.
+
+    ``arrivals[2 * l + s, :]`` lists, downstream first, the indices (in their own lane) of
+    the vehicles moving into lane l from the right (s = 0) and from the left (s = 1).
     """
     lanes = n.shape[0]
+    n_arr[:] = 0
     for lane in range(lanes):
         m = n[lane]
+        left = lane + 1
+        right = lane - 1
+        jl = 0  # pointers: entries 0..j-1 of that lane lie at or ahead of x
+        jr = 0
         for k in range(m):
             target[lane, k] = lane
-        if m == 0:
-            continue
-        for side in (1, -1):
-            other = lane + side
-            if other < 0 or other >= lanes:
+            x = pos[lane, k]
+            if x < 0:
                 continue
-            j = 0  # pointer into `other`: entries 0..j-1 lie at or ahead of x
-            for k in range(m):
-                x = pos[lane, k]
-                if x < 0 or target[lane, k] != lane:
-                    continue
+            v = vel[lane, k]
+            t = typ[lane, k]
+            if k > 0:
+                ds_own = pos[lane, k - 1] - x - 1 + antic[t, vel[lane, k - 1]]
+            else:
+                ds_own = FAR if exit_lane[lane] == 1 else cells - x - 1
+            ds_own = min(ds_own, obstacle[lane, x + 1] - x - 1)
+            # side 0, right to left: pass a vehicle that makes me brake;
+            # side 1, left to right: return when both gaps give three seconds (or stopped)
+            for side in range(2):
+                if side == 0:
+                    if v <= ds_own or left >= lanes:
+                        continue
+                    other = left
+                    needed = v
+                    j = jl
+                else:
+                    if right < 0 or keep_lane[x] == 1:
+                        break
+                    if v > 0 and ds_own < 3 * v and v <= ds_own:
+                        break
+                    other = right
+                    needed = 3 * v
+                    j = jr
                 if lane_ok[other, x] == 0:
                     continue
                 while j < n[other] and pos[other, j] >= x:
                     j += 1
-                if j > 0 and pos[other, j - 1] == x:
-                    continue  # target cell occupied
-                v = vel[lane, k]
-                t = typ[lane, k]
-                # own lane: predecessor or obstacle
-                if k > 0:
-                    d_own = pos[lane, k - 1] - x - 1
-                    vp_own = vel[lane, k - 1]
+                if side == 0:
+                    jl = j
                 else:
-                    d_own = FAR if exit_lane[lane] == 1 else cells - x - 1
-                    vp_own = 0
-                ds_own = d_own + antic[t, vp_own]
-                obs = obstacle[lane, x + 1] - x - 1
-                ds_own = min(ds_own, obs)
-                # target lane: predecessor (j - 1) or obstacle
+                    jr = j
+                if j > 0 and pos[other, j - 1] == x:
+                    continue  # the target cell is taken
                 if j > 0:
-                    d_t = pos[other, j - 1] - x - 1
-                    ds_t = d_t + antic[t, vel[other, j - 1]]
+                    ds_t = pos[other, j - 1] - x - 1 + antic[t, vel[other, j - 1]]
                 else:
                     ds_t = FAR if exit_lane[other] == 1 else cells - x - 1
                 ds_t = min(ds_t, obstacle[other, x + 1] - x - 1)
-                # follower on the target lane
-                safe_behind = True
-                if j < n[other]:
-                    xs = pos[other, j]
-                    d_su = x - xs - 1
-                    d_su_s = d_su + antic[typ[other, j], v]
-                    safe_behind = d_su_s >= vel[other, j]
-                if not safe_behind:
+                if v > 0 and ds_t < needed:
                     continue
-                if side == 1:
-                    if v > ds_own and ds_t >= v:
-                        target[lane, k] = other
-                elif keep_lane[x] == 0 and (
-                    v == 0 or (ds_t >= 3 * v and (ds_own >= 3 * v or v > ds_own))
-                ):
-                    target[lane, k] = other
-    # Resolve conflicts: a cell wanted from the right (a left move) and from the left.
-    for lane in range(lanes):
-        for k in range(n[lane]):
-            if target[lane, k] == lane + 1:
-                claim[lane + 1, pos[lane, k]] = stamp
-    for lane in range(lanes):
-        for k in range(n[lane]):
-            tl = target[lane, k]
-            if tl != lane - 1 or claim[tl, pos[lane, k]] != stamp:
-                continue
-            counters[CONFLICTS] += 1
-            if overtaker_first == 1:
-                target[lane, k] = lane
-            else:
-                # the left mover from lane tl - 1 at this cell stays
-                src = tl - 1
-                x = pos[lane, k]
-                for q in range(n[src]):
-                    if pos[src, q] == x and target[src, q] == tl:
-                        target[src, q] = src
-                        break
-    # Rebuild each lane's list: stayers merged with arrivals from both sides, downstream
-    # first (each source list is already ordered, so a three-way merge keeps the order).
-    new_n = np.empty(lanes, np.int64)
-    for lane in range(lanes):
-        out = 0
-        ia = 0
-        ib = 0
-        ic = 0
-        below = lane - 1
-        above = lane + 1
-        while True:
-            best = -FAR
-            src = -1
-            bk = -1
-            while ia < n[lane] and target[lane, ia] != lane:
-                ia += 1
-            if ia < n[lane] and pos[lane, ia] > best:
-                best = pos[lane, ia]
-                src = lane
-                bk = ia
-            if below >= 0:
-                while ib < n[below] and target[below, ib] != lane:
-                    ib += 1
-                if ib < n[below] and pos[below, ib] > best:
-                    best = pos[below, ib]
-                    src = below
-                    bk = ib
-            if above < lanes:
-                while ic < n[above] and target[above, ic] != lane:
-                    ic += 1
-                if ic < n[above] and pos[above, ic] > best:
-                    best = pos[above, ic]
-                    src = above
-                    bk = ic
-            if src < 0:
+                # the follower on the target lane must not have to brake: d_su^s >= v_su
+                if j < n[other] and x - pos[other, j] - 1 + antic[typ[other, j], v] < vel[other, j]:
+                    continue
+                target[lane, k] = other
+                slot = 2 * other + side
+                arrivals[slot, n_arr[slot]] = k
+                n_arr[slot] += 1
                 break
-            buf_pos[lane, out] = pos[src, bk]
-            buf_vel[lane, out] = vel[src, bk]
-            buf_typ[lane, out] = typ[src, bk]
-            buf_vid[lane, out] = vid[src, bk]
-            out += 1
-            if src == lane:
+    # Conflicts: the same cell wanted from the right (a left move) and from the left.
+    for lane in range(1, lanes - 1):
+        a = 2 * lane
+        b = 2 * lane + 1
+        if n_arr[a] == 0 or n_arr[b] == 0:
+            continue
+        ia = 0
+        for ib in range(n_arr[b]):
+            xb = pos[lane + 1, arrivals[b, ib]]
+            while ia < n_arr[a] and pos[lane - 1, arrivals[a, ia]] > xb:
                 ia += 1
-            elif src == below:
-                ib += 1
-                counters[CHANGES_LEFT] += 1
-            else:
-                ic += 1
-                counters[CHANGES_RIGHT] += 1
-        new_n[lane] = out
+            if ia < n_arr[a] and pos[lane - 1, arrivals[a, ia]] == xb:
+                counters[CONFLICTS] += 1
+                if overtaker_first == 1:
+                    target[lane + 1, arrivals[b, ib]] = lane + 1
+                else:
+                    target[lane - 1, arrivals[a, ia]] = lane - 1
+    # Rebuild the lists that changed: stayers merged with arrivals, downstream first.
+    changes_left = 0
+    changes_right = 0
     for lane in range(lanes):
-        m = new_n[lane]
+        if not _touched(lane, lanes, n_arr):
+            continue
+        a = 2 * lane
+        b = 2 * lane + 1
+        ia = _next_arrival(arrivals, n_arr, target, a, 0, lane - 1, lane)
+        ib = _next_arrival(arrivals, n_arr, target, b, 0, lane + 1, lane)
+        xa = pos[lane - 1, arrivals[a, ia]] if ia < n_arr[a] else -FAR
+        xb = pos[lane + 1, arrivals[b, ib]] if ib < n_arr[b] else -FAR
+        out = 0
+        m = n[lane]
+        for k in range(m + 1):
+            x = pos[lane, k] if k < m else -FAR + 1
+            if k < m and target[lane, k] != lane:
+                continue
+            while xa > x or xb > x:
+                if xa > xb:
+                    src, idx = lane - 1, arrivals[a, ia]
+                    ia = _next_arrival(arrivals, n_arr, target, a, ia + 1, lane - 1, lane)
+                    xa = pos[lane - 1, arrivals[a, ia]] if ia < n_arr[a] else -FAR
+                    changes_left += 1
+                else:
+                    src, idx = lane + 1, arrivals[b, ib]
+                    ib = _next_arrival(arrivals, n_arr, target, b, ib + 1, lane + 1, lane)
+                    xb = pos[lane + 1, arrivals[b, ib]] if ib < n_arr[b] else -FAR
+                    changes_right += 1
+                buf_pos[lane, out] = pos[src, idx]
+                buf_vel[lane, out] = vel[src, idx]
+                buf_typ[lane, out] = typ[src, idx]
+                buf_vid[lane, out] = vid[src, idx]
+                out += 1
+            if k == m:
+                break
+            buf_pos[lane, out] = x
+            buf_vel[lane, out] = vel[lane, k]
+            buf_typ[lane, out] = typ[lane, k]
+            buf_vid[lane, out] = vid[lane, k]
+            out += 1
+        target[lane, m] = out  # new count, kept past the lane's entries until all merged
+    for lane in range(lanes):
+        if not _touched(lane, lanes, n_arr):
+            continue
+        m = target[lane, n[lane]]
         n[lane] = m
         pos[lane, :m] = buf_pos[lane, :m]
         vel[lane, :m] = buf_vel[lane, :m]
         typ[lane, :m] = buf_typ[lane, :m]
         vid[lane, :m] = buf_vid[lane, :m]
+    counters[CHANGES_LEFT] += changes_left
+    counters[CHANGES_RIGHT] += changes_right
+
+
+@njit(cache=True, inline="always")
+def _next_arrival(
+    arrivals: np.ndarray,
+    n_arr: np.ndarray,
+    target: np.ndarray,
+    slot: int,
+    start: int,
+    src: int,
+    lane: int,
+) -> int:
+    """Index of the next arrival in ``slot`` from ``start`` that was not cancelled."""
+    i = start
+    while i < n_arr[slot] and target[src, arrivals[slot, i]] != lane:
+        i += 1
+    return i
+
+
+@njit(cache=True, inline="always")
+def _touched(lane: int, lanes: int, n_arr: np.ndarray) -> bool:
+    """Whether any vehicle was to move into or out of ``lane`` (its list was rebuilt)."""
+    if n_arr[2 * lane] > 0 or n_arr[2 * lane + 1] > 0:
+        return True
+    if lane - 1 >= 0 and n_arr[2 * (lane - 1) + 1] > 0:
+        return True
+    return lane + 1 < lanes and n_arr[2 * (lane + 1)] > 0
 
 
 @njit(cache=True)
@@ -491,7 +554,7 @@ def place_entries(
     slow_share: float,
     queue: int,
     next_id: np.ndarray,
-    rng: Any,
+    rs: np.ndarray,
     counters: np.ndarray,
 ) -> None:
     """Left boundary: a mini-system of vmax + 1 cells before cell 0 on each entry lane.
@@ -501,13 +564,13 @@ def place_entries(
     behind the lane's last vehicle and as close to the road as that allows.
     """
     for lane in range(entry_lanes):
-        arrived = rng.random() < q_in
+        arrived = uniform(rs) < q_in
         if arrived:
             counters[ARRIVED_ENTRANCE] += 1
             backlog[lane] += 1
         if backlog[lane] == 0 or (queue == 0 and not arrived):
             continue
-        t = _draw_type(slow_share, rng)
+        t = _draw_type(slow_share, rs)
         last = pos[lane, n[lane] - 1] if n[lane] > 0 else FAR
         x0 = min(-1, last - vmax[t] - 1)
         if x0 < -(vmax_all + 1):
@@ -531,6 +594,7 @@ def movement(
     buf_typ: np.ndarray,
     buf_vid: np.ndarray,
     newv: np.ndarray,
+    lane_scratch: np.ndarray,
     obstacle: np.ndarray,
     vlimit: np.ndarray,
     exit_lane: np.ndarray,
@@ -557,7 +621,7 @@ def movement(
     st_speed_sum: np.ndarray,
     sat_steps: np.ndarray,
     sat_exits: np.ndarray,
-    rng: Any,
+    rs: np.ndarray,
     counters: np.ndarray,
 ) -> None:
     """Sub-step 2: R1-R4 for every vehicle, downstream first, lanes from the left.
@@ -572,11 +636,14 @@ def movement(
     lanes = n.shape[0]
     n_det = det_start.shape[0]
     # Right boundary first (before the vehicle update).
-    blocked = np.zeros(lanes, np.int64)
-    saturated = np.zeros(lanes, np.int64)
+    blocked = lane_scratch[0]
+    saturated = lane_scratch[1]
+    new_n = lane_scratch[2]
+    blocked[:] = 0
+    saturated[:] = 0
     for lane in range(lanes):
         if exit_lane[lane] == 1:
-            if q_out[lane] > 0.0 and rng.random() < q_out[lane]:
+            if q_out[lane] > 0.0 and uniform(rs) < q_out[lane]:
                 blocked[lane] = 1
             if n[lane] > 0 and pos[lane, 0] >= cells - SATURATION_CELLS:
                 saturated[lane] = 1
@@ -592,7 +659,7 @@ def movement(
             v_old = vel[lane, k]
             t = typ[lane, k]
             limit = vlimit[x] if x >= 0 else vlimit[0]
-            u = _accelerate_randomise(v_old, min(vmax[t], limit), R, rng)
+            u = _accelerate_randomise(v_old, min(vmax[t], limit), R, rs)
             # predecessor
             if k > 0:
                 d = pos[lane, k - 1] - x - 1
@@ -690,8 +757,9 @@ def advance_road(
     buf_typ: np.ndarray,
     buf_vid: np.ndarray,
     scratch: np.ndarray,
-    claim: np.ndarray,
-    stamp: np.ndarray,
+    arrivals: np.ndarray,
+    n_arr: np.ndarray,
+    lane_scratch: np.ndarray,
     lane_ok: np.ndarray,
     obstacle: np.ndarray,
     vlimit: np.ndarray,
@@ -731,7 +799,7 @@ def advance_road(
     sat_steps: np.ndarray,
     sat_exits: np.ndarray,
     next_id: np.ndarray,
-    rng: Any,
+    rs: np.ndarray,
     counters: np.ndarray,
 ) -> None:
     """Advance the open road ``steps`` whole steps (boundaries, ramps, two sub-steps)."""
@@ -739,24 +807,23 @@ def advance_road(
     for _ in range(steps):
         ramps(
             pos, vel, typ, vid, n, on_ramps, q_on, on_backlog, off_ramps, q_off,
-            lane_ok, obstacle, exit_lane, vmax, slow_share, queue, cells, next_id, rng,
+            lane_ok, obstacle, exit_lane, vmax, slow_share, queue, cells, next_id, rs,
             counters,
         )  # fmt: skip
         if multilane == 1:
-            stamp[0] += 1
             lane_changes(
-                pos, vel, typ, vid, n, buf_pos, buf_vel, buf_typ, buf_vid, scratch, claim,
-                lane_ok, obstacle, exit_lane, keep_lane, antic, cells, overtaker_first, stamp[0],
+                pos, vel, typ, vid, n, buf_pos, buf_vel, buf_typ, buf_vid, scratch, arrivals,
+                n_arr, lane_ok, obstacle, exit_lane, keep_lane, antic, cells, overtaker_first,
                 counters,
             )  # fmt: skip
         place_entries(
             pos, vel, typ, vid, n, entry_lanes, q_in, entry_backlog, vmax, vmax_all,
-            slow_share, queue, next_id, rng, counters,
+            slow_share, queue, next_id, rs, counters,
         )  # fmt: skip
         movement(
-            pos, vel, typ, vid, n, buf_pos, buf_vel, buf_typ, buf_vid, scratch, obstacle,
-            vlimit, exit_lane, q_out, vmax, antic, R, update, ban, ban_min, queue,
+            pos, vel, typ, vid, n, buf_pos, buf_vel, buf_typ, buf_vid, scratch, lane_scratch,
+            obstacle, vlimit, exit_lane, q_out, vmax, antic, R, update, ban, ban_min, queue,
             entry_backlog, cells, det_of_cell, det_start, next_det, det_offset,
             det_occupancy, det_speed_sum, det_crossings, record, bin_of_cell, st_count,
-            st_speed_sum, sat_steps, sat_exits, rng, counters,
+            st_speed_sum, sat_steps, sat_exits, rs, counters,
         )  # fmt: skip

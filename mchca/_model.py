@@ -235,7 +235,8 @@ class RoadLayout:
 class Simulation:
     """Vehicles on a :class:`RoadLayout`, advanced by the compiled kernel.
 
-    ``rng`` is the only source of randomness (a numpy ``Generator`` or a seed).
+    ``rng`` is the only source of randomness (a numpy ``Generator`` or a seed): it seeds
+    the kernel's stream once.
     ``q_out`` gives, per exit lane, the probability that its boundary cell is occupied
     (the toll); zero means a free exit.
     """
@@ -250,6 +251,7 @@ class Simulation:
         self.layout = layout
         self.params = params
         self.rng = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        self._stream = _kernel.seed_stream(self.rng)
         lanes = layout.lanes
         cap = layout.cells + params.vmax_all + 4
         self._cap = cap
@@ -260,8 +262,9 @@ class Simulation:
         self.n = np.zeros(lanes, np.int64)
         self._buf = [np.zeros((lanes, cap), np.int64) for _ in range(4)]
         self._scratch = np.zeros((lanes, cap), np.int64)
-        self._claim = np.zeros((lanes, layout.cells), np.int64)
-        self._stamp = np.zeros(1, np.int64)
+        self._arrivals = np.zeros((2 * lanes, cap), np.int64)
+        self._n_arrivals = np.zeros(2 * lanes, np.int64)
+        self._lane_scratch = np.zeros((3, lanes), np.int64)
         self._lane_ok = layout.lane_ok()
         self._obstacle = layout.obstacle_next()
         self._exit = layout.exit_lanes()
@@ -359,7 +362,8 @@ class Simulation:
         q_off_arr = np.zeros(self.layout.off_ramps.shape[0]) if q_off is None else q_off
         _kernel.advance_road(
             steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._scratch,
-            self._claim, self._stamp, self._lane_ok, self._obstacle, self.layout.vlimit,
+            self._arrivals, self._n_arrivals, self._lane_scratch, self._lane_ok, self._obstacle,
+            self.layout.vlimit,
             self._exit, self._keep_lane, self.layout.entry_lanes, self.layout.on_ramps,
             self.layout.off_ramps,
             float(q_in), np.asarray(q_on_arr, np.float64), np.asarray(q_off_arr, np.float64),
@@ -370,18 +374,17 @@ class Simulation:
             self._det_of_cell, self.layout.detector_start, self._next_det, self._det_offset,
             self.det_occupancy, self.det_speed_sum, self.det_crossings, 1 if record else 0,
             self._bin_of_cell, self.st_count, self.st_speed_sum, self.sat_steps,
-            self.sat_exits, self._next_id, self.rng,
+            self.sat_exits, self._next_id, self._stream,
             self.counters,
         )  # fmt: skip
 
     def lane_change_substep(self) -> None:
         """Only sub-step 1 (lane changes) on the current state: for tests and inspection."""
         _, _, _, _, overtaker_first = self._flags()
-        self._stamp[0] += 1
         _kernel.lane_changes(
             self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._scratch,
-            self._claim, self._lane_ok, self._obstacle, self._exit, self._keep_lane, self._antic,
-            self.layout.cells, overtaker_first, int(self._stamp[0]), self.counters,
+            self._arrivals, self._n_arrivals, self._lane_ok, self._obstacle, self._exit,
+            self._keep_lane, self._antic, self.layout.cells, overtaker_first, self.counters,
         )  # fmt: skip
 
     def counter(self, name: str) -> int:

@@ -5,8 +5,8 @@ boundary cell that is occupied with probability q_out every step. The saturated 
 one lane is a decreasing function of q_out that also depends on R, the speeds and the mix,
 so q_out is found by a short calibration (recorded as ``toll_calibration = "simulated"``):
 one lane of 40 cells with a queue always waiting and the plaza's speed limit is run with
-common random numbers, and q_out is bisected until its saturated outflow equals the
-capacity per booth.
+common random numbers, and q_out is searched (regula falsi) until its saturated outflow is
+within 0.2 % of the capacity per booth.
 
 The plaza (the last section, one lane per booth) only discharges booths x that if its
 queues spread over all booths. The right-lane preference would keep them in the right
@@ -28,7 +28,9 @@ CALIBRATION_CELLS = 40
 CALIBRATION_WARMUP = 2_000
 CALIBRATION_STEPS = 100_000
 CALIBRATION_SEED = 20_240_601
-BISECTION_ROUNDS = 16
+CALIBRATION_ROUNDS = 25
+CALIBRATION_TOLERANCE = 0.002
+"""Stop when the measured outflow is within 0.2 % of the target."""
 
 
 def saturated_outflow_per_lane(
@@ -61,25 +63,39 @@ def saturated_outflow_per_lane(
 def calibrate_q_out(capacity_per_lane_veh_h: float, params: ModelParams, vlimit: int) -> float:
     """q_out whose saturated one-lane outflow is ``capacity_per_lane_veh_h``.
 
-    Raises ValueError when even a free boundary (q_out = 0) cannot reach that outflow.
+    The outflow falls smoothly from its free-exit value at q_out = 0 to 0 at q_out = 1, so
+    the Illinois variant of regula falsi finds the root in a few runs; common random numbers
+    make the measured function deterministic. Raises ValueError when even a free exit
+    (q_out = 0) cannot discharge that much.
     """
+    target = capacity_per_lane_veh_h
     free = saturated_outflow_per_lane(0.0, params, vlimit)
-    if capacity_per_lane_veh_h >= free:
+    if target >= free:
         msg = (
-            f"toll.capacity_veh_h: {capacity_per_lane_veh_h:g} veh/h per booth is at or above "
-            f"what a free exit lane discharges ({free:.0f} veh/h); the toll would not bind"
+            f"toll.capacity_veh_h: {target:g} veh/h per booth is at or above what a free "
+            f"exit lane discharges ({free:.0f} veh/h); the toll would not bind"
         )
         raise ValueError(msg)
-    low, high = 0.0, 1.0  # outflow(low) > target >= outflow(high) = 0
-    for _ in range(BISECTION_ROUNDS):
-        mid = 0.5 * (low + high)
-        if saturated_outflow_per_lane(mid, params, vlimit) > capacity_per_lane_veh_h:
-            low = mid
+    low, f_low = 0.0, free - target  # f > 0 at low, f < 0 at high
+    high, f_high = 1.0, -target
+    side = 0
+    q = 0.5
+    for _ in range(CALIBRATION_ROUNDS):
+        q = (low * f_high - high * f_low) / (f_high - f_low)
+        f = saturated_outflow_per_lane(q, params, vlimit) - target
+        if abs(f) <= CALIBRATION_TOLERANCE * target:
+            break
+        if f > 0:
+            low, f_low = q, f
+            if side == 1:
+                f_high /= 2.0
+            side = 1
         else:
-            high = mid
-    return 0.5 * (low + high)
-
-
+            high, f_high = q, f
+            if side == -1:
+                f_low /= 2.0
+            side = -1
+    return q
 
 
 def plaza_outflow(

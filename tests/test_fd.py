@@ -72,9 +72,10 @@ def test_kernel_matches_reference_update(update, alpha):
     counters = np.zeros(_kernel.N_COUNTERS, np.int64)
     mode = _kernel.UPDATE_ORDERED if update == "ordered" else _kernel.UPDATE_PARALLEL
     ref_clamps = 0
+    stream = _kernel.seed_stream(rng)
     for _ in range(200):
         _kernel.ring_advance(pos, vel, np.array(params.vmax), antic, typ, length, 0.0, mode, 1,
-                             rng, counters)
+                             stream, counters)
         ref_pos, ref_vel, clamps = _reference_step(
             ref_pos, ref_vel, length, vmax, antic[0], update == "parallel")
         ref_clamps += clamps
@@ -95,9 +96,10 @@ def test_no_two_vehicles_in_one_cell_on_the_ring(alpha, update):
         pos, vel, typ = ring_state(length, int(rho * length), rng)
         typ[::5] = 1  # some slow vehicles
         counters = np.zeros(_kernel.N_COUNTERS, np.int64)
+        stream = _kernel.seed_stream(rng)
         for _ in range(300):
             _kernel.ring_advance(pos, vel, np.array(params.vmax), antic, typ, length, 0.2,
-                                 mode, 1, rng, counters)
+                                 mode, 1, stream, counters)
             assert np.unique(pos).size == pos.size
             gaps = (np.roll(pos, -1) - pos - 1) % length
             assert gaps.sum() == length - pos.size  # cyclic order kept: nobody overtook
