@@ -10,8 +10,10 @@ from mchca import load_topology, run_study
 
 def main() -> None:
     topology = load_topology()
-    run_study(topology.model_copy(update={"demand": topology.demand.model_copy(
-        update={"warmup": 10})}), seed=1)  # compile outside the timing
+    run_study(
+        topology.model_copy(update={"demand": topology.demand.model_copy(update={"warmup": 10})}),
+        seed=1,
+    )  # compile outside the timing
     start = time.perf_counter()
     cpu_start = time.process_time()
     result = run_study(topology, seed=1)
@@ -21,10 +23,14 @@ def main() -> None:
     print(f"default study: {meta['sim_seconds']:.0f} simulated s ({meta['warmup_steps']} warm-up)")
     print(f"wall: {wall:.1f} s, CPU: {cpu:.1f} s (toll calibration included, compilation not)")
     print(f"vehicle-updates: {meta['vehicle_updates']:.3e}")
-    print(f"vehicle-updates/s: {meta['vehicle_updates'] / wall:.3e} (wall), "
-          f"{meta['vehicle_updates'] / cpu:.3e} (CPU)")
-    print(f"toll: capacity {meta['toll_capacity_veh_h']:.0f} veh/h, "
-          f"measured saturated outflow {meta['toll_outflow_veh_h']:.0f} veh/h")
+    print(
+        f"vehicle-updates/s: {meta['vehicle_updates'] / wall:.3e} (wall), "
+        f"{meta['vehicle_updates'] / cpu:.3e} (CPU)"
+    )
+    print(
+        f"toll: capacity {meta['toll_capacity_veh_h']:.0f} veh/h, "
+        f"measured saturated outflow {meta['toll_outflow_veh_h']:.0f} veh/h"
+    )
 
 
 if __name__ == "__main__":

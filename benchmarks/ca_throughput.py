@@ -26,7 +26,8 @@ def ring(rho: float, update: str = "ordered") -> float:
     counters = np.zeros(_kernel.N_COUNTERS, np.int64)
     mode = _kernel.UPDATE_ORDERED if update == "ordered" else _kernel.UPDATE_PARALLEL
     args = (np.array(params.vmax), params.anticipation_table(), typ, RING_CELLS, 0.2, mode)
-    _kernel.ring_advance(pos, vel, *args, 200, _kernel.seed_stream(rng), counters)  # compile and settle
+    settle = _kernel.seed_stream(rng)
+    _kernel.ring_advance(pos, vel, *args, 200, settle, counters)  # compile and settle
     stream = _kernel.seed_stream(rng)
     start = time.perf_counter()
     _, updates = _kernel.ring_advance(pos, vel, *args, RING_STEPS, stream, counters)

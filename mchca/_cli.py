@@ -9,11 +9,15 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
-from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
 from mchca._errors import MchcaError, OptionError
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from mchca._topology import Topology
 
 EXIT_USAGE = 2
 
@@ -76,7 +80,7 @@ def _add_car_following(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _load(args: argparse.Namespace, overrides: dict[str, str]) -> Any:
+def _load(args: argparse.Namespace, overrides: dict[str, str]) -> Topology:
     from mchca._topology import load_topology  # noqa: PLC0415 - keeps --help fast
 
     return load_topology(args.topology, overrides)

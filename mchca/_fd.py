@@ -7,9 +7,8 @@ directly.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -19,6 +18,14 @@ from mchca import _kernel
 from mchca._errors import OptionError
 from mchca._model import FAST, ModelParams
 from mchca._output import package_versions, staged_output_dir, write_json
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping, Sequence
+
+
+BATCHES = 20
+"""Measured steps are split into this many batches for the flow's standard error."""
+MIN_RING_CELLS = 2
 
 
 def ring_state(
@@ -56,10 +63,9 @@ def ring_flow(
     stream = _kernel.seed_stream(rng)
     _kernel.ring_advance(pos, vel, vmax_arr, antic, typ, length, R, mode, warmup, stream, counters)
     counters[:] = 0
-    batches = 20
-    per_batch = max(1, steps // batches)
-    flows = np.empty(batches)
-    for b in range(batches):
+    per_batch = max(1, steps // BATCHES)
+    flows = np.empty(BATCHES)
+    for b in range(BATCHES):
         moved, _ = _kernel.ring_advance(
             pos, vel, vmax_arr, antic, typ, length, R, mode, per_batch, stream, counters
         )
@@ -70,7 +76,7 @@ def ring_flow(
         "density": density,
         "flow": flow,
         "speed": flow / density,
-        "flow_stderr": float(flows.std(ddof=1) / np.sqrt(batches)),
+        "flow_stderr": float(flows.std(ddof=1) / np.sqrt(BATCHES)),
         "clamps": int(counters[_kernel.CLAMPS]),
     }
 
@@ -89,14 +95,14 @@ def fundamental_diagram(
     progress: bool = False,
 ) -> pd.DataFrame:
     """Flow and speed at each density on a ring (columns density, flow, speed, ...)."""
-    if length < 2:
+    if length < MIN_RING_CELLS:
         raise OptionError(f"--length {length}: a ring needs at least 2 cells")
     if vmax < 1:
         raise OptionError(f"--vmax {vmax}: must be at least 1 cell/step")
     if not 0 <= R <= 1 or not 0 <= alpha <= 1:
         raise OptionError(f"--R {R} / --alpha {alpha}: both must lie in [0, 1]")
-    if steps < 20 or warmup < 0:
-        raise OptionError(f"--steps {steps}: needs at least 20 measured steps")
+    if steps < BATCHES or warmup < 0:
+        raise OptionError(f"--steps {steps}: needs at least {BATCHES} measured steps")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     rows = []
     for rho in tqdm(densities, desc="mchca fd", disable=not progress, leave=False):

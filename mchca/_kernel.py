@@ -186,8 +186,8 @@ def ring_advance(
 #   bin_of_cell[x]     space-time bin of x
 #   on_ramps[r]        (lane, first cell, end cell); likewise off_ramps
 #
-# Vehicle state, per lane l, entries 0..n[l]-1 ordered downstream first:
-#   pos[l, k], vel[l, k], typ[l, k], vid[l, k]
+# Vehicle state, per lane l, entries 0..n[l]-1 ordered downstream first: the arrays
+# pos, vel, typ and vid, each indexed by (lane, entry).
 
 
 @njit(cache=True)
@@ -670,10 +670,7 @@ def movement(
                 has_pred = False
                 vp_new = 0
                 vp_old = 0
-                if exit_lane[lane] == 1 and blocked[lane] == 0:
-                    d = FAR
-                else:
-                    d = cells - x - 1
+                d = FAR if exit_lane[lane] == 1 and blocked[lane] == 0 else cells - x - 1
             if update == UPDATE_ORDERED:
                 v = min(u, d + antic[t, vp_new])
             else:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -17,7 +17,13 @@ from mchca import _kernel, _units
 from mchca._errors import TopologyError
 
 if TYPE_CHECKING:
-    from mchca._topology import Topology
+    from collections.abc import Callable
+
+    from mchca._topology import Ramp, Topology
+
+# The compiled functions, typed loosely: numba's dispatcher cannot check argument lists.
+_advance_road: Callable[..., None] = _kernel.advance_road
+_lane_changes: Callable[..., None] = _kernel.lane_changes
 
 NO_LIMIT = 1 << 20
 """Speed limit (cells/step) of a section without one."""
@@ -115,7 +121,7 @@ class RoadLayout:
             if section.speed_limit_km_h is not None:
                 vlimit[a:b] = _units.km_h_to_cells_per_step(section.speed_limit_km_h)
 
-        def ramp_rows(ramps: Any) -> np.ndarray:
+        def ramp_rows(ramps: tuple[Ramp, ...]) -> np.ndarray:
             rows = []
             for ramp in ramps:
                 first = _units.m_to_cell(ramp.position_m)
@@ -175,7 +181,8 @@ class RoadLayout:
 
     def exit_lanes(self) -> np.ndarray:
         """1 for each lane that reaches the road end."""
-        return (np.arange(self.lanes) < self.lane_count[-1]).astype(np.int64)
+        exits: np.ndarray = (np.arange(self.lanes) < self.lane_count[-1]).astype(np.int64)
+        return exits
 
     def lane_ok(self) -> np.ndarray:
         """lane_ok[l, x] = 1 where a vehicle may stand on lane l at cell x."""
@@ -287,9 +294,7 @@ class Simulation:
             self._det_of_cell[s : s + c] = d
         self._det_offset = params.vmax_all + 2
         xs = np.arange(-self._det_offset, layout.cells)
-        self._next_det = np.searchsorted(layout.detector_start, xs, side="right").astype(
-            np.int64
-        )
+        self._next_det = np.searchsorted(layout.detector_start, xs, side="right").astype(np.int64)
         self.det_occupancy = np.zeros(n_det, np.int64)
         self.det_speed_sum = np.zeros(n_det, np.int64)
         self.det_crossings = np.zeros(n_det, np.int64)
@@ -353,14 +358,16 @@ class Simulation:
         record: bool = False,
         lane_changes: bool = True,
     ) -> None:
-        """Advance ``steps`` steps with entrance probability ``q_in`` per entry lane and
-        ramp probabilities ``q_on``/``q_off`` per ramp (veh/step); ``record`` accumulates
-        the space-time grid; ``lane_changes=False`` skips sub-step 1 (see
-        :meth:`lane_change_substep`)."""
+        """Advance ``steps`` steps.
+
+        ``q_in`` is the entrance probability per entry lane and ``q_on``/``q_off`` the
+        ramp probabilities per ramp (veh/step); ``record`` accumulates the space-time grid;
+        ``lane_changes=False`` skips sub-step 1 (see :meth:`lane_change_substep`).
+        """
         update, queue, ban, ban_min, overtaker_first = self._flags()
         q_on_arr = np.zeros(self.layout.on_ramps.shape[0]) if q_on is None else q_on
         q_off_arr = np.zeros(self.layout.off_ramps.shape[0]) if q_off is None else q_off
-        _kernel.advance_road(
+        _advance_road(
             steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._scratch,
             self._arrivals, self._n_arrivals, self._lane_scratch, self._lane_ok, self._obstacle,
             self.layout.vlimit,
@@ -381,7 +388,7 @@ class Simulation:
     def lane_change_substep(self) -> None:
         """Only sub-step 1 (lane changes) on the current state: for tests and inspection."""
         _, _, _, _, overtaker_first = self._flags()
-        _kernel.lane_changes(
+        _lane_changes(
             self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._scratch,
             self._arrivals, self._n_arrivals, self._lane_ok, self._obstacle, self._exit,
             self._keep_lane, self._antic, self.layout.cells, overtaker_first, self.counters,
@@ -392,9 +399,11 @@ class Simulation:
         return int(self.counters[getattr(_kernel, name)])
 
     def saturated_outflow_veh_h(self) -> float:
-        """Toll outflow (veh/h) with a queue at every booth: the sum over exit lanes of
-        each lane's exit rate while a vehicle waited within reach of its booth (NaN if
-        no lane was ever saturated)."""
+        """Toll outflow (veh/h) with a queue at every booth.
+
+        The mean over exit lanes of each lane's exit rate while a vehicle waited within
+        reach of its booth, times the exit lanes (NaN if no lane was ever saturated).
+        """
         lanes = self.sat_steps > 0
         if not lanes.any():
             return float("nan")

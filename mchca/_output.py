@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import contextlib
 import json
-import os
 import platform
 import shutil
 import tempfile
@@ -61,10 +60,10 @@ def package_versions() -> dict[str, str]:
 
 @contextlib.contextmanager
 def staged_output_dir(out_dir: str | Path) -> Iterator[Path]:
-    """Yield an empty staging directory beside ``out_dir``; on success move its entries
-    into ``out_dir`` (replacing same-named ones), on failure remove it.
+    """Yield an empty staging directory beside ``out_dir``, then publish or discard it.
 
-    So a run that fails, or is interrupted, leaves ``out_dir`` as it was.
+    On success its entries move into ``out_dir`` (replacing same-named ones); on failure it
+    is removed. So a run that fails, or is interrupted, leaves ``out_dir`` as it was.
     """
     target = Path(out_dir)
     if target.exists() and not target.is_dir():
@@ -84,12 +83,12 @@ def staged_output_dir(out_dir: str | Path) -> Iterator[Path]:
             destination = target / entry.name
             if destination.is_dir() and not destination.is_symlink():
                 shutil.rmtree(destination)
-            os.replace(entry, destination)
+            entry.replace(destination)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
 
 
-def _json_default(value: Any) -> Any:
+def _json_default(value: object) -> object:
     if isinstance(value, np.integer):
         return int(value)
     if isinstance(value, np.floating):
@@ -108,7 +107,7 @@ def write_json(path: Path, data: Mapping[str, Any]) -> None:
     path.write_text(text + "\n", encoding="utf-8")
 
 
-def _finite(value: Any) -> Any:
+def _finite(value: object) -> object:
     if isinstance(value, float) and not np.isfinite(value):
         return None
     if isinstance(value, Mapping):
@@ -140,6 +139,8 @@ def read_detectors_csv(path: str | Path) -> pd.DataFrame:
         raise OptionError(msg) from None
     missing = [c for c in DETECTOR_COLUMNS if c not in table.columns]
     if missing:
-        msg = f"{file}: missing column(s) {', '.join(missing)}; expected {','.join(DETECTOR_COLUMNS)}"
+        msg = (
+            f"{file}: missing column(s) {', '.join(missing)}; expected {','.join(DETECTOR_COLUMNS)}"
+        )
         raise OptionError(msg)
     return table

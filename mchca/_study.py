@@ -8,10 +8,9 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -22,7 +21,11 @@ from mchca._errors import TopologyError
 from mchca._model import ModelParams, RoadLayout, Simulation
 from mchca._output import package_versions, staged_output_dir, write_detectors_csv, write_json
 from mchca._toll import CALIBRATION_SEED, calibrate_q_out
-from mchca._topology import Topology
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
+
+    from mchca._topology import Topology
 
 SPACETIME_BIN_M = 100.0
 """Space-time grid: bin length (m)."""
@@ -84,8 +87,24 @@ def toll_q_out(topology: Topology, params: ModelParams, layout: RoadLayout) -> f
         raise TopologyError("<topology>", head, rest) from None
 
 
+def _warm_up(sim: Simulation, topology: Topology, bar: tqdm[Any]) -> None:
+    """Run the warm-up at the first period's inflow, then clear every accumulator."""
+    first = topology.demand.periods[0]
+    q_in = _units.veh_h_to_veh_per_step(first.inflow_veh_h) / topology.entry_lanes
+    q_on, q_off = _ramp_probabilities(topology, first.inflow_veh_h)
+    done = 0
+    while done < topology.warmup_steps:
+        chunk = min(PROGRESS_CHUNK_STEPS, topology.warmup_steps - done)
+        sim.advance(chunk, q_in=q_in, q_on=q_on, q_off=q_off)
+        done += chunk
+        bar.update(chunk)
+    sim.reset_accumulators()
+    sim.sat_steps[:] = 0
+    sim.sat_exits[:] = 0
+
+
 class _Recorder:
-    """Turns the kernel's sums into detector rows and space-time frames."""
+    """Runs the schedule and turns the kernel's sums into detector rows and frames."""
 
     def __init__(self, sim: Simulation) -> None:
         self.sim = sim
@@ -99,8 +118,47 @@ class _Recorder:
         self.bin_lane_cells = layout.bin_lane_cells()
         self.det_steps = 0
         self.st_steps = 0
+        self.exits_per_interval: list[int] = []
 
-    def detector_interval(self, t_start_min: float, t_end_min: float, positions: Any) -> None:
+    def run_schedule(self, topology: Topology, bar: tqdm[Any]) -> None:
+        """Every demand period in turn, closing detector intervals and 1-min frames."""
+        sim = self.sim
+        positions = {d.id: d.position_m for d in topology.detectors}
+        det_steps = _units.s_to_steps(topology.detection.interval_s)
+        st_steps = _units.s_to_steps(SPACETIME_INTERVAL_S)
+        t = det_t0 = st_t0 = period_end = 0
+        exits_before = sim.counter("EXITED_END")
+        for period in topology.demand.periods:
+            period_end += _units.min_to_steps(period.duration_min)
+            q_in = _units.veh_h_to_veh_per_step(period.inflow_veh_h) / topology.entry_lanes
+            q_on, q_off = _ramp_probabilities(topology, period.inflow_veh_h)
+            while t < period_end:
+                next_det = det_t0 + det_steps
+                next_st = st_t0 + st_steps
+                chunk = min(period_end, next_det, next_st) - t
+                sim.advance(chunk, q_in=q_in, q_on=q_on, q_off=q_off, record=True)
+                t += chunk
+                self.det_steps += chunk
+                self.st_steps += chunk
+                bar.update(chunk)
+                if t == next_st:
+                    self.spacetime_interval(_units.steps_to_min(st_t0))
+                    st_t0 = t
+                if t == next_det:
+                    self.detector_interval(
+                        _units.steps_to_min(det_t0), _units.steps_to_min(t), positions
+                    )
+                    self.exits_per_interval.append(sim.counter("EXITED_END") - exits_before)
+                    exits_before = sim.counter("EXITED_END")
+                    det_t0 = t
+        if self.det_steps > 0:
+            self.detector_interval(_units.steps_to_min(det_t0), _units.steps_to_min(t), positions)
+        if self.st_steps > 0:
+            self.spacetime_interval(_units.steps_to_min(st_t0))
+
+    def detector_interval(
+        self, t_start_min: float, t_end_min: float, positions: Mapping[str, float]
+    ) -> None:
         sim = self.sim
         steps = max(self.det_steps, 1)
         density = sim.det_occupancy / steps / (self.det_km * self.det_lanes)
@@ -182,19 +240,15 @@ def run_study(
     recorded verbatim in the metadata (the CLI passes the file and the ``--set`` values).
     """
     wall0 = time.perf_counter()
+    cpu0 = time.process_time()
     layout = RoadLayout.from_topology(topology, bin_m=SPACETIME_BIN_M)
     params = ModelParams.from_topology(topology)
     q_out = toll_q_out(topology, params, layout)
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     sim = Simulation(layout, params, rng, q_out=q_out)
-    positions = {d.id: d.position_m for d in topology.detectors}
-    entry_lanes = topology.entry_lanes
-    periods = topology.demand.periods
     warmup = topology.warmup_steps
     det_steps = _units.s_to_steps(topology.detection.interval_s)
-    st_steps = _units.s_to_steps(SPACETIME_INTERVAL_S)
-    schedule_steps = sum(_units.min_to_steps(p.duration_min) for p in periods)
-    total = warmup + schedule_steps
+    total = warmup + sum(_units.min_to_steps(p.duration_min) for p in topology.demand.periods)
     bar = tqdm(
         total=total,
         unit="s",
@@ -205,56 +259,12 @@ def run_study(
         dynamic_ncols=True,
     )
     with bar:
-        q_in0 = _units.veh_h_to_veh_per_step(periods[0].inflow_veh_h) / entry_lanes
-        q_on, q_off = _ramp_probabilities(topology, periods[0].inflow_veh_h)
-        done = 0
-        while done < warmup:
-            chunk = min(PROGRESS_CHUNK_STEPS, warmup - done)
-            sim.advance(chunk, q_in=q_in0, q_on=q_on, q_off=q_off)
-            done += chunk
-            bar.update(chunk)
-        sim.reset_accumulators()
+        _warm_up(sim, topology, bar)
         warmup_counts = sim.counters.copy()
-        sim.sat_steps[:] = 0
-        sim.sat_exits[:] = 0
         recorder = _Recorder(sim)
-        t = 0
-        det_t0 = 0
-        st_t0 = 0
-        period_end = 0
-        exits_per_interval: list[int] = []
-        exits_before = sim.counter("EXITED_END")
-        for period in periods:
-            period_end += _units.min_to_steps(period.duration_min)
-            q_in = _units.veh_h_to_veh_per_step(period.inflow_veh_h) / entry_lanes
-            q_on, q_off = _ramp_probabilities(topology, period.inflow_veh_h)
-            while t < period_end:
-                next_det = det_t0 + det_steps
-                next_st = st_t0 + st_steps
-                chunk = min(period_end, next_det, next_st) - t
-                sim.advance(chunk, q_in=q_in, q_on=q_on, q_off=q_off, record=True)
-                t += chunk
-                recorder.det_steps += chunk
-                recorder.st_steps += chunk
-                bar.update(chunk)
-                if t == next_st:
-                    recorder.spacetime_interval(_units.steps_to_min(st_t0))
-                    st_t0 = t
-                if t == next_det:
-                    recorder.detector_interval(
-                        _units.steps_to_min(det_t0), _units.steps_to_min(t), positions
-                    )
-                    exits_now = sim.counter("EXITED_END")
-                    exits_per_interval.append(exits_now - exits_before)
-                    exits_before = exits_now
-                    det_t0 = t
-        if recorder.det_steps > 0:
-            recorder.detector_interval(
-                _units.steps_to_min(det_t0), _units.steps_to_min(t), positions
-            )
-        if recorder.st_steps > 0:
-            recorder.spacetime_interval(_units.steps_to_min(st_t0))
+        recorder.run_schedule(topology, bar)
     wall = time.perf_counter() - wall0
+    cpu = time.process_time() - cpu0
     detectors = pd.DataFrame.from_records(recorder.rows)
     metadata = _metadata(
         topology=topology,
@@ -266,8 +276,9 @@ def run_study(
         warmup=warmup,
         total=total,
         wall=wall,
+        cpu=cpu,
         warmup_counts=warmup_counts,
-        exits_per_interval=exits_per_interval,
+        exits_per_interval=recorder.exits_per_interval,
         det_steps=det_steps,
     )
     return StudyResult(topology, detectors, recorder.spacetime(), metadata)
@@ -284,6 +295,7 @@ def _metadata(
     warmup: int,
     total: int,
     wall: float,
+    cpu: float,
     warmup_counts: np.ndarray,
     exits_per_interval: list[int],
     det_steps: int,
@@ -326,6 +338,7 @@ def _metadata(
         "warmup_steps": warmup,
         "sim_seconds": total * _units.STEP_S,
         "wall_seconds": wall,
+        "cpu_seconds": cpu,
         "vehicle_updates": updates,
         "vehicle_updates_per_s": updates / wall if wall > 0 else math.nan,
         "inserted": inserted,
@@ -367,5 +380,6 @@ def write_study(result: StudyResult, out_dir: str | Path) -> Path:
         write_detectors_csv(result.detectors, staging / "detectors.csv")
         write_json(staging / "run.json", result.metadata)
         with (staging / "spacetime.npz").open("wb") as handle:
-            np.savez_compressed(handle, **result.spacetime.arrays())
+            arrays: dict[str, Any] = result.spacetime.arrays()
+            np.savez_compressed(handle, **arrays)
     return target

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from mchca import _units
-from mchca._topology import Topology
+
+if TYPE_CHECKING:
+    from mchca._topology import Topology
 
 
 def topology_summary(topology: Topology, source: str) -> str:
@@ -18,14 +22,11 @@ def topology_summary(topology: Topology, source: str) -> str:
     for s in t.sections:
         limit = "none" if s.speed_limit_km_h is None else f"{s.speed_limit_km_h:g} km/h"
         name = f"  [{s.name}]" if s.name else ""
-        lines.append(
-            f"  {s.start_m:>9g}-{s.end_m:<9g} {s.lanes} lane(s), limit {limit}{name}"
-        )
+        lines.append(f"  {s.start_m:>9g}-{s.end_m:<9g} {s.lanes} lane(s), limit {limit}{name}")
     for kind, ramps in (("on-ramps", t.on_ramps), ("off-ramps", t.off_ramps)):
         lines.append(f"{kind}: {len(ramps)}, total share {sum(r.share for r in ramps):.3g}")
         lines.extend(
-            f"  {r.id}: {r.position_m:g} m, {r.length_m:g} m long, lane {r.lane}, "
-            f"share {r.share:g}"
+            f"  {r.id}: {r.position_m:g} m, {r.length_m:g} m long, lane {r.lane}, share {r.share:g}"
             for r in ramps
         )
     if t.toll is None:

@@ -1,6 +1,6 @@
-"""The topology file: one TOML file describes a whole study (road, ramps, toll, detectors,
-vehicle mix, model options, demand schedule).
+"""The topology file: one TOML file describes a whole study.
 
+Road, sections, ramps, toll, detectors, vehicle mix, model options and demand schedule.
 It loads into frozen pydantic models. Every fault, from a misspelt key to a detector off the
 road, becomes a :class:`~mchca.TopologyError` that names the file, the entry and the field.
 """
@@ -11,15 +11,17 @@ import copy
 import hashlib
 import math
 import tomllib
-from collections.abc import Iterable, Mapping
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from mchca import _units
 from mchca._errors import TopologyError
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable, Mapping
 
 DEFAULT_TOPOLOGY = "mexico_cuernavaca.toml"
 """Package-data file used when no topology is given (the paper's DI2 direction)."""
@@ -60,8 +62,10 @@ class Section(_Frozen):
 
 
 class Ramp(_Frozen):
-    """An on- or off-ramp: its first cell at ``position_m``, ``length_m`` long, on ``lane``
-    (0 = rightmost), carrying ``share`` of the main inflow."""
+    """An on- or off-ramp carrying ``share`` of the main inflow.
+
+    Its first cell is at ``position_m``; it is ``length_m`` long, on ``lane`` (0 = rightmost).
+    """
 
     id: str
     position_m: Annotated[float, Field(ge=0)]
@@ -93,7 +97,8 @@ class Detection(_Frozen):
 
     @model_validator(mode="after")
     def _whole_steps(self) -> Detection:
-        if abs(self.interval_s / _units.STEP_S - round(self.interval_s / _units.STEP_S)) > 1e-9:
+        steps = self.interval_s / _units.STEP_S
+        if not math.isclose(steps, round(steps), abs_tol=1e-9):
             msg = f"interval_s: must be a whole number of {_units.STEP_S:g} s steps"
             raise ValueError(msg)
         return self
@@ -156,7 +161,7 @@ class Demand(_Frozen):
     @model_validator(mode="after")
     def _warmup_non_negative(self) -> Demand:
         if isinstance(self.warmup, int) and self.warmup < 0:
-            msg = f"warmup: must be a number of steps >= 0 or \"10L\", got {self.warmup}"
+            msg = f'warmup: must be a number of steps >= 0 or "10L", got {self.warmup}'
             raise ValueError(msg)
         return self
 
@@ -280,8 +285,10 @@ def _check_ramps(topo: Topology, kind: str, ramps: Iterable[Ramp]) -> None:
             )
             raise ValueError(msg)
         for section_index, section in enumerate(topo.sections):
-            if section.start_m < end and section.end_m > ramp.position_m and (
-                ramp.lane >= section.lanes
+            if (
+                section.start_m < end
+                and section.end_m > ramp.position_m
+                and (ramp.lane >= section.lanes)
             ):
                 msg = (
                     f"{entry}.lane: lane {ramp.lane} does not exist in sections"
@@ -462,7 +469,7 @@ def _is_known_field(parts: list[str]) -> bool:
     return True
 
 
-def _model_of(annotation: Any) -> Any:
+def _model_of(annotation: object) -> type[BaseModel] | None:
     if isinstance(annotation, type) and issubclass(annotation, BaseModel):
         return annotation
     for arg in getattr(annotation, "__args__", ()):
@@ -472,7 +479,7 @@ def _model_of(annotation: Any) -> Any:
     return None
 
 
-def _parse_value(raw: str) -> Any:
+def _parse_value(raw: str) -> object:
     try:
         return tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:

@@ -22,15 +22,38 @@ def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
 
 def test_run_writes_outputs(small_toll_file: Path, tmp_path: Path):
     out = tmp_path / "ca"
-    code = main(["run", "--topology", str(small_toll_file), "--out", str(out), "--quiet",
-                 "--seed", "3", *SHORT])
+    code = main(
+        [
+            "run",
+            "--topology",
+            str(small_toll_file),
+            "--out",
+            str(out),
+            "--quiet",
+            "--seed",
+            "3",
+            *SHORT,
+        ]
+    )
     assert code == 0
     table = pd.read_csv(out / "detectors.csv")
     assert tuple(table.columns) == DETECTOR_COLUMNS
     meta = json.loads((out / "run.json").read_text())
-    for key in ("seed", "options", "topology_sha256", "versions", "vehicle_updates",
-                "sim_seconds", "inserted", "exited", "present_at_end", "backlog_at_end",
-                "dropped", "collision_clamps", "toll_outflow_veh_h"):
+    for key in (
+        "seed",
+        "options",
+        "topology_sha256",
+        "versions",
+        "vehicle_updates",
+        "sim_seconds",
+        "inserted",
+        "exited",
+        "present_at_end",
+        "backlog_at_end",
+        "dropped",
+        "collision_clamps",
+        "toll_outflow_veh_h",
+    ):
         assert key in meta
     assert meta["seed"] == 3
     assert meta["options"]["set"]["demand.warmup"] == "200"
@@ -54,8 +77,9 @@ BAD_RUNS = [
 
 
 @pytest.mark.parametrize(("case", "args", "fragment"), BAD_RUNS, ids=[b[0] for b in BAD_RUNS])
-def test_bad_input_is_one_line_exit_2_and_no_output(case, args, fragment, tmp_path: Path,
-                                                    small_toll_file: Path):
+def test_bad_input_is_one_line_exit_2_and_no_output(
+    case, args, fragment, tmp_path: Path, small_toll_file: Path
+):
     out = tmp_path / "out"
     base = ["run", "--out", str(out), "--quiet"]
     if "--topology" not in args:
@@ -81,9 +105,28 @@ def test_bad_topology_file_names_file_and_entry(tmp_path: Path, small_toll_file:
 
 def test_fd_writes_csv_and_png(tmp_path: Path):
     out = tmp_path / "fd"
-    code = main(["fd", "--length", "200", "--vmax", "5", "--R", "0.2", "--alpha", "0.75",
-                 "--densities", "0.1,0.3", "--steps", "200", "--warmup", "50", "--out",
-                 str(out), "--quiet"])
+    code = main(
+        [
+            "fd",
+            "--length",
+            "200",
+            "--vmax",
+            "5",
+            "--R",
+            "0.2",
+            "--alpha",
+            "0.75",
+            "--densities",
+            "0.1,0.3",
+            "--steps",
+            "200",
+            "--warmup",
+            "50",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     assert code == 0
     table = pd.read_csv(out / "fd.csv")
     assert list(table.columns) == ["density", "flow", "speed"]

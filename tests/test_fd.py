@@ -17,8 +17,14 @@ def nasch_vmax1_exact(rho: np.ndarray, R: float) -> np.ndarray:
 def test_vmax1_flow_matches_the_exact_result(R):
     length = 2000
     table = fundamental_diagram(
-        length=length, vmax=1, R=R, alpha=1.0, densities=[0.1, 0.3, 0.5, 0.7, 0.9],
-        steps=4000, warmup=1000, seed=3,
+        length=length,
+        vmax=1,
+        R=R,
+        alpha=1.0,
+        densities=[0.1, 0.3, 0.5, 0.7, 0.9],
+        steps=4000,
+        warmup=1000,
+        seed=3,
     )
     exact = nasch_vmax1_exact(table["density"].to_numpy(), R)
     # statistical tolerance: 4 batch-means standard errors, plus the O(1/L) finite-ring bias
@@ -29,7 +35,13 @@ def test_vmax1_flow_matches_the_exact_result(R):
 def test_deterministic_nasch_reaches_min_of_free_and_jammed_branch():
     densities = [0.04, 0.1, 0.25, 0.5, 0.8]
     table = fundamental_diagram(
-        length=1000, vmax=5, R=0.0, alpha=1.0, densities=densities, steps=500, warmup=3000,
+        length=1000,
+        vmax=5,
+        R=0.0,
+        alpha=1.0,
+        densities=densities,
+        steps=500,
+        warmup=3000,
         seed=11,
     )
     rho = table["density"].to_numpy()
@@ -74,10 +86,12 @@ def test_kernel_matches_reference_update(update, alpha):
     ref_clamps = 0
     stream = _kernel.seed_stream(rng)
     for _ in range(200):
-        _kernel.ring_advance(pos, vel, np.array(params.vmax), antic, typ, length, 0.0, mode, 1,
-                             stream, counters)
+        _kernel.ring_advance(
+            pos, vel, np.array(params.vmax), antic, typ, length, 0.0, mode, 1, stream, counters
+        )
         ref_pos, ref_vel, clamps = _reference_step(
-            ref_pos, ref_vel, length, vmax, antic[0], update == "parallel")
+            ref_pos, ref_vel, length, vmax, antic[0], update == "parallel"
+        )
         ref_clamps += clamps
         assert list(pos) == ref_pos
         assert list(vel) == ref_vel
@@ -98,16 +112,25 @@ def test_no_two_vehicles_in_one_cell_on_the_ring(alpha, update):
         counters = np.zeros(_kernel.N_COUNTERS, np.int64)
         stream = _kernel.seed_stream(rng)
         for _ in range(300):
-            _kernel.ring_advance(pos, vel, np.array(params.vmax), antic, typ, length, 0.2,
-                                 mode, 1, stream, counters)
+            _kernel.ring_advance(
+                pos, vel, np.array(params.vmax), antic, typ, length, 0.2, mode, 1, stream, counters
+            )
             assert np.unique(pos).size == pos.size
             gaps = (np.roll(pos, -1) - pos - 1) % length
             assert gaps.sum() == length - pos.size  # cyclic order kept: nobody overtook
 
 
 def test_parallel_clamp_bites_only_with_anticipation():
-    kwargs = dict(length=500, vmax=5, R=0.2, densities=[0.3, 0.6], steps=1000, warmup=200,
-                  seed=2, update="parallel")
+    kwargs = dict(
+        length=500,
+        vmax=5,
+        R=0.2,
+        densities=[0.3, 0.6],
+        steps=1000,
+        warmup=200,
+        seed=2,
+        update="parallel",
+    )
     anticipating = fundamental_diagram(alpha=0.0, **kwargs)
     plain = fundamental_diagram(alpha=1.0, **kwargs)
     assert (anticipating["clamps"] > 0).all()
@@ -115,8 +138,9 @@ def test_parallel_clamp_bites_only_with_anticipation():
 
 
 def test_same_seed_same_diagram_other_seed_differs():
-    kwargs = dict(length=300, vmax=5, R=0.2, alpha=0.75, densities=[0.2, 0.4], steps=400,
-                  warmup=100)
+    kwargs = dict(
+        length=300, vmax=5, R=0.2, alpha=0.75, densities=[0.2, 0.4], steps=400, warmup=100
+    )
     a = fundamental_diagram(seed=9, **kwargs)
     b = fundamental_diagram(seed=9, **kwargs)
     c = fundamental_diagram(seed=10, **kwargs)

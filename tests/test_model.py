@@ -91,8 +91,7 @@ def test_lane_changes_only_into_empty_cells_of_existing_lanes():
             assert (int(lane), int(x)) not in occupied
             assert lane_ok[lane, x] == 1
         changes += int(moved.sum())
-        sim.advance(1, q_in=0.45, q_on=np.array([0.08]), q_off=np.array([0.03]),
-                    lane_changes=False)
+        sim.advance(1, q_in=0.45, q_on=np.array([0.08]), q_off=np.array([0.03]), lane_changes=False)
     assert changes > 50
 
 
@@ -138,8 +137,7 @@ def _passing_violations(sim: Simulation, steps: int, q_in: float, ban_min: int) 
 
 @pytest.mark.parametrize("ban", [True, False])
 def test_overtaking_ban_stops_passing_on_the_right(ban):
-    params = ModelParams(vmax=(5, 3), alpha=(0.75, 0.75), R=0.2, slow_share=0.5,
-                         overtaking_ban=ban)
+    params = ModelParams(vmax=(5, 3), alpha=(0.75, 0.75), R=0.2, slow_share=0.5, overtaking_ban=ban)
     sim = Simulation(RoadLayout.uniform(600, 2), params, 12)
     sim.advance(500, q_in=0.25)
     violations = _passing_violations(sim, 600, 0.25, params.ban_min_speed)
@@ -166,8 +164,11 @@ def test_nobody_passes_a_lane_end_and_traffic_still_merges():
 
 def test_ramps_add_and_remove_their_share():
     layout = RoadLayout(
-        cells=400, lane_count=np.full(400, 1, np.int64), vlimit=np.full(400, 99, np.int64),
-        on_ramps=np.array([[0, 250, 270]]), off_ramps=np.array([[0, 100, 120]]),
+        cells=400,
+        lane_count=np.full(400, 1, np.int64),
+        vlimit=np.full(400, 99, np.int64),
+        on_ramps=np.array([[0, 250, 270]]),
+        off_ramps=np.array([[0, 100, 120]]),
     )
     sim = Simulation(layout, PAPER, 5)
     steps, q_in, q_on, q_off = 20_000, 0.25, 0.05, 0.02
@@ -184,7 +185,7 @@ def test_ramps_add_and_remove_their_share():
 
 
 def test_detector_counts_every_vehicle_that_crossed_it():
-    sim, ctx = small_sim(seed=6)
+    sim, _ = small_sim(seed=6)
     starts = sim.layout.detector_start
     tracked: dict[int, int] = {}
     crossed = np.zeros(starts.size, np.int64)
@@ -217,13 +218,16 @@ def test_detector_counts_every_vehicle_that_crossed_it():
     q_out=st.floats(0.0, 0.9),
     seed=st.integers(0, 2**31),
 )
-def test_random_small_roads_keep_every_invariant(lanes, section_cells, q_in, update, ban, q_out,
-                                                 seed):
+def test_random_small_roads_keep_every_invariant(
+    lanes, section_cells, q_in, update, ban, q_out, seed
+):
     lane_count = np.repeat(np.array(lanes, np.int64), section_cells)
-    layout = RoadLayout(cells=lane_count.size, lane_count=lane_count,
-                        vlimit=np.full(lane_count.size, 99, np.int64))
-    params = ModelParams(vmax=(5, 3), alpha=(0.6, 0.9), R=0.3, slow_share=0.3, update=update,
-                         overtaking_ban=ban)
+    layout = RoadLayout(
+        cells=lane_count.size, lane_count=lane_count, vlimit=np.full(lane_count.size, 99, np.int64)
+    )
+    params = ModelParams(
+        vmax=(5, 3), alpha=(0.6, 0.9), R=0.3, slow_share=0.3, update=update, overtaking_ban=ban
+    )
     sim = Simulation(layout, params, seed, q_out=q_out)
     for _ in range(150):
         sim.advance(1, q_in=q_in)

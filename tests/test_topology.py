@@ -69,18 +69,43 @@ BAD = [
     ("gap in the road", _set("sections.1.start_m", 1600.0), "sections[1].start_m", "gap"),
     ("overlapping sections", _set("sections.1.start_m", 1400.0), "sections[1].start_m", "overlaps"),
     ("road not covered", _set("road.length_m", 3100.0), "sections[2].end_m", "cover"),
-    ("detector off the road", _set("detectors.1.position_m", 2990.0), "detectors[1].position_m", "off the road"),
+    (
+        "detector off the road",
+        _set("detectors.1.position_m", 2990.0),
+        "detectors[1].position_m",
+        "off the road",
+    ),
     ("duplicate detector", _set("detectors.1.id", "A"), "detectors[1].id", "duplicate"),
-    ("demand beyond entry lanes", _set("demand.periods.1.inflow_veh_h", 7300.0), "demand.periods[1].inflow_veh_h", "entry lane"),
+    (
+        "demand beyond entry lanes",
+        _set("demand.periods.1.inflow_veh_h", 7300.0),
+        "demand.periods[1].inflow_veh_h",
+        "entry lane",
+    ),
     ("ramp on a missing lane", _set("on_ramps.0.lane", 2), "on_ramps[0].lane", "does not exist"),
-    ("ramp past the road end", _set("off_ramps.0.position_m", 2950.0), "off_ramps[0].position_m", "past the road end"),
+    (
+        "ramp past the road end",
+        _set("off_ramps.0.position_m", 2950.0),
+        "off_ramps[0].position_m",
+        "past the road end",
+    ),
     ("toll with no lanes", _set("toll.booths", 0), "toll.booths", "greater than"),
     ("toll booths and plaza disagree", _set("toll.booths", 3), "toll.booths", "plaza"),
-    ("unknown option value", _set("model.update", "random"), "model.update", "'ordered' or 'parallel'"),
+    (
+        "unknown option value",
+        _set("model.update", "random"),
+        "model.update",
+        "'ordered' or 'parallel'",
+    ),
     ("share above one", _set("on_ramps.0.share", 1.5), "on_ramps[0].share", "less than or equal"),
     ("empty schedule", _set("demand.periods", []), "demand.periods", "at least 1"),
     ("negative warm-up", _set("demand.warmup", -3), "demand.warmup", ">= 0"),
-    ("speed limit below a cell", _set("sections.2.speed_limit_km_h", 10.0), "sections[2].speed_limit_km_h", "below one cell"),
+    (
+        "speed limit below a cell",
+        _set("sections.2.speed_limit_km_h", 10.0),
+        "sections[2].speed_limit_km_h",
+        "below one cell",
+    ),
 ]
 
 
@@ -108,17 +133,24 @@ def test_missing_and_unreadable_files(tmp_path: Path):
 
 def test_overrides_change_values_and_refuse_unknown_keys():
     data = small()
-    changed = apply_overrides(data, {"model.R": "0.35", "demand.periods.0.inflow_veh_h": "1000"}, "x")
+    changed = apply_overrides(
+        data, {"model.R": "0.35", "demand.periods.0.inflow_veh_h": "1000"}, "x"
+    )
     topo = topology_from_dict(changed)
     assert topo.model.R == 0.35
     assert topo.demand.periods[0].inflow_veh_h == 1000.0
     assert data["demand"]["periods"][0]["inflow_veh_h"] == 900.0  # the original is untouched
-    with pytest.raises(TopologyError, match="unknown key 'model.RR'"):
+    with pytest.raises(TopologyError, match=r"unknown key 'model\.RR'"):
         apply_overrides(data, {"model.RR": "1"}, "x")
     with pytest.raises(TopologyError, match="no such list entry"):
         apply_overrides(data, {"demand.periods.9.inflow_veh_h": "1"}, "x")
     # an entry left to its default can still be set
-    assert topology_from_dict(apply_overrides(data, {"vehicles.slow_share": "0.5"}, "x")).vehicles.slow_share == 0.5
+    assert (
+        topology_from_dict(
+            apply_overrides(data, {"vehicles.slow_share": "0.5"}, "x")
+        ).vehicles.slow_share
+        == 0.5
+    )
 
 
 def test_topology_is_immutable(small_toll_file: Path):
