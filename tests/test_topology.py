@@ -158,3 +158,14 @@ def test_topology_is_immutable(small_toll_file: Path):
     with pytest.raises(Exception, match="frozen"):
         topo.road = None  # type: ignore[misc]
     assert isinstance(topo, Topology)
+
+
+def test_the_documented_example_is_a_valid_topology():
+    import re
+
+    text = (Path(__file__).parent.parent / "docs" / "topology.md").read_text()
+    block = re.search(r"```toml\n(.*?)```", text, re.DOTALL)
+    assert block is not None
+    topo = topology_from_dict(tomllib.loads(block.group(1)), "docs/topology.md")
+    assert topo.toll is not None
+    assert topo.toll.booths == topo.sections[-1].lanes
