@@ -1,3 +1,4 @@
+import re
 import tomllib
 from pathlib import Path
 
@@ -161,8 +162,6 @@ def test_topology_is_immutable(small_toll_file: Path):
 
 
 def test_the_documented_example_is_a_valid_topology():
-    import re
-
     text = (Path(__file__).parent.parent / "docs" / "topology.md").read_text()
     block = re.search(r"```toml\n(.*?)```", text, re.DOTALL)
     assert block is not None
