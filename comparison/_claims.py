@@ -94,33 +94,82 @@ def _never_jam(
     return check
 
 
-def rise_time_min(flow_veh_h: FloatArray, t_mid_min: FloatArray, topology: Topology) -> float:
-    """Return when a detector's flow rises with the inflow (min; NaN if never).
+MAX_DELAY_MIN = 60.0
+"""Delays of the demand wave are sought between 0 and this many minutes."""
 
-    That is when it first crosses halfway from its first-period level to its level in the
-    busiest period, linearly between interval midpoints.
+_DELAY_STEP_MIN = 0.25
+_MIN_FIT_POINTS = 4
+_BOOTSTRAP_SAMPLES = 200
+_BOOTSTRAP_SEED = 20240601
+_FIT_AFTER_PEAK_MIN = 90.0
+"""The delay fit uses the intervals up to this long after the busiest period ends: the
+rise and the first falls of the schedule."""
+_SAMPLES_PER_INTERVAL = 20
+
+
+def scheduled_inflow(
+    t_start_min: FloatArray, t_end_min: FloatArray, topology: Topology, delay_min: float
+) -> FloatArray:
+    """Return the entrance inflow schedule (veh/h), delayed, averaged over each interval.
+
+    Before time 0 the warm-up runs at the first period's inflow; after the schedule, the
+    last period's.
+    """
+    starts, flows = inflow_schedule(topology)
+    share = (np.arange(_SAMPLES_PER_INTERVAL) + 0.5) / _SAMPLES_PER_INTERVAL
+    times = t_start_min[:, None] + share[None, :] * (t_end_min - t_start_min)[:, None]
+    index = np.searchsorted(starts, times - delay_min, side="right") - 1
+    averaged: FloatArray = flows[np.clip(index, 0, flows.size - 1)].mean(axis=1)
+    return averaged
+
+
+def demand_delay_min(
+    flow_veh_h: FloatArray, t_start_min: FloatArray, t_end_min: FloatArray, topology: Topology
+) -> tuple[float, float]:
+    """Return how long the inflow schedule takes to reach a detector, +- (min; NaN: unclear).
+
+    The delay d that best fits flow(t) = a + b * schedule(t - d), with a and b free (ramps
+    and capacity scale the flow) and b > 0, by least squares over the intervals up to 90 min
+    after the busiest period ends. Using every interval of the rise and the falls, not one
+    crossing, steadies the estimate: platoons make single 5-min flows jump by a third. The
+    standard error comes from refitting the best fit plus resampled residuals.
     """
     starts, flows = inflow_schedule(topology)
     if flows.size < 2:  # noqa: PLR2004 - a rise needs two periods
-        return math.nan
+        return math.nan, math.nan
     peak = int(np.argmax(flows))
-    base_mask = t_mid_min < starts[1]
-    peak_mask = (t_mid_min >= starts[peak]) & (t_mid_min < starts[peak + 1])
-    if not base_mask.any() or not peak_mask.any():
-        return math.nan
-    base = float(np.nanmean(flow_veh_h[base_mask]))
-    top = float(np.nanmean(flow_veh_h[peak_mask]))
-    if top <= base:
-        return math.nan
-    level = (base + top) / 2
-    for i in range(1, t_mid_min.size):
-        if t_mid_min[i] < starts[1]:
-            continue
-        low, high = flow_veh_h[i - 1], flow_veh_h[i]
-        if low < level <= high:
-            share = (level - low) / (high - low)
-            return float(t_mid_min[i - 1] + share * (t_mid_min[i] - t_mid_min[i - 1]))
-    return math.nan
+    keep = (t_end_min <= starts[peak + 1] + _FIT_AFTER_PEAK_MIN) & np.isfinite(flow_veh_h)
+    y = flow_veh_h[keep]
+    delays = np.arange(0.0, MAX_DELAY_MIN + _DELAY_STEP_MIN, _DELAY_STEP_MIN)
+    x = np.stack(
+        [scheduled_inflow(t_start_min[keep], t_end_min[keep], topology, d) for d in delays]
+    )
+    x -= x.mean(axis=1, keepdims=True)
+    sxx = (x**2).sum(axis=1)
+    if y.size < _MIN_FIT_POINTS or not (sxx > 0).all():
+        return math.nan, math.nan
+
+    def best(samples: FloatArray) -> FloatArray:
+        """Best delay index for each row of ``samples`` (-1 where no b > 0 fits)."""
+        centred = samples - samples.mean(axis=1, keepdims=True)
+        sxy = centred @ x.T
+        explained = np.where(sxy > 0, sxy**2 / sxx, -np.inf)
+        index: FloatArray = np.where(
+            np.isfinite(explained).any(axis=1), explained.argmax(axis=1), -1
+        ).astype(float)
+        return index
+
+    found = int(best(y[None, :])[0])
+    if found < 0:
+        return math.nan, math.nan
+    slope = float(x[found] @ (y - y.mean())) / float(sxx[found])
+    fitted = y.mean() + slope * x[found]
+    residual = y - fitted
+    rng = np.random.default_rng(_BOOTSTRAP_SEED)
+    resampled = fitted + rng.choice(residual, size=(_BOOTSTRAP_SAMPLES, y.size))
+    indices = best(resampled)
+    spread = delays[indices[indices >= 0].astype(int)]
+    return float(delays[found]), float(spread.std()) if spread.size else math.nan
 
 
 def _rise_lag(view: SourceView) -> tuple[str, bool | None, float]:
@@ -129,19 +178,23 @@ def _rise_lag(view: SourceView) -> tuple[str, bool | None, float]:
         return f"no detector {', '.join(missing)}", None, math.nan
     if view.topology is None:
         return "no inflow schedule known", None, math.nan
-    t_mid = (view.aligned.t_start_min + view.aligned.t_end_min) / 2
-    rise = [
-        rise_time_min(view.aligned.series(view.name, "flow_veh_h", d), t_mid, view.topology)
+    (d1, se1), (d10, se10) = (
+        demand_delay_min(
+            view.aligned.series(view.name, "flow_veh_h", d),
+            view.aligned.t_start_min,
+            view.aligned.t_end_min,
+            view.topology,
+        )
         for d in ("D1", "D10")
-    ]
-    lag = rise[1] - rise[0]
+    )
+    lag = d10 - d1
     if not np.isfinite(lag):
         return "no clear rise in the flow", None, math.nan
-    return (
-        f"{lag:.1f} min (D1 {rise[0]:.1f}, D10 {rise[1]:.1f})",
-        abs(lag - 15) <= (TOLERANCE_MIN),
-        lag,
+    words = (
+        f"{lag:.1f} +- {math.hypot(se1, se10):.1f} min (the inflow reaches D1 after "
+        f"{d1:.1f} min, D10 after {d10:.1f})"
     )
+    return words, abs(lag - 15) <= TOLERANCE_MIN, lag
 
 
 def _d17_onset(view: SourceView) -> tuple[str, bool | None, float]:

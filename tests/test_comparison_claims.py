@@ -7,7 +7,13 @@ import pytest
 
 from comparison import CLAIMS, analyse
 from comparison._align import Source, check_table
-from comparison._claims import FAILS, HOLDS, NOT_APPLICABLE, rise_time_min
+from comparison._claims import (
+    FAILS,
+    HOLDS,
+    NOT_APPLICABLE,
+    demand_delay_min,
+    scheduled_inflow,
+)
 from comparison._synthetic import queue_table
 from mchca import load_topology
 
@@ -22,14 +28,13 @@ def _positions(topology):
 
 
 def _with_inflow_rise(table, topology, delay_min_per_km=0.5):
-    """Scale each detector's flow with the entrance inflow, arriving after a delay."""
-    starts = np.cumsum([0.0] + [p.duration_min for p in topology.demand.periods])
-    flows = [p.inflow_veh_h for p in topology.demand.periods]
-    t_mid = (table["t_start_min"] + table["t_end_min"]) / 2
-    arrival = t_mid - table["position_m"] / 1000.0 * delay_min_per_km
-    index = np.clip(np.searchsorted(starts, arrival, side="right") - 1, 0, len(flows) - 1)
+    """Make each detector's flow the entrance inflow, arriving after a delay."""
     table = table.copy()
-    table["flow_veh_h"] = np.asarray(flows)[index]
+    for _, rows in table.groupby("detector"):
+        delay = float(rows["position_m"].iloc[0]) / 1000.0 * delay_min_per_km
+        table.loc[rows.index, "flow_veh_h"] = scheduled_inflow(
+            rows["t_start_min"].to_numpy(), rows["t_end_min"].to_numpy(), topology, delay
+        )
     return table
 
 
@@ -59,8 +64,7 @@ def test_paper_like_source_satisfies_the_default_claims(topology):
         zip(analysis.claims["claim"], analysis.claims["paperlike_measured"], strict=True)
     )
     lag = float(measured["D10 sees the inflow rise about 15 min after D1"].split()[0])
-    # built with a 15.25 min delay, resolved to within half a 5-min interval
-    assert lag == pytest.approx(15.25, abs=2.5)
+    assert lag == pytest.approx(15.25, abs=0.5)  # built with 0.5 min/km: 30.5 km, 15.25 min
 
 
 def test_a_source_that_jams_too_early_and_too_far_fails(topology):
@@ -93,8 +97,23 @@ def test_variant_claims_are_judged_on_their_variant_only(topology):
     )
 
 
-def test_rise_time_is_the_halfway_crossing(topology):
-    t_mid = np.arange(2.5, 360.0, 5.0)
-    flow = np.where(t_mid < 80.0, 2000.0, 3500.0)  # one step at 80 min
-    # the halfway level is crossed between the midpoints 77.5 and 82.5
-    assert rise_time_min(flow, t_mid, topology) == pytest.approx(80.0)
+def test_demand_delay_recovers_a_known_delay(topology):
+    rng = np.random.default_rng(4)
+    t_start = np.arange(0.0, 360.0, 5.0)
+    t_end = t_start + 5.0
+    flow = 1.1 * scheduled_inflow(t_start, t_end, topology, 16.0) + 100.0
+    noisy = flow * (1 + 0.2 * rng.standard_normal(flow.size))  # platoon-like scatter
+    delay, error = demand_delay_min(flow, t_start, t_end, topology)
+    assert delay == pytest.approx(16.0, abs=0.25)
+    assert error == pytest.approx(0.0, abs=0.25)
+    delay, error = demand_delay_min(noisy, t_start, t_end, topology)
+    assert 0.5 < error < 10.0
+    assert abs(delay - 16.0) <= 3 * error
+
+
+def test_scheduled_inflow_averages_the_step_over_each_interval(topology):
+    # the first step (2000 -> 2500 veh/h at 60 min), delayed by 2.5 min
+    averaged = scheduled_inflow(
+        np.array([55.0, 60.0, 65.0]), np.array([60.0, 65.0, 70.0]), topology, 2.5
+    )
+    np.testing.assert_allclose(averaged, [2000.0, 2250.0, 2500.0])
