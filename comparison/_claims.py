@@ -217,20 +217,36 @@ def _d15_onset(view: SourceView) -> tuple[str, bool | None, float]:
     return words, holds, onset
 
 
+def _road_jams(view: SourceView) -> tuple[str, int, int]:
+    """Describe the jams of a source: (words, queues that arrived, standing jams).
+
+    A standing jam is a detector jammed from the first interval (a bottleneck in place from
+    the start, such as the booths themselves); a queue is a jam with an onset in the data.
+    """
+    jams = view.jams
+    onsets = jams["onset_min"].to_numpy(dtype=float)
+    standing = jams["jammed_from_start"].to_numpy(dtype=bool) & np.isfinite(onsets)
+    queues = jams[np.isfinite(onsets) & ~standing].sort_values("onset_min")
+    parts = []
+    if not queues.empty:
+        first = queues.iloc[0]
+        parts.append(
+            f"{len(queues)} detector(s) jam, first {first['detector']} at "
+            f"{first['onset_min']:g} min"
+        )
+    if standing.any():
+        parts.append(f"{', '.join(jams.loc[standing, 'detector'])} slow from the start")
+    return "; ".join(parts) or "no detector jams", len(queues), int(standing.sum())
+
+
 def _free_road(view: SourceView) -> tuple[str, bool | None, float]:
-    jammed = view.jams[np.isfinite(view.jams["onset_min"].to_numpy(dtype=float))]
-    if jammed.empty:
-        return "no detector jams", True, 0.0
-    first = jammed.sort_values("onset_min").iloc[0]
-    words = (
-        f"{len(jammed)} detector(s) jam, first {first['detector']} at {first['onset_min']:g} min"
-    )
-    return words, False, float(len(jammed))
+    words, queues, standing = _road_jams(view)
+    return words, queues + standing == 0, float(queues + standing)
 
 
 def _jam_remains(view: SourceView) -> tuple[str, bool | None, float]:
-    words, free, value = _free_road(view)
-    return words, None if free is None else not free, value
+    words, queues, _ = _road_jams(view)
+    return words, queues > 0, float(queues)
 
 
 CLAIMS: tuple[Claim, ...] = (

@@ -117,3 +117,16 @@ def test_scheduled_inflow_averages_the_step_over_each_interval(topology):
         np.array([55.0, 60.0, 65.0]), np.array([60.0, 65.0, 70.0]), topology, 2.5
     )
     np.testing.assert_allclose(averaged, [2000.0, 2250.0, 2500.0])
+
+
+def test_slowing_at_the_booths_alone_is_not_a_jam_that_remains(topology):
+    table = queue_table(
+        _positions(topology), bottleneck_m=0.0, onset_min=1e9, front_speed_km_h=12.0
+    )
+    booths = table["detector"] == "D18"
+    table.loc[booths, ["speed_km_h", "density_veh_km_lane"]] = (20.0, 50.0)
+    analysis = analyse([_source("wide", table, topology, "extra_lane")], topology=topology)
+    claims = analysis.claims.set_index("claim")
+    row = claims.loc["Extra lanes do not remove the jam"]
+    assert row["wide_verdict"] == FAILS
+    assert row["wide_measured"] == "D18 slow from the start"
