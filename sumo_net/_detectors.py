@@ -53,6 +53,13 @@ GATE_LOOP_POS_M = 1.0
 MIN_PIECE_M = 0.1
 """Edge pieces of a detector shorter than this are left out (m)."""
 
+_M_S_PER_KM_H = _units.km_h_to_m_s(1.0)
+
+
+def _per_hour(vehicles: float, seconds: float) -> float:
+    """Vehicles counted over ``seconds`` as veh/h (numbers or pandas columns)."""
+    return _units.veh_per_step_to_veh_h(vehicles / (seconds / _units.STEP_S))
+
 
 @dataclass(frozen=True)
 class AreaPiece:
@@ -260,12 +267,12 @@ def detector_table(
             "t_start_min": _units.steps_to_min((table["begin"] - schedule_start_s).round()),
             "t_end_min": _units.steps_to_min((table["end"] - schedule_start_s).round()),
             "density_veh_km_lane": table["vehicles"] / (table["detector"].map(lane_m) / 1000.0),
-            "flow_veh_h": table["nVehContrib"].fillna(0) * 3600.0 / duration,
+            "flow_veh_h": _per_hour(table["nVehContrib"].fillna(0), duration),
             "speed_km_h": np.where(
                 table["sampledSeconds"] > 0,
                 table["speed_seconds"]
                 / table["sampledSeconds"].where(table["sampledSeconds"] > 0)
-                * 3.6,
+                / _M_S_PER_KM_H,
                 np.nan,
             ),
         }
@@ -298,15 +305,15 @@ class GateMeasurement:
         """Outflow with every booth saturated (veh/h), None if that never happened."""
         if self.saturated_windows == 0:
             return None
-        return self.saturated_passed * 3600.0 / (self.saturated_windows * self.window_s)
+        return _per_hour(self.saturated_passed, self.saturated_windows * self.window_s)
 
     @property
     def booth_saturated_outflow_veh_h(self) -> float | None:
         """Mean outflow of a saturated booth lane times the booths (veh/h), or None."""
         if self.booth_saturated_windows == 0:
             return None
-        per_booth = (
-            self.booth_saturated_passed * 3600.0 / (self.booth_saturated_windows * self.window_s)
+        per_booth = _per_hour(
+            self.booth_saturated_passed, self.booth_saturated_windows * self.window_s
         )
         return per_booth * self.booths
 

@@ -290,7 +290,7 @@ def spacetime(
     )
     with np.errstate(invalid="ignore", divide="ignore"):
         density = counts / (widths_km * lanes)[None, :]
-        speed = np.where(counts > 0, speed_sum / counts * 3.6, np.nan)
+        speed = np.where(counts > 0, speed_sum / counts / _units.km_h_to_m_s(1.0), np.nan)
     return {
         "position_m": np.arange(bins) * SPACETIME_BIN_M,
         "t_start_min": np.arange(steps) * _units.steps_to_min(SPACETIME_STEP_S),
@@ -341,7 +341,9 @@ def _run_json(
             "booth_saturated_windows": gate.booth_saturated_windows if gate else 0,
             "booth_saturated_outflow_veh_h": (gate.booth_saturated_outflow_veh_h if gate else None),
             "max_window_outflow_veh_h": (
-                gate.max_window_passed * 3600.0 / gate.window_s if gate else None
+                _units.veh_per_step_to_veh_h(gate.max_window_passed / gate.window_s)
+                if gate
+                else None
             ),
             "passed": gate.passed_total if gate else 0,
         }
