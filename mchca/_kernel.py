@@ -42,6 +42,21 @@ N_COUNTERS = 16
 UPDATE_ORDERED = 0
 UPDATE_PARALLEL = 1
 
+RECORDERS = (
+    "det_of_cell",  # detector index covering each cell, or -1
+    "det_start",  # first cell of each detector, ascending
+    "next_det",  # first detector starting beyond x, at index x + det_offset
+    "det_occupancy",  # vehicle-steps in each detector's stretch
+    "det_speed_sum",  # sum of their speeds, cells/step
+    "det_crossings",  # vehicles that crossed each detector's first cell
+    "bin_of_cell",  # space-time bin of each cell
+    "st_count",  # vehicle-steps per (lane, bin)
+    "st_speed_sum",  # their speed sum per (lane, bin)
+    "sat_steps",  # per exit lane: steps with a vehicle waiting at the booth
+    "sat_exits",  # per exit lane: exits during those steps
+)
+"""Order of the accumulator arrays passed to :func:`movement` as one tuple."""
+
 SATURATION_CELLS = 5
 """An exit lane counts as saturated while its leader is within this many cells of the end."""
 
@@ -608,19 +623,9 @@ def movement(
     queue: int,
     backlog: np.ndarray,
     cells: int,
-    det_of_cell: np.ndarray,
-    det_start: np.ndarray,
-    next_det: np.ndarray,
     det_offset: int,
-    det_occupancy: np.ndarray,
-    det_speed_sum: np.ndarray,
-    det_crossings: np.ndarray,
     record: int,
-    bin_of_cell: np.ndarray,
-    st_count: np.ndarray,
-    st_speed_sum: np.ndarray,
-    sat_steps: np.ndarray,
-    sat_exits: np.ndarray,
+    recorders: tuple[np.ndarray, ...],
     rs: np.ndarray,
     counters: np.ndarray,
 ) -> None:
@@ -630,9 +635,24 @@ def movement(
     vehicle that can reach it while it is empty leaves. With the overtaking ban, a vehicle
     may not end the step ahead of the nearest vehicle ahead on the lane to its left while
     that vehicle moves at >= ``ban_min`` (its new position is known: lanes go left first).
-    ``sat_steps``/``sat_exits`` count, per exit lane, the steps with a vehicle waiting
-    within SATURATION_CELLS of the end and the exits in those steps (saturated outflow).
+    ``recorders`` holds the accumulators (see RECORDERS): detector occupancy, speed sums
+    and crossings; the space-time grid (only when ``record``); and, per exit lane, the
+    steps with a vehicle waiting within SATURATION_CELLS of the end and the exits in
+    those steps (the saturated outflow).
     """
+    (
+        det_of_cell,
+        det_start,
+        next_det,
+        det_occupancy,
+        det_speed_sum,
+        det_crossings,
+        bin_of_cell,
+        st_count,
+        st_speed_sum,
+        sat_steps,
+        sat_exits,
+    ) = recorders
     lanes = n.shape[0]
     n_det = det_start.shape[0]
     # Right boundary first (before the vehicle update).
@@ -782,19 +802,9 @@ def advance_road(
     ban_min: int,
     overtaker_first: int,
     multilane: int,
-    det_of_cell: np.ndarray,
-    det_start: np.ndarray,
-    next_det: np.ndarray,
     det_offset: int,
-    det_occupancy: np.ndarray,
-    det_speed_sum: np.ndarray,
-    det_crossings: np.ndarray,
     record: int,
-    bin_of_cell: np.ndarray,
-    st_count: np.ndarray,
-    st_speed_sum: np.ndarray,
-    sat_steps: np.ndarray,
-    sat_exits: np.ndarray,
+    recorders: tuple[np.ndarray, ...],
     next_id: np.ndarray,
     rs: np.ndarray,
     counters: np.ndarray,
@@ -820,7 +830,5 @@ def advance_road(
         movement(
             pos, vel, typ, vid, n, buf_pos, buf_vel, buf_typ, buf_vid, scratch, lane_scratch,
             obstacle, vlimit, exit_lane, q_out, vmax, antic, R, update, ban, ban_min, queue,
-            entry_backlog, cells, det_of_cell, det_start, next_det, det_offset,
-            det_occupancy, det_speed_sum, det_crossings, record, bin_of_cell, st_count,
-            st_speed_sum, sat_steps, sat_exits, rs, counters,
+            entry_backlog, cells, det_offset, record, recorders, rs, counters,
         )  # fmt: skip

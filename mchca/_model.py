@@ -303,6 +303,20 @@ class Simulation:
         self.st_speed_sum = np.zeros((lanes, layout.n_bins), np.int64)
         self.sat_steps = np.zeros(lanes, np.int64)
         self.sat_exits = np.zeros(lanes, np.int64)
+        named = {
+            "det_of_cell": self._det_of_cell,
+            "det_start": layout.detector_start,
+            "next_det": self._next_det,
+            "det_occupancy": self.det_occupancy,
+            "det_speed_sum": self.det_speed_sum,
+            "det_crossings": self.det_crossings,
+            "bin_of_cell": self._bin_of_cell,
+            "st_count": self.st_count,
+            "st_speed_sum": self.st_speed_sum,
+            "sat_steps": self.sat_steps,
+            "sat_exits": self.sat_exits,
+        }
+        self._recorders = tuple(named[name] for name in _kernel.RECORDERS)
 
     # -- state ---------------------------------------------------------------------------
     @property
@@ -378,10 +392,7 @@ class Simulation:
             self.params.vmax_all, self._antic, self.params.R, self.params.slow_share, update,
             queue, ban, ban_min, overtaker_first,
             1 if self.layout.lanes > 1 and lane_changes else 0,
-            self._det_of_cell, self.layout.detector_start, self._next_det, self._det_offset,
-            self.det_occupancy, self.det_speed_sum, self.det_crossings, 1 if record else 0,
-            self._bin_of_cell, self.st_count, self.st_speed_sum, self.sat_steps,
-            self.sat_exits, self._next_id, self._stream,
+            self._det_offset, 1 if record else 0, self._recorders, self._next_id, self._stream,
             self.counters,
         )  # fmt: skip
 
