@@ -6,6 +6,7 @@ from __future__ import annotations
 import time
 
 from mchca import load_topology, run_study
+from mchca._toll import calibrate_q_out
 
 
 def main() -> None:
@@ -14,6 +15,7 @@ def main() -> None:
         topology.model_copy(update={"demand": topology.demand.model_copy(update={"warmup": 10})}),
         seed=1,
     )  # compile outside the timing
+    calibrate_q_out.cache_clear()  # time the toll calibration too
     start = time.perf_counter()
     cpu_start = time.process_time()
     result = run_study(topology, seed=1)

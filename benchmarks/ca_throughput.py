@@ -13,6 +13,7 @@ import numpy as np
 from mchca import _kernel, load_topology, run_study
 from mchca._fd import ring_state
 from mchca._model import ModelParams
+from mchca._toll import calibrate_q_out
 from mchca._topology import EXAMPLE_TOPOLOGY, packaged_topology_path
 
 RING_CELLS = 100_000
@@ -41,6 +42,7 @@ def main() -> None:
             print(f"ring {RING_CELLS} cells, rho {rho}, {update}: {rate:.3e} vehicle-updates/s")
     topology = load_topology(packaged_topology_path(EXAMPLE_TOPOLOGY))
     run_study(topology, seed=1)  # compile
+    calibrate_q_out.cache_clear()  # time the toll calibration too
     result = run_study(topology, seed=2)
     meta = result.metadata
     print(
