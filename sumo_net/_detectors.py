@@ -148,6 +148,26 @@ def _fmt(value: float) -> str:
     return f"{value:.6f}".rstrip("0").rstrip(".")
 
 
+def _area(root: ET.Element, area: AreaPiece, period: str, file: str) -> None:
+    """Append one lane-area (E2) detector (positions m, period s)."""
+    attrs = {
+        "id": area.id,
+        "lane": area.lane,
+        "pos": _fmt(area.pos_m),
+        "length": _fmt(area.length_m),
+        "period": period,
+        "file": file,
+    }
+    ET.SubElement(root, "laneAreaDetector", attrs)
+
+
+def _loop(root: ET.Element, loop: tuple[str, str, float], period: str, file: str) -> None:
+    """Append one induction loop (E1) at (id, lane, position m)."""
+    loop_id, lane, pos = loop
+    attrs = {"id": loop_id, "lane": lane, "pos": _fmt(pos), "period": period, "file": file}
+    ET.SubElement(root, "inductionLoop", attrs)
+
+
 def write_additional(
     plans: list[DetectorPlan],
     gate: GatePlan | None,
@@ -160,56 +180,14 @@ def write_additional(
     period = _fmt(interval_s)
     for plan in plans:
         for area in plan.areas:
-            ET.SubElement(
-                root,
-                "laneAreaDetector",
-                {
-                    "id": area.id,
-                    "lane": area.lane,
-                    "pos": _fmt(area.pos_m),
-                    "length": _fmt(area.length_m),
-                    "period": period,
-                    "file": f"{output_dir}/{E2_FILE}",
-                },
-            )
-        for loop_id, lane, pos in plan.loops:
-            ET.SubElement(
-                root,
-                "inductionLoop",
-                {
-                    "id": loop_id,
-                    "lane": lane,
-                    "pos": _fmt(pos),
-                    "period": period,
-                    "file": f"{output_dir}/{E1_FILE}",
-                },
-            )
+            _area(root, area, period, f"{output_dir}/{E2_FILE}")
+        for loop in plan.loops:
+            _loop(root, loop, period, f"{output_dir}/{E1_FILE}")
     if gate is not None:
         for area in gate.queues:
-            ET.SubElement(
-                root,
-                "laneAreaDetector",
-                {
-                    "id": area.id,
-                    "lane": area.lane,
-                    "pos": _fmt(area.pos_m),
-                    "length": _fmt(area.length_m),
-                    "period": str(gate.window_s),
-                    "file": f"{output_dir}/{GATE_E2_FILE}",
-                },
-            )
-        for loop_id, lane, pos in gate.loops:
-            ET.SubElement(
-                root,
-                "inductionLoop",
-                {
-                    "id": loop_id,
-                    "lane": lane,
-                    "pos": _fmt(pos),
-                    "period": str(gate.window_s),
-                    "file": f"{output_dir}/{GATE_E1_FILE}",
-                },
-            )
+            _area(root, area, str(gate.window_s), f"{output_dir}/{GATE_E2_FILE}")
+        for loop in gate.loops:
+            _loop(root, loop, str(gate.window_s), f"{output_dir}/{GATE_E1_FILE}")
     ET.indent(root)
     ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)
     return path
