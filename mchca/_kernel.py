@@ -37,7 +37,8 @@ CHANGES_RIGHT = 12
 CONFLICTS = 13  # two vehicles wanting one cell: one of them stayed
 BAN_INTERVENTIONS = 14  # overtaking ban slowed a vehicle
 STEPS = 15
-N_COUNTERS = 16
+PLACED = 16  # put on the road directly by Simulation.place (not by the boundaries)
+N_COUNTERS = 17
 
 UPDATE_ORDERED = 0
 UPDATE_PARALLEL = 1

@@ -350,6 +350,7 @@ class Simulation:
         self.vid[lane, :m] = self._next_id[0] + np.arange(m)
         self._next_id[0] += m
         self.n[lane] = m
+        self.counters[_kernel.PLACED] += m
 
     # -- dynamics ------------------------------------------------------------------------
     def _flags(self) -> tuple[int, int, int, int, int]:

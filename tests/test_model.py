@@ -40,7 +40,7 @@ def assert_invariants(sim: Simulation) -> None:
     c = sim.counter
     inserted = c("INSERTED_ENTRANCE") + c("INSERTED_RAMPS")
     exited = c("EXITED_END") + c("EXITED_RAMPS")
-    assert inserted == exited + sim.present
+    assert inserted + c("PLACED") == exited + sim.present
     arrived = c("ARRIVED_ENTRANCE") + c("ARRIVED_RAMPS")
     dropped = c("DROPPED_ENTRANCE") + c("DROPPED_RAMPS")
     backlog = int(sim.entry_backlog.sum() + sim.on_backlog.sum())
@@ -232,3 +232,15 @@ def test_random_small_roads_keep_every_invariant(
     for _ in range(150):
         sim.advance(1, q_in=q_in)
         assert_invariants(sim)
+
+
+def test_placed_vehicles_move_and_keep_their_order():
+    sim = Simulation(RoadLayout.uniform(300, 2), PAPER, 17)
+    sim.place(0, np.array([10, 50, 30]), np.array([2, 5, 3]), np.array([0, 0, 1]))
+    with pytest.raises(ValueError, match="empty lane"):
+        sim.place(0, np.array([5]), np.array([0]), np.array([0]))
+    ids = sorted(sim.vehicles()["id"].tolist())
+    sim.advance(5, q_in=0.0)
+    assert_invariants(sim)
+    assert sorted(sim.vehicles()["id"].tolist()) == ids  # nobody left or came in 5 steps
+    assert sim.vehicles()["x"].min() > 10
