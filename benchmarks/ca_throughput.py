@@ -41,15 +41,16 @@ def main() -> None:
             rate = ring(rho, update)
             print(f"ring {RING_CELLS} cells, rho {rho}, {update}: {rate:.3e} vehicle-updates/s")
     topology = load_topology(packaged_topology_path(EXAMPLE_TOPOLOGY))
-    run_study(topology, seed=1)  # compile
-    calibrate_q_out.cache_clear()  # time the toll calibration too
-    result = run_study(topology, seed=2)
-    meta = result.metadata
+    run_study(topology, seed=1)  # compile; its toll calibration is now cached
+    kernel = run_study(topology, seed=2).metadata
+    calibrate_q_out.cache_clear()
+    whole = run_study(topology, seed=2).metadata
     print(
-        f"open road example ({topology.road.length_m / 1000:g} km): "
-        f"{meta['vehicle_updates_per_s']:.3e} vehicle-updates/s "
-        f"({meta['vehicle_updates']} updates in {meta['wall_seconds']:.2f} s wall, "
-        "toll calibration included)"
+        f"open road example ({topology.road.length_m / 1000:g} km, "
+        f"{kernel['sim_seconds']:.0f} s simulated): "
+        f"{kernel['vehicle_updates_per_s']:.3e} vehicle-updates/s "
+        f"({kernel['vehicle_updates']} updates in {kernel['wall_seconds']:.3f} s wall); "
+        f"with the toll calibration {whole['wall_seconds']:.3f} s wall"
     )
 
 

@@ -6,7 +6,7 @@ one lane is a decreasing function of q_out that also depends on R, the speeds an
 so q_out is found by a short calibration (recorded as ``toll_calibration = "simulated"``):
 one lane of 40 cells with a queue always waiting and the plaza's speed limit is run with
 common random numbers, and q_out is searched (regula falsi) until its saturated outflow is
-within 0.2 % of the capacity per booth.
+within 1 % of the capacity per booth.
 
 The plaza (the last section, one lane per booth) only discharges booths x that if its
 queues spread over all booths. The right-lane preference would keep them in the right
@@ -28,9 +28,9 @@ CALIBRATION_CELLS = 40
 CALIBRATION_WARMUP = 2_000
 CALIBRATION_STEPS = 100_000
 CALIBRATION_SEED = 20_240_601
-CALIBRATION_ROUNDS = 25
-CALIBRATION_TOLERANCE = 0.002
-"""Stop when the measured outflow is within 0.2 % of the target."""
+CALIBRATION_ROUNDS = 12
+CALIBRATION_TOLERANCE = 0.01
+"""Stop within 1 % of the target: about the noise of one 100,000-step measurement."""
 
 
 def saturated_outflow_per_lane(
