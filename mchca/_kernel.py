@@ -251,18 +251,6 @@ def _remove_at(
 
 
 @njit(cache=True, inline="always")
-def _take_lane(
-    fleet: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-    spare: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
-    lane: int,
-    m: int,
-) -> None:
-    """Copy the first ``m`` rebuilt entries of ``lane`` from ``spare`` into ``fleet``."""
-    for dst, src in zip(fleet, spare):  # noqa: B905 - numba has no strict zip; both 4 long
-        dst[lane, :m] = src[lane, :m]
-
-
-@njit(cache=True, inline="always")
 def _draw_type(slow_share: float, rs: np.ndarray) -> int:
     """Vehicle type: 1 (slow) with probability ``slow_share``, else 0 (fast)."""
     return 1 if uniform(rs) < slow_share else 0
@@ -522,7 +510,10 @@ def lane_changes(
             continue
         m = target[lane, n[lane]]
         n[lane] = m
-        _take_lane(fleet, spare, lane, m)
+        pos[lane, :m] = buf_pos[lane, :m]
+        vel[lane, :m] = buf_vel[lane, :m]
+        typ[lane, :m] = buf_typ[lane, :m]
+        vid[lane, :m] = buf_vid[lane, :m]
     counters[CHANGES_LEFT] += changes_left
     counters[CHANGES_RIGHT] += changes_right
 
@@ -748,7 +739,10 @@ def movement(
     for lane in range(lanes):
         m_new = new_n[lane]
         n[lane] = m_new
-        _take_lane(fleet, spare, lane, m_new)
+        pos[lane, :m_new] = buf_pos[lane, :m_new]
+        vel[lane, :m_new] = buf_vel[lane, :m_new]
+        typ[lane, :m_new] = buf_typ[lane, :m_new]
+        vid[lane, :m_new] = buf_vid[lane, :m_new]
     counters[STEPS] += 1
 
 
