@@ -208,7 +208,10 @@ def ring_advance(
 
 @njit(cache=True)
 def _insert_at(
-    fleet: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    pos: np.ndarray,
+    vel: np.ndarray,
+    typ: np.ndarray,
+    vid: np.ndarray,
     n: np.ndarray,
     lane: int,
     k: int,
@@ -218,7 +221,6 @@ def _insert_at(
     ident: int,
 ) -> None:
     """Insert a vehicle in lane ``lane`` at list index ``k`` (shifting the ones behind)."""
-    pos, vel, typ, vid = fleet
     m = n[lane]
     for j in range(m, k, -1):
         pos[lane, j] = pos[lane, j - 1]
@@ -234,13 +236,15 @@ def _insert_at(
 
 @njit(cache=True)
 def _remove_at(
-    fleet: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    pos: np.ndarray,
+    vel: np.ndarray,
+    typ: np.ndarray,
+    vid: np.ndarray,
     n: np.ndarray,
     lane: int,
     k: int,
 ) -> None:
     """Remove the vehicle at list index ``k`` of lane ``lane``."""
-    pos, vel, typ, vid = fleet
     m = n[lane]
     for j in range(k, m - 1):
         pos[lane, j] = pos[lane, j + 1]
@@ -281,7 +285,10 @@ def _gap_ahead(
 
 @njit(cache=True)
 def ramps(
-    fleet: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    pos: np.ndarray,
+    vel: np.ndarray,
+    typ: np.ndarray,
+    vid: np.ndarray,
     n: np.ndarray,
     on_ramps: np.ndarray,
     q_on: np.ndarray,
@@ -300,7 +307,6 @@ def ramps(
     counters: np.ndarray,
 ) -> None:
     """Off-ramps remove, then on-ramps insert (MODEL.md, "Ramps")."""
-    pos = fleet[0]
     for r in range(off_ramps.shape[0]):
         if uniform(rs) >= q_off[r]:
             continue
@@ -317,7 +323,7 @@ def ramps(
         if found < 0:
             counters[OFFRAMP_MISSED] += 1
         else:
-            _remove_at(fleet, n, lane, found)
+            _remove_at(pos, vel, typ, vid, n, lane, found)
             counters[EXITED_RAMPS] += 1
     for r in range(on_ramps.shape[0]):
         arrived = uniform(rs) < q_on[r]
@@ -346,7 +352,7 @@ def ramps(
         t = _draw_type(slow_share, rs)
         d = _gap_ahead(pos, n, lane, cell, obstacle, exit_lane, cells)
         v = min(vmax[t], d)
-        _insert_at(fleet, n, lane, k_insert, cell, v, t, next_id[0])
+        _insert_at(pos, vel, typ, vid, n, lane, k_insert, cell, v, t, next_id[0])
         next_id[0] += 1
         on_backlog[r] -= 1
         counters[INSERTED_RAMPS] += 1
@@ -354,9 +360,15 @@ def ramps(
 
 @njit(cache=True)
 def lane_changes(
-    fleet: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    pos: np.ndarray,
+    vel: np.ndarray,
+    typ: np.ndarray,
+    vid: np.ndarray,
     n: np.ndarray,
-    spare: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    buf_pos: np.ndarray,
+    buf_vel: np.ndarray,
+    buf_typ: np.ndarray,
+    buf_vid: np.ndarray,
     target: np.ndarray,
     arrivals: np.ndarray,
     n_arr: np.ndarray,
@@ -382,8 +394,6 @@ def lane_changes(
     ``arrivals[2 * l + s, :]`` lists, downstream first, the indices (in their own lane) of
     the vehicles moving into lane l from the right (s = 0) and from the left (s = 1).
     """
-    pos, vel, typ, vid = fleet
-    buf_pos, buf_vel, buf_typ, buf_vid = spare
     lanes = n.shape[0]
     n_arr[:] = 0
     for lane in range(lanes):
@@ -547,7 +557,10 @@ def _touched(lane: int, lanes: int, n_arr: np.ndarray) -> bool:
 
 @njit(cache=True)
 def place_entries(
-    fleet: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    pos: np.ndarray,
+    vel: np.ndarray,
+    typ: np.ndarray,
+    vid: np.ndarray,
     n: np.ndarray,
     entry_lanes: int,
     q_in: float,
@@ -566,7 +579,6 @@ def place_entries(
     queue until there is room. It is placed with v = its vmax, at least vmax empty cells
     behind the lane's last vehicle and as close to the road as that allows.
     """
-    pos = fleet[0]
     for lane in range(entry_lanes):
         arrived = uniform(rs) < q_in
         if arrived:
@@ -582,15 +594,21 @@ def place_entries(
                 backlog[lane] -= 1
                 counters[DROPPED_ENTRANCE] += 1
             continue
-        _insert_at(fleet, n, lane, n[lane], x0, vmax[t], t, next_id[0])
+        _insert_at(pos, vel, typ, vid, n, lane, n[lane], x0, vmax[t], t, next_id[0])
         next_id[0] += 1
 
 
 @njit(cache=True)
 def movement(
-    fleet: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    pos: np.ndarray,
+    vel: np.ndarray,
+    typ: np.ndarray,
+    vid: np.ndarray,
     n: np.ndarray,
-    spare: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    buf_pos: np.ndarray,
+    buf_vel: np.ndarray,
+    buf_typ: np.ndarray,
+    buf_vid: np.ndarray,
     newv: np.ndarray,
     lane_scratch: np.ndarray,
     obstacle: np.ndarray,
@@ -623,8 +641,6 @@ def movement(
     steps with a vehicle waiting within SATURATION_CELLS of the end and the exits in
     those steps (the saturated outflow).
     """
-    pos, vel, typ, vid = fleet
-    buf_pos, buf_vel, buf_typ, buf_vid = spare
     (
         det_of_cell,
         det_start,
@@ -749,9 +765,15 @@ def movement(
 @njit(cache=True)
 def advance_road(
     steps: int,
-    fleet: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    pos: np.ndarray,
+    vel: np.ndarray,
+    typ: np.ndarray,
+    vid: np.ndarray,
     n: np.ndarray,
-    spare: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    buf_pos: np.ndarray,
+    buf_vel: np.ndarray,
+    buf_typ: np.ndarray,
+    buf_vid: np.ndarray,
     scratch: np.ndarray,
     arrivals: np.ndarray,
     n_arr: np.ndarray,
@@ -788,30 +810,26 @@ def advance_road(
     rs: np.ndarray,
     counters: np.ndarray,
 ) -> None:
-    """Advance the open road ``steps`` whole steps (boundaries, ramps, two sub-steps).
-
-    ``fleet`` is the vehicle state (pos, vel, typ, vid) and ``spare`` four arrays of the
-    same shape that the sub-steps rebuild the lane lists into.
-    """
+    """Advance the open road ``steps`` whole steps (boundaries, ramps, two sub-steps)."""
     cells = vlimit.shape[0]
     for _ in range(steps):
         ramps(
-            fleet, n, on_ramps, q_on, on_backlog, off_ramps, q_off,
+            pos, vel, typ, vid, n, on_ramps, q_on, on_backlog, off_ramps, q_off,
             lane_ok, obstacle, exit_lane, vmax, slow_share, queue, cells, next_id, rs,
             counters,
         )  # fmt: skip
         if multilane == 1:
             lane_changes(
-                fleet, n, spare, scratch, arrivals,
+                pos, vel, typ, vid, n, buf_pos, buf_vel, buf_typ, buf_vid, scratch, arrivals,
                 n_arr, lane_ok, obstacle, exit_lane, keep_lane, antic, cells, overtaker_first,
                 counters,
             )  # fmt: skip
         place_entries(
-            fleet, n, entry_lanes, q_in, entry_backlog, vmax, vmax_all,
+            pos, vel, typ, vid, n, entry_lanes, q_in, entry_backlog, vmax, vmax_all,
             slow_share, queue, next_id, rs, counters,
         )  # fmt: skip
         movement(
-            fleet, n, spare, scratch, lane_scratch,
+            pos, vel, typ, vid, n, buf_pos, buf_vel, buf_typ, buf_vid, scratch, lane_scratch,
             obstacle, vlimit, exit_lane, q_out, vmax, antic, R, update, ban, ban_min, queue,
             entry_backlog, cells, det_offset, record, recorders, rs, counters,
         )  # fmt: skip

@@ -267,8 +267,7 @@ class Simulation:
         self.typ = np.zeros((lanes, cap), np.int64)
         self.vid = np.zeros((lanes, cap), np.int64)
         self.n = np.zeros(lanes, np.int64)
-        self._fleet = (self.pos, self.vel, self.typ, self.vid)
-        self._spare = tuple(np.zeros((lanes, cap), np.int64) for _ in range(4))
+        self._buf = [np.zeros((lanes, cap), np.int64) for _ in range(4)]
         self._scratch = np.zeros((lanes, cap), np.int64)
         self._arrivals = np.zeros((2 * lanes, cap), np.int64)
         self._n_arrivals = np.zeros(2 * lanes, np.int64)
@@ -384,7 +383,7 @@ class Simulation:
         q_on_arr = np.zeros(self.layout.on_ramps.shape[0]) if q_on is None else q_on
         q_off_arr = np.zeros(self.layout.off_ramps.shape[0]) if q_off is None else q_off
         _advance_road(
-            steps, self._fleet, self.n, self._spare, self._scratch,
+            steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._scratch,
             self._arrivals, self._n_arrivals, self._lane_scratch, self._lane_ok, self._obstacle,
             self.layout.vlimit,
             self._exit, self._keep_lane, self.layout.entry_lanes, self.layout.on_ramps,
@@ -402,7 +401,7 @@ class Simulation:
         """Only sub-step 1 (lane changes) on the current state: for tests and inspection."""
         _, _, _, _, overtaker_first = self._flags()
         _lane_changes(
-            self._fleet, self.n, self._spare, self._scratch,
+            self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._scratch,
             self._arrivals, self._n_arrivals, self._lane_ok, self._obstacle, self._exit,
             self._keep_lane, self._antic, self.layout.cells, overtaker_first, self.counters,
         )  # fmt: skip
