@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
@@ -12,6 +13,9 @@ from comparison._align import check_table
 from comparison._jams import first_run, jam_chain
 from comparison._synthetic import jam_onset_min, queue_table
 from mchca import OptionError
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 BOTTLENECK_M = 63_000.0
 
@@ -60,14 +64,19 @@ def test_dissolution_is_the_first_free_interval_after_the_jam():
     assert list(jams["jammed_min"]) == [115.0, 125.0]
 
 
-def test_a_single_slow_interval_is_not_an_onset_unless_one_interval_is_enough():
-    table = queue_table(
+def _free_one_detector_hour() -> pd.DataFrame:
+    """One detector, one hour, never reached by the queue (its onset is at infinity)."""
+    return queue_table(
         {"a": 1000.0},
         bottleneck_m=BOTTLENECK_M,
         onset_min=1e9,
         front_speed_km_h=12.0,
         duration_min=60.0,
     )
+
+
+def test_a_single_slow_interval_is_not_an_onset_unless_one_interval_is_enough():
+    table = _free_one_detector_hour()
     table.loc[4, ["speed_km_h", "density_veh_km_lane"]] = (10.0, 30.0)
     _, jams = _jams(table)
     assert math.isnan(jams["onset_min"].iloc[0])
@@ -77,13 +86,7 @@ def test_a_single_slow_interval_is_not_an_onset_unless_one_interval_is_enough():
 
 
 def test_either_threshold_makes_an_interval_jammed_and_empty_intervals_are_free():
-    table = queue_table(
-        {"a": 1000.0},
-        bottleneck_m=BOTTLENECK_M,
-        onset_min=1e9,
-        front_speed_km_h=12.0,
-        duration_min=60.0,
-    )
+    table = _free_one_detector_hour()
     table.loc[2:3, "density_veh_km_lane"] = 45.0  # dense but fast
     table.loc[6:7, "speed_km_h"] = 30.0  # slow but sparse
     table.loc[9:11, ["speed_km_h", "density_veh_km_lane"]] = (np.nan, 0.0)  # empty
