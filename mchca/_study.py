@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from mchca import _units
+from mchca import _kernel, _units
 from mchca._errors import TopologyError
 from mchca._model import ModelParams, RoadLayout, Simulation
 from mchca._output import package_versions, staged_output_dir, write_detectors_csv, write_json
@@ -357,20 +357,12 @@ def _metadata(
         "lane_change_conflicts": c("CONFLICTS"),
         "overtaking_ban_interventions": c("BAN_INTERVENTIONS"),
         "inserted_during_warmup": int(
-            warmup_counts[sim_index("INSERTED_ENTRANCE")]
-            + warmup_counts[sim_index("INSERTED_RAMPS")]
+            warmup_counts[_kernel.INSERTED_ENTRANCE] + warmup_counts[_kernel.INSERTED_RAMPS]
         ),
         "toll_outflow_veh_h": saturated if topology.toll is not None else None,
         "toll_capacity_veh_h": topology.toll.capacity_veh_h if topology.toll else None,
         "max_interval_outflow_veh_h": max_interval_outflow,
     }
-
-
-def sim_index(name: str) -> int:
-    """Slot of a named kernel counter."""
-    from mchca import _kernel  # noqa: PLC0415 - tiny helper, avoids a top-level cycle
-
-    return int(getattr(_kernel, name))
 
 
 def write_study(result: StudyResult, out_dir: str | Path) -> Path:

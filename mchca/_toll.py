@@ -17,6 +17,7 @@ discharges, and every run records the saturated outflow its toll actually allowe
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import numpy as np
@@ -42,15 +43,7 @@ def saturated_outflow_per_lane(
 ) -> float:
     """Measured outflow (veh/h) of one booth lane with a queue always waiting."""
     layout = RoadLayout.uniform(CALIBRATION_CELLS, 1, vlimit)
-    queued = ModelParams(
-        vmax=params.vmax,
-        alpha=params.alpha,
-        R=params.R,
-        slow_share=params.slow_share,
-        update=params.update,
-        blocked_inflow="queue",
-        overtaking_ban=False,
-    )
+    queued = dataclasses.replace(params, blocked_inflow="queue", overtaking_ban=False)
     sim = Simulation(layout, queued, np.random.default_rng(seed), q_out=q_out)
     sim.advance(CALIBRATION_WARMUP, q_in=1.0)
     sim.sat_steps[:] = 0
@@ -108,7 +101,7 @@ def plaza_outflow(
     seed: int = CALIBRATION_SEED,
 ) -> float:
     """Outflow (veh/h) of ``layout`` (a road ending at the toll) fed without limit."""
-    queued = ModelParams(**{**params.__dict__, "blocked_inflow": "queue"})
+    queued = dataclasses.replace(params, blocked_inflow="queue")
     sim = Simulation(layout, queued, np.random.default_rng(seed), q_out=q_out)
     sim.advance(warmup, q_in=1.0)
     before = sim.counter("EXITED_END")
