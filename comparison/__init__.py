@@ -13,7 +13,7 @@ from comparison._analysis import Analysis, analyse, comparison_table
 from comparison._claims import CLAIMS, claims_table
 from comparison._jams import FrontFit, JamCriteria, detector_jams, fit_front
 from comparison._metrics import PairResult, best_lag, compare_pair, geh, hourly_flows, rmse, theil_u
-from comparison._pair import pair_topology, pair_warmup_steps, report_from_sources, run_pair
+from comparison._pair import pair_topology, report_from_sources, run_pair
 from comparison._report import write_report
 from comparison._variants import VARIANTS, apply_variant
 
@@ -39,7 +39,6 @@ __all__ = [
     "hourly_flows",
     "load_source",
     "pair_topology",
-    "pair_warmup_steps",
     "report_from_sources",
     "rmse",
     "run_pair",

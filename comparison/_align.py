@@ -16,7 +16,7 @@ import pandas as pd
 
 from mchca._errors import OptionError
 from mchca._output import DETECTOR_COLUMNS, read_detectors_csv
-from mchca._plot import SpaceTime, read_run_dir
+from mchca._record import RunRecord, SpaceTime, read_run
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -44,7 +44,8 @@ class Source:
     name: str
     table: pd.DataFrame
     path: Path | None = None
-    run: dict[str, Any] | None = None
+    run: Mapping[str, Any] | None = None
+    """The run's metadata (a :class:`~mchca.RunMetadata`); None for observed data."""
     spacetime: SpaceTime | None = None
     topology: Topology | None = None
 
@@ -94,13 +95,19 @@ class Aligned:
         return pd.DataFrame(frame, columns=list(DETECTOR_COLUMNS))
 
 
+def source_from_record(record: RunRecord, path: Path | None = None) -> Source:
+    """A source from a run record in memory (``path``: where it is or will be written)."""
+    where = str(path / "detectors.csv") if path is not None else record.metadata.source
+    table = check_table(record.detectors, where)
+    return Source(
+        record.metadata.source, table, path, record.metadata, record.spacetime, record.topology()
+    )
+
+
 def load_source(path: Path) -> Source:
-    """Load a run directory (``detectors.csv`` and ``run.json``) or an observed CSV file."""
+    """Load a run directory (a run record) or an observed CSV file."""
     if path.is_dir():
-        data = read_run_dir(path)
-        name = str((data.run or {}).get("source", path.name))
-        table = check_table(data.table, str(path / "detectors.csv"))
-        return Source(name, table, path, data.run, data.spacetime, data.topology)
+        return source_from_record(read_run(path), path)
     if not path.exists():
         msg = f"{path}: no such file or directory (expected a run directory or a CSV file)"
         raise OptionError(msg)

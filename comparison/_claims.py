@@ -16,8 +16,6 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from mchca._plot import inflow_schedule
-
 if TYPE_CHECKING:
     from collections.abc import Callable
 
@@ -115,7 +113,7 @@ def scheduled_inflow(
     Before time 0 the warm-up runs at the first period's inflow; after the schedule, the
     last period's.
     """
-    starts, flows = inflow_schedule(topology)
+    starts, flows = topology.demand.schedule()
     share = (np.arange(_SAMPLES_PER_INTERVAL) + 0.5) / _SAMPLES_PER_INTERVAL
     times = t_start_min[:, None] + share[None, :] * (t_end_min - t_start_min)[:, None]
     index = np.searchsorted(starts, times - delay_min, side="right") - 1
@@ -134,7 +132,7 @@ def demand_delay_min(
     crossing, steadies the estimate: platoons make single 5-min flows jump by a third. The
     standard error comes from refitting the best fit plus resampled residuals.
     """
-    starts, flows = inflow_schedule(topology)
+    starts, flows = topology.demand.schedule()
     if flows.size < 2:  # noqa: PLR2004 - a rise needs two periods
         return math.nan, math.nan
     peak = int(np.argmax(flows))

@@ -6,7 +6,7 @@ it shares no state). Both get the same validated topology, schedule, seed and wa
 Warm-up: the paper's 10 L steps (23.7 h of simulated time on the 64 km road) would make
 SUMO run for far longer than the whole study. When the topology asks for ``"10L"`` and no
 ``--set demand.warmup=...`` is given, the pair gives both models the same shorter warm-up
-of ``PAIR_WARMUP_TRAVERSALS`` crossings of the road by a slow vehicle at its top speed
+of ``SHORT_WARMUP_TRAVERSALS`` crossings of the road by a slow vehicle at its top speed
 (rounded up to a whole minute): long enough for the first period's flow to fill the road
 and settle (tests/test_comparison_pair.py checks it), short enough for ``make demo``.
 """
@@ -14,41 +14,33 @@ and settle (tests/test_comparison_pair.py checks it), short enough for ``make de
 from __future__ import annotations
 
 import dataclasses
-import math
 import multiprocessing
 import sys
+import threading
 import time
 import traceback
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from comparison._align import load_source
+from tqdm import tqdm
+
+from comparison._align import load_source, source_from_record
 from comparison._analysis import analyse
 from comparison._report import write_report
 from comparison._variants import apply_variant, describe_variant
-from mchca._errors import MchcaError, OptionError
-from mchca._output import staged_output_dir
+from mchca._errors import MchcaError, SumoError
+from mchca._output import check_output_dir, publish_dir
 from mchca._topology import (
+    SHORT_WARMUP_TRAVERSALS,
     Topology,
     apply_overrides,
     load_topology,
     read_topology_dict,
     topology_from_dict,
 )
-from mchca._units import km_h_to_m_s, s_to_steps
 
 if TYPE_CHECKING:
     from multiprocessing.connection import Connection
-
-PAIR_WARMUP_TRAVERSALS = 2
-"""The pair's warm-up: this many road crossings by a slow vehicle at its top speed."""
-
-
-def pair_warmup_steps(topology: Topology) -> int:
-    """Return the pair's shorter warm-up for ``topology`` (steps, whole minutes)."""
-    slow_m_s = km_h_to_m_s(topology.vehicles.slow.vmax_km_h)
-    seconds = PAIR_WARMUP_TRAVERSALS * topology.road.length_m / slow_m_s
-    return s_to_steps(60.0 * math.ceil(seconds / 60.0))
 
 
 def pair_topology(
@@ -64,7 +56,7 @@ def pair_topology(
     where = f"{source} (variant {variant})" if variant else source
     topology = topology_from_dict(data, where)
     note: dict[str, Any] = {"variant": variant, "warmup_steps": topology.warmup_steps}
-    shorter = pair_warmup_steps(topology)
+    shorter = topology.short_warmup_steps
     if (
         topology.demand.warmup == "10L"
         and "demand.warmup" not in overrides
@@ -75,7 +67,7 @@ def pair_topology(
         note.update(
             warmup_steps=shorter,
             warmup_note=(
-                f"pair warm-up {shorter} s ({PAIR_WARMUP_TRAVERSALS} slow-vehicle crossings of "
+                f"pair warm-up {shorter} s ({SHORT_WARMUP_TRAVERSALS} slow-vehicle crossings of "
                 "the road) instead of the paper's 10 L"
             ),
         )
@@ -83,7 +75,11 @@ def pair_topology(
 
 
 def _sumo_worker(connection: Connection, job: dict[str, Any]) -> None:
-    """Body of the second process: run SUMO and send back ("ok", path) or ("error", text)."""
+    """Body of the second process: run SUMO and report back through ``connection``.
+
+    Messages: ("progress", done_s, total_s) as it goes, then ("ok", path), ("error", text)
+    or ("crash", traceback).
+    """
     try:
         from sumo_net import run_sumo_study  # noqa: PLC0415 - only the worker needs SUMO
 
@@ -95,6 +91,7 @@ def _sumo_worker(connection: Connection, job: dict[str, Any]) -> None:
             car_following=job["car_following"],
             progress=False,
             options=job["options"],
+            on_progress=lambda done, total: connection.send(("progress", done, total)),
         )
         connection.send(("ok", str(path)))
     except MchcaError as err:
@@ -106,28 +103,50 @@ def _sumo_worker(connection: Connection, job: dict[str, Any]) -> None:
 
 
 class _SumoProcess:
-    """SUMO in a spawned process (it shares no state with this one); killed on failure."""
+    """SUMO in a spawned process (it shares no state with this one); killed on failure.
 
-    def __init__(self, job: dict[str, Any]) -> None:
+    A thread here reads its messages, so its progress bar moves while the CA runs.
+    """
+
+    def __init__(self, job: dict[str, Any], *, progress: bool) -> None:
         context = multiprocessing.get_context("spawn")
         self._receiver, sender = context.Pipe(duplex=False)
         self._process = context.Process(target=_sumo_worker, args=(sender, job), daemon=True)
+        self._outcome: tuple[str, str] = ("crash", "no result")
+        self._bar = tqdm(
+            total=None, unit="sim s", desc="SUMO", disable=not progress, position=1, leave=False
+        )
         self._process.start()
         sender.close()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        while True:
+            try:
+                message = self._receiver.recv()
+            except (EOFError, OSError):
+                code = self._process.exitcode
+                self._outcome = ("lost", f"its process ended without a result (exit code {code})")
+                return
+            if message[0] == "progress":
+                _, done, total = message
+                self._bar.total = total
+                self._bar.update(done - self._bar.n)
+                continue
+            self._outcome = (message[0], message[1])
+            return
 
     def result(self) -> Path:
-        """Wait for SUMO; its errors become one-line OptionErrors."""
-        try:
-            status, text = self._receiver.recv()
-        except EOFError:
-            self._process.join()
-            msg = f"SUMO: its process ended without a result (exit code {self._process.exitcode})"
-            raise OptionError(msg) from None
+        """Wait for SUMO; its errors become one-line SumoErrors."""
+        self._reader.join()
         self._process.join()
+        self._bar.close()
+        status, text = self._outcome
         if status == "ok":
             return Path(text)
-        if status == "error":
-            raise OptionError(f"SUMO: {text}")
+        if status in {"error", "lost"}:
+            raise SumoError(f"SUMO: {text}")
         msg = f"SUMO failed in its process:\n{text}"
         raise RuntimeError(msg)
 
@@ -136,15 +155,7 @@ class _SumoProcess:
         if self._process.is_alive():
             self._process.terminate()
         self._process.join()
-
-
-def _run_ca(
-    topology: Topology, out_dir: Path, seed: int, progress: bool, options: dict[str, Any]
-) -> Path:
-    from mchca._study import run_study, write_study  # noqa: PLC0415 - heavy import
-
-    result = run_study(topology, seed=seed, progress=progress, options=options)
-    return Path(write_study(result, out_dir))
+        self._bar.close()
 
 
 def run_pair(
@@ -156,13 +167,18 @@ def run_pair(
     car_following: str,
     variant: str | None,
     progress: bool,
+    replace: bool = False,
 ) -> Path:
     """Run the CA and SUMO on one topology (SUMO in its own process) and compare them.
 
-    Writes ``out_dir/{ca,sumo}/``, ``comparison.csv``, ``summary.json``, ``report.html``
-    and ``report.md``; returns the path of ``report.html``.
+    Writes ``out_dir/{ca,sumo}/`` (run records), ``comparison.csv``, ``summary.json``,
+    ``report.html`` and ``report.md``; returns the path of ``report.html``. An existing
+    non-empty ``out_dir`` is refused unless ``replace``.
     """
+    from mchca._study import run_study  # noqa: PLC0415 - heavy import
+
     topology, note = pair_topology(topology_path, overrides, variant)
+    check_output_dir(out_dir, replace=replace)
     options: dict[str, Any] = {
         "topology": str(topology_path or "<default>"),
         "set": dict(overrides),
@@ -171,7 +187,7 @@ def run_pair(
     }
     sumo_options = {**options, "car_following": car_following}
     started = time.perf_counter()
-    with staged_output_dir(out_dir) as staging:
+    with publish_dir(out_dir, replace=replace) as staging:
         sumo = _SumoProcess(
             {
                 "topology": topology.model_dump(mode="json"),
@@ -179,13 +195,13 @@ def run_pair(
                 "seed": seed,
                 "car_following": car_following,
                 "options": sumo_options,
-            }
+            },
+            progress=progress,
         )
         try:
-            if progress:
-                sys.stderr.write("mchca pair: SUMO runs in a second process; CA here\n")
             ca_started = time.perf_counter()
-            _run_ca(topology, staging / "ca", seed, progress, options)
+            ca = run_study(topology, seed=seed, progress=progress, options=options)
+            ca.write(staging / "ca")
             ca_wall = time.perf_counter() - ca_started
             sumo.result()
         finally:
@@ -196,8 +212,8 @@ def run_pair(
                 f"mchca pair: CA {ca_wall:.0f} s, both done after {sumo_wall:.0f} s; comparing\n"
             )
         sources = [
-            dataclasses.replace(load_source(staging / name), path=out_dir / name)
-            for name in ("ca", "sumo")
+            source_from_record(ca, out_dir / "ca"),
+            dataclasses.replace(load_source(staging / "sumo"), path=out_dir / "sumo"),
         ]
         analysis = analyse(sources, topology=topology)
         warmup = note.get("warmup_note", f"{note['warmup_steps']} s as the topology says")
@@ -225,10 +241,13 @@ def run_pair(
     return out_dir / "report.html"
 
 
-def report_from_sources(sources: list[Path], *, out_dir: Path, topology_path: Path | None) -> Path:
+def report_from_sources(
+    sources: list[Path], *, out_dir: Path, topology_path: Path | None, replace: bool = False
+) -> Path:
     """Compare finished runs and observed CSVs (the first is the reference).
 
-    Writes the report into ``out_dir``; returns the path of ``report.html``.
+    Writes the report into ``out_dir`` (refused if it exists and is not empty, unless
+    ``replace``); returns the path of ``report.html``.
     """
     loaded = [load_source(Path(p)) for p in sources]
     topology = load_topology(topology_path) if topology_path is not None else None
@@ -238,6 +257,6 @@ def report_from_sources(sources: list[Path], *, out_dir: Path, topology_path: Pa
         f"Sources: {names}; each compared against the first ({analysis.sources[0].name}).",
         *(f"{s.name}: {s.path}" for s in analysis.sources),
     ]
-    with staged_output_dir(out_dir) as staging:
+    with publish_dir(out_dir, replace=replace) as staging:
         write_report(analysis, staging, title=f"Comparison: {names}", intro=intro)
     return out_dir / "report.html"

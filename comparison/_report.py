@@ -24,13 +24,12 @@ from comparison._analysis import Analysis, comparison_table, summary
 from comparison._claims import FAILS, HOLDS, TOLERANCE_MIN
 from mchca._output import write_json
 from mchca._plot import (
-    SpaceTime,
     density_figure,
     paper_detectors,
     source_colour,
     spacetime_figure,
-    spacetime_from_detectors,
 )
+from mchca._record import SpaceTime
 from mchca._schematic import schematic_figure
 
 if TYPE_CHECKING:
@@ -179,7 +178,7 @@ def build_figures(analysis: Analysis) -> list[ReportFigure]:
         )
     )
     spacetimes: dict[str, SpaceTime] = {
-        s.name: s.spacetime or spacetime_from_detectors(analysis.aligned.table(s.name))
+        s.name: s.spacetime or SpaceTime.from_detectors(analysis.aligned.table(s.name))
         for s in analysis.sources
     }
     figures.append(

@@ -14,7 +14,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
-from mchca._output import DETECTOR_COLUMNS, write_detectors_csv, write_json
+from mchca._output import DETECTOR_COLUMNS
+from mchca._record import RunMetadata, RunRecord, SpaceTime
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -94,6 +95,44 @@ def queue_table(
     return pd.DataFrame(rows, columns=list(DETECTOR_COLUMNS))
 
 
+def synthetic_record(
+    table: pd.DataFrame,
+    *,
+    source: str,
+    topology: Mapping[str, Any] | None = None,
+    seed: int = 1,
+    options: Mapping[str, Any] | None = None,
+) -> RunRecord:
+    """A run record of a synthetic table, named ``source`` as if a model had produced it.
+
+    Its metadata say ``synthetic: true`` and carry no vehicle counters. The space-time grid
+    is the detector table repeated over 1-min intervals and 100 m bins (nearest detector
+    downstream), enough for figures.
+    """
+    metadata = RunMetadata(
+        source=source,
+        seed=seed,
+        options=dict(options or {}),
+        topology_name="synthetic",
+        topology_sha256="synthetic",
+        topology=dict(topology) if topology is not None else None,
+        versions={},
+        sim_seconds=float(table["t_end_min"].max()) * 60.0,
+        wall_seconds=0.0,
+        extras={"synthetic": True},
+    )
+    positions = np.sort(table["position_m"].unique())
+    bins = np.arange(0.0, float(positions.max()) + 100.0, 100.0)
+    t = np.arange(0.0, float(table["t_end_min"].max()), 1.0)
+    pivot = table.pivot_table(index="t_start_min", columns="position_m", values="speed_km_h")
+    rows = np.clip(np.searchsorted(pivot.index.to_numpy(), t, side="right") - 1, 0, None)
+    cols = np.clip(np.searchsorted(positions, bins), 0, positions.size - 1)
+    speed = pivot.to_numpy(dtype=float)[rows][:, cols]
+    density = np.where(speed < FREE_SPEED / 2, JAM_DENSITY, FREE_DENSITY)
+    grid = SpaceTime(position_m=bins, t_start_min=t, density_veh_km_lane=density, speed_km_h=speed)
+    return RunRecord(table, metadata, grid)
+
+
 def write_run_dir(
     out_dir: Path,
     table: pd.DataFrame,
@@ -103,39 +142,6 @@ def write_run_dir(
     seed: int = 1,
     options: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Write a run directory as ``mchca run`` would (detectors.csv, run.json, spacetime.npz).
-
-    The space-time grid is the detector table repeated over 1-min intervals and 100 m bins
-    (nearest detector downstream), enough for figures.
-    """
-    out_dir.mkdir(parents=True, exist_ok=True)
-    write_detectors_csv(table, out_dir / "detectors.csv")
-    run: dict[str, Any] = {
-        "source": source,
-        "seed": seed,
-        "options": dict(options or {}),
-        "topology_sha256": "synthetic",
-        "topology_name": "synthetic",
-        "versions": {},
-        "sim_seconds": float(table["t_end_min"].max()) * 60.0,
-        "wall_seconds": 0.0,
-    }
-    if topology is not None:
-        run["topology"] = dict(topology)
-    write_json(out_dir / "run.json", run)
-    positions = np.sort(table["position_m"].unique())
-    bins = np.arange(0.0, float(positions.max()) + 100.0, 100.0)
-    t = np.arange(0.0, float(table["t_end_min"].max()), 1.0)
-    pivot = table.pivot_table(index="t_start_min", columns="position_m", values="speed_km_h")
-    rows = np.clip(np.searchsorted(pivot.index.to_numpy(), t, side="right") - 1, 0, None)
-    cols = np.clip(np.searchsorted(positions, bins), 0, positions.size - 1)
-    speed = pivot.to_numpy(dtype=float)[rows][:, cols]
-    density = np.where(speed < FREE_SPEED / 2, JAM_DENSITY, FREE_DENSITY)
-    np.savez(
-        out_dir / "spacetime.npz",
-        position_m=bins,
-        t_start_min=t,
-        density_veh_km_lane=density,
-        speed_km_h=speed,
-    )
-    return out_dir
+    """Write :func:`synthetic_record` into ``out_dir`` (replacing it), as ``mchca run`` would."""
+    record = synthetic_record(table, source=source, topology=topology, seed=seed, options=options)
+    return record.write(out_dir, replace=True)

@@ -4,18 +4,29 @@ The public API; the implementation lives in private modules. A study in a notebo
 
     import mchca
     topology = mchca.load_topology()              # the Mexico City-Cuernavaca default
-    result = mchca.run_study(topology, seed=7)
-    result.detectors                              # pandas DataFrame, one row per interval
-    mchca.write_study(result, "results/ca")
+    record = mchca.run_study(topology, seed=7)    # a RunRecord, in memory
+    record.detectors                              # pandas DataFrame, one row per interval
+    record.metadata.vehicle_updates               # counters, seed, versions, topology hash
+    record.write("results/ca")                    # detectors.csv, spacetime.npz, run.json
+    mchca.read_run("results/ca")                  # the same record, checked, read back
 """
 
 from __future__ import annotations
 
-from mchca._errors import MchcaError, OptionError, TopologyError
+from mchca._errors import (
+    MchcaError,
+    OptionError,
+    OutputError,
+    OutputExistsError,
+    RunDirError,
+    SumoError,
+    TopologyError,
+)
 from mchca._fd import fundamental_diagram, ring_flow
 from mchca._model import ModelParams, RoadLayout, Simulation
 from mchca._output import DETECTOR_COLUMNS, read_detectors_csv
-from mchca._study import SpaceTime, StudyResult, run_study, write_study
+from mchca._record import RunMetadata, RunRecord, SpaceTime, read_run
+from mchca._study import run_study
 from mchca._topology import Topology, load_topology, topology_from_dict
 
 __all__ = [
@@ -23,17 +34,22 @@ __all__ = [
     "MchcaError",
     "ModelParams",
     "OptionError",
+    "OutputError",
+    "OutputExistsError",
     "RoadLayout",
+    "RunDirError",
+    "RunMetadata",
+    "RunRecord",
     "Simulation",
     "SpaceTime",
-    "StudyResult",
+    "SumoError",
     "Topology",
     "TopologyError",
     "fundamental_diagram",
     "load_topology",
     "read_detectors_csv",
+    "read_run",
     "ring_flow",
     "run_study",
     "topology_from_dict",
-    "write_study",
 ]

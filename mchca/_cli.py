@@ -12,7 +12,7 @@ import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
-from mchca._errors import MchcaError, OptionError
+from mchca._errors import MchcaError, OptionError, OutputExistsError
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -69,6 +69,15 @@ def _add_study_options(parser: argparse.ArgumentParser, default_out: str) -> Non
         help="override a topology or model entry, e.g. model.R=0.3 or demand.warmup=5000",
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    _add_force(parser)
+
+
+def _add_force(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="replace --out whole if it exists and is not empty (default: refuse)",
+    )
 
 
 def _add_car_following(parser: argparse.ArgumentParser) -> None:
@@ -95,13 +104,15 @@ def _cmd_topology_check(args: argparse.Namespace) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> None:
-    from mchca._study import run_study, write_study  # noqa: PLC0415
+    from mchca._output import check_output_dir  # noqa: PLC0415
+    from mchca._study import run_study  # noqa: PLC0415
 
     overrides = _parse_sets(args.sets)
     topology = _load(args, overrides)
+    check_output_dir(args.out, replace=args.force)
     options = {"topology": str(args.topology or "<default>"), "set": overrides}
-    result = run_study(topology, seed=args.seed, progress=not args.quiet, options=options)
-    out = write_study(result, args.out)
+    record = run_study(topology, seed=args.seed, progress=not args.quiet, options=options)
+    out = record.write(args.out, replace=args.force)
     sys.stdout.write(f"wrote {out}/detectors.csv, run.json, spacetime.npz\n")
 
 
@@ -135,7 +146,8 @@ def _cmd_fd(args: argparse.Namespace) -> None:
         update=args.update,
         progress=not args.quiet,
     )
-    out = write_fd(table, args.out, options=vars(args))
+    options = {k: v for k, v in vars(args).items() if k not in {"func", "out", "quiet", "force"}}
+    out = write_fd(table, args.out, options=options, replace=args.force)
     sys.stdout.write(f"wrote {out}/fd.csv and {out}/fd.png\n")
 
 
@@ -143,6 +155,9 @@ def _cmd_plot(args: argparse.Namespace) -> None:
     from mchca._plot import plot_run  # noqa: PLC0415
 
     detectors = [d.strip() for d in args.detectors.split(",") if d.strip()]
+    if args.detectors.strip() and not detectors:
+        msg = f"--detectors {args.detectors!r}: name detectors separated by commas, e.g. D1,D10"
+        raise OptionError(msg)
     written = plot_run(args.dir, detectors=detectors, out_dir=args.out)
     for path in written:
         sys.stdout.write(f"wrote {path}\n")
@@ -165,6 +180,7 @@ def _cmd_sumo(args: argparse.Namespace) -> None:
         car_following=args.car_following,
         progress=not args.quiet,
         options=options,
+        replace=args.force,
     )
     sys.stdout.write(f"wrote {out}/detectors.csv, run.json and the SUMO files in {out}/sumo/\n")
 
@@ -181,6 +197,7 @@ def _cmd_pair(args: argparse.Namespace) -> None:
         car_following=args.car_following,
         variant=args.variant,
         progress=not args.quiet,
+        replace=args.force,
     )
     sys.stdout.write(f"report: {report}\n")
 
@@ -188,7 +205,9 @@ def _cmd_pair(args: argparse.Namespace) -> None:
 def _cmd_report(args: argparse.Namespace) -> None:
     from comparison import report_from_sources  # noqa: PLC0415
 
-    report = report_from_sources(args.sources, out_dir=args.out, topology_path=args.topology)
+    report = report_from_sources(
+        args.sources, out_dir=args.out, topology_path=args.topology, replace=args.force
+    )
     sys.stdout.write(f"report: {report}\n")
 
 
@@ -268,6 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
     fd.add_argument("--update", choices=("ordered", "parallel"), default="ordered")
     fd.add_argument("--out", type=Path, default=Path("results/fd"), help="output directory")
     fd.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_force(fd)
     fd.set_defaults(func=_cmd_fd)
 
     plot = sub.add_parser(
@@ -278,7 +298,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     plot.add_argument("dir", type=Path, metavar="DIR", help="a run directory (mchca run/sumo)")
     plot.add_argument(
-        "--detectors", default="D1,D10,D15,D17", help="detectors for the density figure"
+        "--detectors",
+        default="",
+        help="detectors for the density figure (default: D1,D10,D15,D17 where the run has "
+        "them, else its first four)",
     )
     plot.add_argument("--out", type=Path, default=None, help="where to write (default: DIR)")
     plot.set_defaults(func=_cmd_plot)
@@ -328,6 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     report.add_argument("--out", type=Path, default=Path("results/report"))
     report.add_argument("--topology", type=Path, default=None, help="topology for the schematic")
+    _add_force(report)
     report.set_defaults(func=_cmd_report)
     return parser
 
@@ -338,8 +362,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         args.func(args)
+    except OutputExistsError as err:
+        sys.stderr.write(f"mchca {args.command}: error: {err} (--force replaces it)\n")
+        return EXIT_USAGE
     except MchcaError as err:
-        sys.stderr.write(f"mchca {args.command}: error: {err}\n")
+        text = " ".join(str(err).split())  # one line, whatever the library wrote
+        sys.stderr.write(f"mchca {args.command}: error: {text}\n")
         return EXIT_USAGE
     except KeyboardInterrupt:
         sys.stderr.write("mchca: interrupted; no output was written\n")

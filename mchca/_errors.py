@@ -29,3 +29,26 @@ class TopologyError(MchcaError):
 
 class OptionError(MchcaError):
     """A command-line option or API argument is wrong."""
+
+
+class OutputError(MchcaError):
+    """An output path that cannot be used (a file, the root, not writable)."""
+
+
+class OutputExistsError(OutputError):
+    """The output directory exists and is not empty, and replacing it was not asked for."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = str(path)
+        super().__init__(
+            f"{self.path}: the output directory exists and is not empty; choose another or "
+            "ask for it to be replaced"
+        )
+
+
+class RunDirError(MchcaError):
+    """A run directory (or one of its files) is missing, damaged or incomplete."""
+
+
+class SumoError(MchcaError):
+    """SUMO is missing, or could not load or run the generated files."""

@@ -17,7 +17,7 @@ from tqdm import tqdm
 from mchca import _kernel
 from mchca._errors import OptionError
 from mchca._model import FAST, ModelParams
-from mchca._output import package_versions, staged_output_dir, write_json
+from mchca._output import package_versions, publish_dir, write_json
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -125,19 +125,26 @@ def fundamental_diagram(
     return pd.DataFrame.from_records(rows)
 
 
-def write_fd(table: pd.DataFrame, out_dir: str | Path, options: Mapping[str, Any]) -> Path:
-    """Write ``fd.csv`` (density, flow, speed), ``fd.png`` and ``fd.json`` (metadata)."""
-    import matplotlib as mpl  # noqa: PLC0415 - plotting is optional at import time
+def write_fd(
+    table: pd.DataFrame,
+    out_dir: str | Path,
+    options: Mapping[str, Any],
+    *,
+    replace: bool = False,
+) -> Path:
+    """Write ``fd.csv`` (density, flow, speed), ``fd.png`` and ``fd.json`` (metadata).
 
-    mpl.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
+    Staged; an existing non-empty ``out_dir`` is refused unless ``replace``.
+    """
+    from matplotlib.figure import Figure  # noqa: PLC0415 - plotting is optional at import time
 
     target = Path(out_dir)
-    with staged_output_dir(target) as staging:
+    with publish_dir(target, replace=replace) as staging:
         table.loc[:, ["density", "flow", "speed"]].to_csv(
             staging / "fd.csv", index=False, float_format="%.6g"
         )
-        fig, (ax_q, ax_v) = plt.subplots(1, 2, figsize=(9, 3.6), constrained_layout=True)
+        fig = Figure(figsize=(9, 3.6), constrained_layout=True)
+        ax_q, ax_v = fig.subplots(1, 2)
         ax_q.errorbar(table["density"], table["flow"], yerr=table["flow_stderr"], fmt="o-")
         ax_q.set_xlabel("density (veh/cell)")
         ax_q.set_ylabel("flow (veh/cell/step)")
@@ -150,11 +157,12 @@ def write_fd(table: pd.DataFrame, out_dir: str | Path, options: Mapping[str, Any
             ax.grid(alpha=0.3)
             ax.set_xlim(0, 1)
         fig.savefig(staging / "fd.png", dpi=120)
-        plt.close(fig)
-        clean = {k: (str(v) if isinstance(v, Path) else v) for k, v in options.items()}
-        clean.pop("func", None)
         write_json(
             staging / "fd.json",
-            {"options": clean, "versions": package_versions(), "clamps": table["clamps"].tolist()},
+            {
+                "options": dict(options),
+                "versions": package_versions(),
+                "clamps": table["clamps"].tolist(),
+            },
         )
     return target

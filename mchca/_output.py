@@ -8,9 +8,12 @@ versions, counters) and whatever else the producer adds.
 from __future__ import annotations
 
 import contextlib
+import glob
 import json
+import os
 import platform
 import shutil
+import socket
 import tempfile
 from collections.abc import Iterator, Mapping
 from importlib import metadata as importlib_metadata
@@ -20,7 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from mchca._errors import OptionError
+from mchca._errors import OutputError, OutputExistsError, RunDirError
 
 DETECTOR_COLUMNS = (
     "detector",
@@ -58,32 +61,142 @@ def package_versions() -> dict[str, str]:
     return versions
 
 
-@contextlib.contextmanager
-def staged_output_dir(out_dir: str | Path) -> Iterator[Path]:
-    """Yield an empty staging directory beside ``out_dir``, then publish or discard it.
+PARTIAL_MARK = ".partial-"
+"""Staging directories are named ``.NAME.partial-HOST-PID-RANDOM`` beside their target."""
 
-    On success its entries move into ``out_dir`` (replacing same-named ones); on failure it
-    is removed. So a run that fails, or is interrupted, leaves ``out_dir`` as it was.
-    """
+
+def _check_target(out_dir: str | Path) -> Path:
+    """Refuse output paths that cannot mean one new directory."""
+    if not str(out_dir).strip():
+        msg = "output directory: the path is empty; name a directory, e.g. results/run1"
+        raise OutputError(msg)
     target = Path(out_dir)
+    resolved = target.resolve()
+    if resolved.parent == resolved:
+        msg = f"{target}: is the file-system root; name a directory below it"
+        raise OutputError(msg)
+    cwd = Path.cwd().resolve()
+    if resolved == cwd or resolved in cwd.parents:
+        msg = f"{target}: is the working directory or above it; name a new directory"
+        raise OutputError(msg)
     if target.exists() and not target.is_dir():
-        msg = f"{target}: --out names a file, not a directory; choose a directory path"
-        raise OptionError(msg)
+        msg = f"{target}: names a file, not a directory; choose a directory path"
+        raise OutputError(msg)
+    return target
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_leftovers(parent: Path, name: str) -> list[Path]:
+    """Remove staging directories of ``name`` left in ``parent`` by killed runs on this host.
+
+    Only those whose process is gone; a run still in progress keeps its own.
+    """
+    removed: list[Path] = []
+    prefix = f".{name}{PARTIAL_MARK}{socket.gethostname()}-"
+    for entry in parent.glob(f".{glob.escape(name)}{PARTIAL_MARK}*"):
+        rest = entry.name.removeprefix(prefix)
+        pid_text = rest.split("-", 1)[0] if rest != entry.name else ""
+        if pid_text.isdigit() and not _pid_alive(int(pid_text)) and entry.is_dir():
+            shutil.rmtree(entry, ignore_errors=True)
+            removed.append(entry)
+    return removed
+
+
+def check_output_dir(out_dir: str | Path, *, replace: bool = False) -> Path:
+    """Refuse ``out_dir`` before a long run if publishing into it would fail at the end."""
+    target = _check_target(out_dir)
+    if not replace and target.is_dir() and any(target.iterdir()):
+        raise OutputExistsError(target)
+    return target
+
+
+@contextlib.contextmanager
+def publish_dir(out_dir: str | Path, *, replace: bool = False) -> Iterator[Path]:
+    """Yield an empty staging directory beside ``out_dir``; on success it becomes ``out_dir``.
+
+    ``out_dir`` must be absent or empty, or ``replace`` must be set: then the old directory
+    is replaced whole (never merged). On failure or interruption the staging directory is
+    removed and ``out_dir`` is left as it was. Leftovers of killed runs are removed first.
+    """
+    target = check_output_dir(out_dir, replace=replace)
     parent = target.absolute().parent
+    tag = f"{socket.gethostname()}-{os.getpid()}-"
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.partial-", dir=parent))
+        remove_leftovers(parent, target.name)
+        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}{PARTIAL_MARK}{tag}", dir=parent))
     except OSError as err:
         msg = f"{target}: cannot create the output directory ({err.strerror})"
-        raise OptionError(msg) from None
+        raise OutputError(msg) from None
     try:
         yield staging
-        target.mkdir(exist_ok=True)
+        staging.chmod(0o777 & ~_umask())
+        if target.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{target.name}{PARTIAL_MARK}{tag}", dir=parent))
+            target.replace(old / "previous")
+            staging.replace(target)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            staging.replace(target)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def scratch_beside(out_dir: str | Path) -> Iterator[Path]:
+    """Yield a scratch directory beside ``out_dir`` (same file system), removed at exit.
+
+    For files a producer writes while running and then moves into its output (SUMO's);
+    named like a staging directory, so a killed run's scratch is cleaned up too.
+    """
+    target = _check_target(out_dir)
+    parent = target.absolute().parent
+    tag = f"{socket.gethostname()}-{os.getpid()}-"
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        scratch = Path(tempfile.mkdtemp(prefix=f".{target.name}{PARTIAL_MARK}{tag}", dir=parent))
+    except OSError as err:
+        msg = f"{target}: cannot create the output directory ({err.strerror})"
+        raise OutputError(msg) from None
+    try:
+        yield scratch
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextlib.contextmanager
+def staged_files(directory: str | Path) -> Iterator[Path]:
+    """Yield a staging directory inside ``directory``; on success its files move into it.
+
+    For adding files (figures) to an existing directory: each appears complete or not at
+    all; same-named files are replaced.
+    """
+    target = Path(directory)
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".staging{PARTIAL_MARK}", dir=target))
+    except OSError as err:
+        msg = f"{target}: cannot write into the directory ({err.strerror})"
+        raise OutputError(msg) from None
+    try:
+        yield staging
         for entry in sorted(staging.iterdir()):
-            destination = target / entry.name
-            if destination.is_dir() and not destination.is_symlink():
-                shutil.rmtree(destination)
-            entry.replace(destination)
+            entry.replace(target / entry.name)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
 
@@ -117,30 +230,38 @@ def _finite(value: object) -> object:
     return value
 
 
-def write_detectors_csv(table: pd.DataFrame, path: Path) -> None:
-    """Write a detector table with exactly :data:`DETECTOR_COLUMNS` (speed blank if NaN)."""
+def check_detector_table(table: pd.DataFrame, where: str) -> None:
+    """Refuse a detector table without :data:`DETECTOR_COLUMNS` (ValueError naming them)."""
     missing = [c for c in DETECTOR_COLUMNS if c not in table.columns]
     if missing:
-        msg = f"detector table lacks columns {missing}"
+        msg = (
+            f"{where}: lacks column(s) {', '.join(missing)}; expected {','.join(DETECTOR_COLUMNS)}"
+        )
         raise ValueError(msg)
+
+
+def write_detectors_csv(table: pd.DataFrame, path: Path) -> None:
+    """Write a detector table with exactly :data:`DETECTOR_COLUMNS` (speed blank if NaN)."""
+    check_detector_table(table, str(path))
     table.loc[:, list(DETECTOR_COLUMNS)].to_csv(path, index=False, float_format="%.6g")
 
 
 def read_detectors_csv(path: str | Path) -> pd.DataFrame:
-    """Read a ``detectors.csv``; a missing or malformed file is an :class:`OptionError`."""
+    """Read a ``detectors.csv``; a missing or malformed file is a :class:`RunDirError`."""
     file = Path(path)
     try:
         table = pd.read_csv(file, dtype={"detector": str})
     except FileNotFoundError:
         msg = f"{file}: no such file"
-        raise OptionError(msg) from None
+        raise RunDirError(msg) from None
+    except IsADirectoryError:
+        msg = f"{file}: is a directory, not a detector CSV file"
+        raise RunDirError(msg) from None
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
         msg = f"{file}: not a detector CSV ({err})"
-        raise OptionError(msg) from None
-    missing = [c for c in DETECTOR_COLUMNS if c not in table.columns]
-    if missing:
-        msg = (
-            f"{file}: missing column(s) {', '.join(missing)}; expected {','.join(DETECTOR_COLUMNS)}"
-        )
-        raise OptionError(msg)
+        raise RunDirError(msg) from None
+    try:
+        check_detector_table(table, str(file))
+    except ValueError as err:
+        raise RunDirError(str(err)) from None
     return table

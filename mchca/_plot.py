@@ -1,5 +1,8 @@
 """Paper-style figures of finished runs (``mchca plot DIR``), shared with the paired report.
 
+Figures are built with matplotlib's object API (no pyplot), so importing this module never
+changes a notebook's backend.
+
 - density against time at chosen detectors, the inflow schedule on a right-hand axis (the
   paper's Figures 3 and 4);
 - a space-time diagram of speed over the whole road (time across, position up).
@@ -7,22 +10,16 @@
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import matplotlib as mpl
-
-mpl.use("Agg")
-
-import matplotlib.pyplot as plt
 import numpy as np
-import numpy.typing as npt
 from matplotlib.colors import Normalize
+from matplotlib.figure import Figure
 
-from mchca._errors import MchcaError, OptionError
-from mchca._output import read_detectors_csv, staged_output_dir
-from mchca._topology import Topology, topology_from_dict
+from mchca._errors import OptionError
+from mchca._output import staged_files
+from mchca._record import SpaceTime, read_run
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -31,9 +28,8 @@ if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.axes import Axes
     from matplotlib.collections import QuadMesh
-    from matplotlib.figure import Figure
 
-FloatArray = npt.NDArray[np.float64]
+    from mchca._topology import Topology
 
 SPEED_SCALE_KM_H = (0.0, 140.0)
 """Colour scale of every space-time speed diagram (km/h), so diagrams compare at a glance."""
@@ -47,86 +43,9 @@ SPACETIME_FIGURE = "spacetime_speed.png"
 _SOURCE_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#8c564b", "#e377c2")
 
 
-@dataclass(frozen=True)
-class SpaceTime:
-    """Speed (km/h) on a grid: ``speed_km_h[t, x]`` over interval starts and bin starts."""
-
-    t_start_min: FloatArray
-    position_m: FloatArray
-    speed_km_h: FloatArray
-    t_step_min: float
-    bin_m: float
-
-
-@dataclass(frozen=True)
-class RunData:
-    """What a run directory holds (``run`` is ``run.json``; absent parts are None)."""
-
-    path: Path
-    table: pd.DataFrame
-    run: dict[str, Any] | None
-    spacetime: SpaceTime | None
-    topology: Topology | None
-
-
 def source_colour(index: int) -> str:
     """Return a stable colour for the ``index``-th source of a figure."""
     return _SOURCE_COLOURS[index % len(_SOURCE_COLOURS)]
-
-
-def read_run_dir(run_dir: Path) -> RunData:
-    """Read ``detectors.csv`` (required), ``run.json`` and ``spacetime.npz`` of a run."""
-    if not run_dir.is_dir():
-        msg = f"{run_dir}: not a run directory (expected detectors.csv and run.json inside)"
-        raise OptionError(msg)
-    table = read_detectors_csv(run_dir / "detectors.csv")
-    run: dict[str, Any] | None = None
-    run_json = run_dir / "run.json"
-    if run_json.exists():
-        try:
-            run = json.loads(run_json.read_text("utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as err:
-            msg = f"{run_json}: not valid JSON ({err})"
-            raise OptionError(msg) from None
-    topology = None
-    if run is not None and isinstance(run.get("topology"), dict):
-        try:
-            topology = topology_from_dict(run["topology"], str(run_json))
-        except MchcaError:
-            topology = None
-    spacetime = _read_spacetime(run_dir / "spacetime.npz")
-    return RunData(run_dir, table, run, spacetime, topology)
-
-
-def _read_spacetime(path: Path) -> SpaceTime | None:
-    if not path.exists():
-        return None
-    try:
-        with np.load(path) as data:
-            t = np.asarray(data["t_start_min"], dtype=float)
-            x = np.asarray(data["position_m"], dtype=float)
-            speed = np.asarray(data["speed_km_h"], dtype=float)
-    except (OSError, KeyError, ValueError) as err:
-        msg = f"{path}: not a space-time file ({err})"
-        raise OptionError(msg) from None
-    if speed.shape != (t.size, x.size):
-        msg = f"{path}: speed_km_h has shape {speed.shape}, expected ({t.size}, {x.size})"
-        raise OptionError(msg)
-    return SpaceTime(t, x, speed, _step(t, 1.0), _step(x, 100.0))
-
-
-def _step(values: FloatArray, default: float) -> float:
-    return float(np.median(np.diff(values))) if values.size > 1 else default
-
-
-def spacetime_from_detectors(table: pd.DataFrame) -> SpaceTime:
-    """Build a coarse space-time grid from a detector table (one row per detector)."""
-    pivot = table.pivot_table(
-        index="t_start_min", columns="position_m", values="speed_km_h", dropna=False
-    )
-    t = pivot.index.to_numpy(dtype=float)
-    x = pivot.columns.to_numpy(dtype=float)
-    return SpaceTime(t, x, pivot.to_numpy(dtype=float), _step(t, 5.0), _step(x, 1000.0))
 
 
 def paper_detectors(detectors: Sequence[str]) -> list[str]:
@@ -134,16 +53,6 @@ def paper_detectors(detectors: Sequence[str]) -> list[str]:
     if all(d in detectors for d in PAPER_DETECTORS):
         return list(PAPER_DETECTORS)
     return list(detectors[:4])
-
-
-def inflow_schedule(topology: Topology) -> tuple[FloatArray, FloatArray]:
-    """Step-function vertices of the road's total inflow (min, veh/h) from time 0."""
-    times = [0.0]
-    flows: list[float] = []
-    for period in topology.demand.periods:
-        flows.append(period.inflow_veh_h)
-        times.append(times[-1] + period.duration_min)
-    return np.asarray(times, dtype=float), np.asarray(flows, dtype=float)
 
 
 def draw_density_panel(
@@ -172,7 +81,7 @@ def draw_density_panel(
     ax.set_ylim(bottom=0)
     ax.grid(visible=True, alpha=0.3)
     if topology is not None:
-        times, flows = inflow_schedule(topology)
+        times, flows = topology.demand.schedule()
         right = ax.twinx()
         right.stairs(flows, times, color="black", linewidth=2.2, label="inflow (entrance)")
         right.set_ylabel("inflow (veh/h)")
@@ -196,9 +105,8 @@ def density_figure(
     tables: Mapping[str, pd.DataFrame], detectors: Sequence[str], topology: Topology | None
 ) -> Figure:
     """One panel per detector, stacked, sharing the time axis (min)."""
-    fig, axes = plt.subplots(
-        len(detectors), 1, figsize=(9, 2.4 * len(detectors) + 0.6), sharex=True, squeeze=False
-    )
+    fig = Figure(figsize=(9, 2.4 * len(detectors) + 0.6))
+    axes = fig.subplots(len(detectors), 1, sharex=True, squeeze=False)
     for ax, detector in zip(axes[:, 0], detectors, strict=True):
         draw_density_panel(ax, tables, detector, topology)
     axes[-1, 0].set_xlabel("time since the first demand period (min)")
@@ -211,7 +119,7 @@ def draw_spacetime(ax: Axes, spacetime: SpaceTime, norm: Normalize, title: str) 
     """Draw a space-time speed diagram; returns the mesh (for a shared colour bar)."""
     t_edges = np.append(spacetime.t_start_min, spacetime.t_start_min[-1] + spacetime.t_step_min)
     x_edges = np.append(spacetime.position_m, spacetime.position_m[-1] + spacetime.bin_m) / 1e3
-    cmap = plt.get_cmap(SPEED_CMAP).with_extremes(bad="#f0f0f0")
+    cmap = mpl.colormaps[SPEED_CMAP].with_extremes(bad="#f0f0f0")
     masked = np.ma.masked_invalid(spacetime.speed_km_h.T)
     mesh = ax.pcolormesh(
         t_edges, x_edges, masked, cmap=cmap, norm=norm, shading="flat", rasterized=True
@@ -225,7 +133,8 @@ def draw_spacetime(ax: Axes, spacetime: SpaceTime, norm: Normalize, title: str) 
 def spacetime_figure(spacetimes: Mapping[str, SpaceTime]) -> Figure:
     """Space-time speed diagrams side by side on one colour scale (km/h)."""
     count = max(len(spacetimes), 1)
-    fig, axes = plt.subplots(1, count, figsize=(5.2 * count + 1.2, 4.6), squeeze=False, sharey=True)
+    fig = Figure(figsize=(5.2 * count + 1.2, 4.6))
+    axes = fig.subplots(1, count, squeeze=False, sharey=True)
     norm = Normalize(*SPEED_SCALE_KM_H)
     mesh = None
     for ax, (name, spacetime) in zip(axes[0], spacetimes.items(), strict=False):
@@ -237,18 +146,20 @@ def spacetime_figure(spacetimes: Mapping[str, SpaceTime]) -> Figure:
 
 
 def save_figure(fig: Figure, path: Path) -> Path:
-    """Save ``fig`` as a PNG and close it."""
+    """Save ``fig`` as a PNG (no pyplot: a notebook's backend and figures are untouched)."""
     fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
     return path
 
 
 def plot_run(run_dir: Path, *, detectors: list[str], out_dir: Path | None) -> list[Path]:
-    """Write the density and space-time figures of a run directory; returns the PNGs."""
-    data = read_run_dir(run_dir)
-    known = list(dict.fromkeys(data.table["detector"].astype(str)))
-    if tuple(detectors) == PAPER_DETECTORS:
-        detectors = paper_detectors(known)
+    """Write the density and space-time figures of a run directory; returns the PNGs.
+
+    ``detectors`` empty: the paper's D1, D10, D15, D17 where the run has them, else its
+    first four.
+    """
+    record = read_run(run_dir)
+    known = list(dict.fromkeys(record.detectors["detector"].astype(str)))
+    detectors = detectors or paper_detectors(known)
     unknown = [d for d in detectors if d not in known]
     if unknown:
         msg = (
@@ -256,15 +167,11 @@ def plot_run(run_dir: Path, *, detectors: list[str], out_dir: Path | None) -> li
             f"it has {', '.join(known)}"
         )
         raise OptionError(msg)
-    if not detectors:
-        msg = "--detectors: name at least one detector, e.g. D1,D10"
-        raise OptionError(msg)
     target = out_dir if out_dir is not None else run_dir
-    name = str((data.run or {}).get("source", run_dir.name))
-    spacetime = data.spacetime or spacetime_from_detectors(data.table)
-    with staged_output_dir(target) as staging:
-        save_figure(
-            density_figure({name: data.table}, detectors, data.topology), staging / DENSITY_FIGURE
-        )
+    name = record.metadata.source
+    spacetime = record.spacetime or SpaceTime.from_detectors(record.detectors)
+    density = density_figure({name: record.detectors}, detectors, record.topology())
+    with staged_files(target) as staging:
+        save_figure(density, staging / DENSITY_FIGURE)
         save_figure(spacetime_figure({name: spacetime}), staging / SPACETIME_FIGURE)
     return [target / DENSITY_FIGURE, target / SPACETIME_FIGURE]

@@ -1,15 +1,12 @@
 """A whole CA study: warm-up, the demand schedule, detectors and the space-time grid.
 
-:func:`run_study` returns everything in memory (a notebook can use it directly);
-:func:`write_study` writes ``detectors.csv``, ``run.json`` and ``spacetime.npz``.
+:func:`run_study` returns a :class:`~mchca.RunRecord` in memory (a notebook can use it
+directly); its ``write(dir)`` writes the run directory.
 """
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -19,7 +16,8 @@ from tqdm import tqdm
 from mchca import _kernel, _units
 from mchca._errors import TopologyError
 from mchca._model import ModelParams, RoadLayout, Simulation
-from mchca._output import package_versions, staged_output_dir, write_detectors_csv, write_json
+from mchca._output import package_versions
+from mchca._record import RunMetadata, RunRecord, SpaceTime
 from mchca._toll import CALIBRATION_SEED, calibrate_q_out
 
 if TYPE_CHECKING:
@@ -33,45 +31,6 @@ SPACETIME_INTERVAL_S = 60.0
 """Space-time grid: interval (s)."""
 PROGRESS_CHUNK_STEPS = 2_000
 """Warm-up steps between progress-bar updates."""
-
-
-@dataclass(frozen=True)
-class SpaceTime:
-    """Density and speed on a coarse grid (time x space), all lanes and per lane."""
-
-    position_m: np.ndarray
-    """(B,) bin starts, m."""
-    t_start_min: np.ndarray
-    """(T,) interval starts, min from the start of the first demand period."""
-    density_veh_km_lane: np.ndarray
-    """(T, B) all lanes together, veh/km/lane."""
-    speed_km_h: np.ndarray
-    """(T, B) space-mean speed, km/h (NaN where empty)."""
-    lane_density_veh_km: np.ndarray
-    """(lanes, T, B) per lane, veh/km (NaN where the lane does not exist)."""
-    lane_speed_km_h: np.ndarray
-    """(lanes, T, B) per lane, km/h (NaN where empty)."""
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        """The arrays by name, as stored in ``spacetime.npz``."""
-        return {
-            "position_m": self.position_m,
-            "t_start_min": self.t_start_min,
-            "density_veh_km_lane": self.density_veh_km_lane,
-            "speed_km_h": self.speed_km_h,
-            "lane_density_veh_km": self.lane_density_veh_km,
-            "lane_speed_km_h": self.lane_speed_km_h,
-        }
-
-
-@dataclass(frozen=True)
-class StudyResult:
-    """What a CA study produced: detector table, space-time grid, metadata."""
-
-    topology: Topology
-    detectors: pd.DataFrame
-    spacetime: SpaceTime
-    metadata: dict[str, Any]
 
 
 def toll_q_out(topology: Topology, params: ModelParams, layout: RoadLayout) -> float:
@@ -196,6 +155,7 @@ class _Recorder:
         self.st_steps = 0
 
     def spacetime(self) -> SpaceTime:
+        """The 1-min frames as one grid, all lanes together and per lane."""
         layout = self.sim.layout
         km_h = _units.cells_per_step_to_km_h(1.0)
         count = np.stack(self.frames_count, axis=1)  # (lanes, T, B) vehicles on average
@@ -233,11 +193,12 @@ def run_study(
     seed: int | np.random.Generator = 1,
     progress: bool = False,
     options: Mapping[str, Any] | None = None,
-) -> StudyResult:
+) -> RunRecord:
     """Run the CA on ``topology``: warm-up at the first period's inflow, then every period.
 
     ``seed`` (or a ``Generator``) drives every random draw of the run. ``options`` are
     recorded verbatim in the metadata (the CLI passes the file and the ``--set`` values).
+    ``RunRecord.write(dir)`` writes the run directory.
     """
     wall0 = time.perf_counter()
     cpu0 = time.process_time()
@@ -281,7 +242,7 @@ def run_study(
         exits_per_interval=recorder.exits_per_interval,
         det_steps=det_steps,
     )
-    return StudyResult(topology, detectors, recorder.spacetime(), metadata)
+    return RunRecord(detectors, metadata, recorder.spacetime())
 
 
 def _metadata(
@@ -299,21 +260,15 @@ def _metadata(
     warmup_counts: np.ndarray,
     exits_per_interval: list[int],
     det_steps: int,
-) -> dict[str, Any]:
+) -> RunMetadata:
     c = sim.counter
-    inserted = c("INSERTED_ENTRANCE") + c("INSERTED_RAMPS")
-    exited = c("EXITED_END") + c("EXITED_RAMPS")
-    updates = c("VEHICLE_UPDATES")
     saturated = sim.saturated_outflow_veh_h()
     max_interval_outflow = (
         max(exits_per_interval) * 3600.0 / (det_steps * _units.STEP_S)
         if exits_per_interval
         else float("nan")
     )
-    return {
-        "source": "ca",
-        "seed": seed if isinstance(seed, int) else "generator",
-        "options": dict(options or {}),
+    extras = {
         "model": {
             "update": params.update,
             "blocked_inflow": params.blocked_inflow,
@@ -330,48 +285,41 @@ def _metadata(
             "toll_calibration_seed": CALIBRATION_SEED,
             "plaza_keep_right": topology.model.plaza_keep_right,
         },
-        "topology_name": topology.road.name,
-        "topology_sha256": topology.sha256(),
-        "topology": topology.model_dump(mode="json"),
-        "versions": package_versions(),
         "cells": sim.layout.cells,
-        "warmup_steps": warmup,
-        "sim_seconds": total * _units.STEP_S,
-        "wall_seconds": wall,
         "cpu_seconds": cpu,
-        "vehicle_updates": updates,
-        "vehicle_updates_per_s": updates / wall if wall > 0 else math.nan,
-        "inserted": inserted,
-        "inserted_entrance": c("INSERTED_ENTRANCE"),
-        "inserted_on_ramps": c("INSERTED_RAMPS"),
-        "exited": exited,
-        "exited_end": c("EXITED_END"),
-        "exited_off_ramps": c("EXITED_RAMPS"),
-        "present_at_end": sim.present,
-        "backlog_at_end": int(sim.entry_backlog.sum() + sim.on_backlog.sum()),
-        "dropped": c("DROPPED_ENTRANCE") + c("DROPPED_RAMPS"),
         "off_ramp_missed": c("OFFRAMP_MISSED"),
         "collision_clamps": c("CLAMPS"),
         "lane_changes_left": c("CHANGES_LEFT"),
         "lane_changes_right": c("CHANGES_RIGHT"),
         "lane_change_conflicts": c("CONFLICTS"),
         "overtaking_ban_interventions": c("BAN_INTERVENTIONS"),
-        "inserted_during_warmup": int(
-            warmup_counts[_kernel.INSERTED_ENTRANCE] + warmup_counts[_kernel.INSERTED_RAMPS]
-        ),
-        "toll_outflow_veh_h": saturated if topology.toll is not None else None,
         "toll_capacity_veh_h": topology.toll.capacity_veh_h if topology.toll else None,
         "max_interval_outflow_veh_h": max_interval_outflow,
     }
-
-
-def write_study(result: StudyResult, out_dir: str | Path) -> Path:
-    """Write ``detectors.csv``, ``run.json`` and ``spacetime.npz`` into ``out_dir``."""
-    target = Path(out_dir)
-    with staged_output_dir(target) as staging:
-        write_detectors_csv(result.detectors, staging / "detectors.csv")
-        write_json(staging / "run.json", result.metadata)
-        with (staging / "spacetime.npz").open("wb") as handle:
-            arrays: dict[str, Any] = result.spacetime.arrays()
-            np.savez_compressed(handle, **arrays)
-    return target
+    return RunMetadata(
+        source="ca",
+        seed=seed if isinstance(seed, int) else None,
+        options=dict(options or {}),
+        topology_name=topology.road.name,
+        topology_sha256=topology.sha256(),
+        topology=topology.model_dump(mode="json"),
+        versions=package_versions(),
+        sim_seconds=total * _units.STEP_S,
+        wall_seconds=wall,
+        vehicle_updates=c("VEHICLE_UPDATES"),
+        warmup_steps=warmup,
+        inserted=c("INSERTED_ENTRANCE") + c("INSERTED_RAMPS"),
+        exited=c("EXITED_END") + c("EXITED_RAMPS"),
+        present_at_end=sim.present,
+        inserted_entrance=c("INSERTED_ENTRANCE"),
+        inserted_on_ramps=c("INSERTED_RAMPS"),
+        inserted_during_warmup=int(
+            warmup_counts[_kernel.INSERTED_ENTRANCE] + warmup_counts[_kernel.INSERTED_RAMPS]
+        ),
+        exited_end=c("EXITED_END"),
+        exited_off_ramps=c("EXITED_RAMPS"),
+        backlog_at_end=int(sim.entry_backlog.sum() + sim.on_backlog.sum()),
+        dropped=c("DROPPED_ENTRANCE") + c("DROPPED_RAMPS"),
+        toll_outflow_veh_h=saturated if topology.toll is not None else None,
+        extras=extras,
+    )

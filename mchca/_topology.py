@@ -15,6 +15,7 @@ from importlib import resources
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from mchca import _units
@@ -22,6 +23,8 @@ from mchca._errors import TopologyError
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping
+
+    import numpy.typing as npt
 
 DEFAULT_TOPOLOGY = "mexico_cuernavaca.toml"
 """Package-data file used when no topology is given (the paper's DI2 direction)."""
@@ -170,6 +173,15 @@ class Demand(_Frozen):
         """Length of the whole schedule (min), warm-up not included."""
         return sum(p.duration_min for p in self.periods)
 
+    def schedule(self) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """Step-function vertices of the total inflow: period edges (min from 0), veh/h."""
+        edges = np.concatenate([[0.0], np.cumsum([p.duration_min for p in self.periods])])
+        return edges, np.array([p.inflow_veh_h for p in self.periods], dtype=float)
+
+
+SHORT_WARMUP_TRAVERSALS = 2
+"""The paired studies' warm-up: this many road crossings by a slow vehicle at top speed."""
+
 
 class Topology(_Frozen):
     """A whole study, validated. Positions are metres from the entrance."""
@@ -224,10 +236,30 @@ class Topology(_Frozen):
 
     @property
     def warmup_steps(self) -> int:
-        """Warm-up steps, with ``"10L"`` resolved."""
+        """Warm-up steps, with ``"10L"`` resolved.
+
+        The one owner of the warm-up: the CA runs it, the SUMO twin rounds it up to whole
+        detector intervals, and :attr:`short_warmup_steps` is the paired studies' shorter one.
+        """
         if self.demand.warmup == "10L":
             return 10 * self.cells
         return self.demand.warmup
+
+    @property
+    def short_warmup_steps(self) -> int:
+        """A warm-up of ``SHORT_WARMUP_TRAVERSALS`` road crossings by a slow vehicle (steps).
+
+        At its top speed, rounded up to a whole minute: long enough for the first period's
+        flow to fill the road and settle, far shorter than 10 L on a long road.
+        """
+        slow_m_s = _units.km_h_to_m_s(self.vehicles.slow.vmax_km_h)
+        seconds = SHORT_WARMUP_TRAVERSALS * self.road.length_m / slow_m_s
+        return _units.s_to_steps(60.0 * math.ceil(seconds / 60.0))
+
+    @property
+    def toll_plaza(self) -> Section | None:
+        """The toll plaza: the last section, one lane per booth; None without a toll."""
+        return self.sections[-1] if self.toll is not None else None
 
     def sha256(self) -> str:
         """Hash of the validated content (stable across formatting and comments)."""

@@ -11,7 +11,7 @@ import os
 import subprocess
 from pathlib import Path
 
-from mchca._errors import OptionError
+from mchca._errors import SumoError
 
 _INSTALL_HINT = (
     "install the SUMO wheels pinned in pyproject.toml (pip install -e .) or set SUMO_HOME "
@@ -27,29 +27,29 @@ def ensure_sumo_home() -> str:
     spec = importlib.util.find_spec("sumo")
     if spec is None or spec.origin is None:
         msg = f"SUMO cannot be found: no SUMO_HOME and no 'eclipse-sumo' package; {_INSTALL_HINT}"
-        raise OptionError(msg)
+        raise SumoError(msg)
     home = str(Path(spec.origin).parent)
     os.environ["SUMO_HOME"] = home
     return home
 
 
 def sumo_binary(name: str) -> Path:
-    """Path of the SUMO program ``name`` (``netconvert``, ``sumo``...), or an OptionError."""
+    """Path of the SUMO program ``name`` (``netconvert``, ``sumo``...), or a SumoError."""
     ensure_sumo_home()
     try:
         import sumolib  # noqa: PLC0415
     except ImportError:
         msg = f"SUMO cannot be found: the 'sumolib' package is missing; {_INSTALL_HINT}"
-        raise OptionError(msg) from None
+        raise SumoError(msg) from None
     found = Path(sumolib.checkBinary(name))
     if not found.is_file() or not os.access(found, os.X_OK):
         msg = f"SUMO cannot be found: no '{name}' program (looked for {found}); {_INSTALL_HINT}"
-        raise OptionError(msg)
+        raise SumoError(msg)
     return found
 
 
 def run_tool(name: str, args: list[str], cwd: Path) -> str:
-    """Run a SUMO program in ``cwd``; on failure raise an OptionError with its own message."""
+    """Run a SUMO program in ``cwd``; on failure raise a SumoError with its own message."""
     binary = sumo_binary(name)
     result = subprocess.run(  # noqa: S603 - binary resolved by sumolib, args built here
         [str(binary), *args], cwd=cwd, capture_output=True, text=True, check=False
@@ -65,5 +65,5 @@ def run_tool(name: str, args: list[str], cwd: Path) -> str:
         if len(errors) > 3:  # noqa: PLR2004
             detail += f" | ... ({len(errors) - 3} more)"
         msg = f"{name} failed in {cwd}: {detail}"
-        raise OptionError(msg)
+        raise SumoError(msg)
     return result.stderr

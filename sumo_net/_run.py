@@ -9,10 +9,8 @@ from __future__ import annotations
 
 import math
 import sys
-import tempfile
 import time
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -22,8 +20,9 @@ import pandas as pd
 from tqdm import tqdm
 
 from mchca import _units
-from mchca._errors import OptionError
-from mchca._output import package_versions, staged_output_dir, write_detectors_csv, write_json
+from mchca._errors import OptionError, SumoError
+from mchca._output import check_output_dir, package_versions, scratch_beside
+from mchca._record import RunMetadata, RunRecord, SpaceTime
 from sumo_net._binaries import ensure_sumo_home, sumo_binary
 from sumo_net._demand import (
     check_car_following,
@@ -46,6 +45,7 @@ from sumo_net._detectors import (
 from sumo_net._network import Layout, build_network, road_layout
 
 if TYPE_CHECKING:
+    from collections.abc import Callable, Mapping
     from types import ModuleType
 
     from mchca._topology import Topology
@@ -200,8 +200,18 @@ def _sumo_command(files: SumoFiles, fcd: Path) -> list[str]:
     ]
 
 
-def _simulate(files: SumoFiles, fcd: Path, interval_s: int, progress: bool) -> _Counters:
-    """Step SUMO through libsumo from begin to end, counting vehicles in the network."""
+def _simulate(
+    files: SumoFiles,
+    fcd: Path,
+    interval_s: int,
+    progress: bool,
+    on_progress: Callable[[int, int], None] | None,
+) -> _Counters:
+    """Step SUMO through libsumo from begin to end, counting vehicles in the network.
+
+    ``on_progress(done_s, total_s)`` is called every ``PROGRESS_CHUNK_S`` simulated seconds
+    (a paired study forwards it to its own progress bar).
+    """
     ensure_sumo_home()
     import libsumo  # noqa: PLC0415 - loaded only for a run
 
@@ -212,7 +222,7 @@ def _simulate(files: SumoFiles, fcd: Path, interval_s: int, progress: bool) -> _
         libsumo.start(_sumo_command(files, fcd))
     except libsumo.TraCIException as err:
         msg = f"SUMO could not load the generated files in {files.directory}: {err}"
-        raise OptionError(msg) from None
+        raise SumoError(msg) from None
     total = files.end_s - files.begin_s
     bar = tqdm(
         total=total,
@@ -234,7 +244,11 @@ def _simulate(files: SumoFiles, fcd: Path, interval_s: int, progress: bool) -> _
                 )
             if (t - files.begin_s) % PROGRESS_CHUNK_S == 0:
                 bar.update(PROGRESS_CHUNK_S)
+                if on_progress is not None:
+                    on_progress(t - files.begin_s, total)
         bar.update(total - bar.n)
+        if on_progress is not None:
+            on_progress(total, total)
         counters.backlog_at_end = len(libsumo.simulation.getPendingVehicles())
     finally:
         bar.close()
@@ -258,9 +272,7 @@ def _statistics(path: Path) -> dict[str, dict[str, float]]:
     return out
 
 
-def spacetime(
-    fcd: Path, layout: Layout, *, schedule_start_s: int, duration_s: int
-) -> dict[str, np.ndarray]:
+def spacetime(fcd: Path, layout: Layout, *, schedule_start_s: int, duration_s: int) -> SpaceTime:
     """Space-time density and speed, all lanes, from the FCD snapshots (one per minute).
 
     Density: vehicles in the 100 m bin per km per main lane (vehicles on acceleration and
@@ -291,22 +303,12 @@ def spacetime(
     with np.errstate(invalid="ignore", divide="ignore"):
         density = counts / (widths_km * lanes)[None, :]
         speed = np.where(counts > 0, speed_sum / counts / _units.km_h_to_m_s(1.0), np.nan)
-    return {
-        "position_m": np.arange(bins) * SPACETIME_BIN_M,
-        "t_start_min": np.arange(steps) * _units.steps_to_min(SPACETIME_STEP_S),
-        "density_veh_km_lane": density,
-        "speed_km_h": speed,
-    }
-
-
-def _json_safe(value: object) -> object:
-    if isinstance(value, Mapping):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    if value is None or isinstance(value, bool | int | float | str):
-        return value
-    return str(value)
+    return SpaceTime(
+        position_m=np.arange(bins) * SPACETIME_BIN_M,
+        t_start_min=np.arange(steps) * _units.steps_to_min(SPACETIME_STEP_S),
+        density_veh_km_lane=density,
+        speed_km_h=speed,
+    )
 
 
 def _run_json(
@@ -320,7 +322,7 @@ def _run_json(
     stats: dict[str, dict[str, float]],
     gate: GateMeasurement | None,
     wall_s: float,
-) -> dict[str, Any]:
+) -> RunMetadata:
     vehicles = stats.get("vehicles", {})
     inserted = int(vehicles.get("inserted", 0))
     running = int(vehicles.get("running", 0))
@@ -348,38 +350,16 @@ def _run_json(
             "passed": gate.passed_total if gate else 0,
         }
     sigma = dawdle_sigma(topology.model.R, car_following)
-    return {
-        "source": "sumo",
-        "seed": seed,
-        "options": _json_safe(dict(options or {})),
+    extras = {
         "car_following": car_following,
-        "topology_sha256": topology.sha256(),
-        "topology_name": topology.road.name,
-        "topology": topology.model_dump(mode="json"),
-        "versions": package_versions(),
-        "sim_seconds": sim_seconds,
-        "wall_seconds": wall_s,
         "sumo_wall_seconds": counters.sumo_wall_s,
-        "vehicle_updates": counters.vehicle_updates,
-        "vehicle_updates_per_s": counters.vehicle_updates / max(counters.sumo_wall_s, 1e-9),
-        "inserted": inserted,
-        "inserted_entrance": counters.inserted_entrance,
-        "inserted_on_ramps": counters.inserted_on_ramps,
-        "inserted_during_warmup": counters.inserted_during_warmup,
-        "exited": inserted - running,
-        "exited_end": inserted - running - counters.exited_off_ramps,
-        "exited_off_ramps": counters.exited_off_ramps,
-        "present_at_end": running,
-        "backlog_at_end": counters.backlog_at_end,
-        "dropped": max(0, int(vehicles.get("loaded", 0)) - inserted - counters.backlog_at_end),
+        "sumo_vehicle_updates_per_s": counters.vehicle_updates / max(counters.sumo_wall_s, 1e-9),
         "backlog_by_interval": counters.backlog_by_interval,
         "teleports": int(stats.get("teleports", {}).get("total", 0)),
         "collisions": int(stats.get("safety", {}).get("collisions", 0)),
         "emergency_braking": int(stats.get("safety", {}).get("emergencyBraking", 0)),
-        "toll_outflow_veh_h": gate.saturated_outflow_veh_h if gate else None,
         "toll": toll,
-        "warmup_steps": topology.warmup_steps,
-        "sumo_warmup_s": files.schedule_start_s - files.begin_s,
+        "topology_warmup_steps": topology.warmup_steps,
         "vehicle_types": vehicle_types(topology, car_following),
         "dawdling": {
             "R": topology.model.R,
@@ -393,6 +373,31 @@ def _run_json(
         "blocked_inflow": topology.model.blocked_inflow,
         "sumo_files": "sumo/road.sumocfg",
     }
+    return RunMetadata(
+        source="sumo",
+        seed=seed,
+        options=dict(options or {}),
+        topology_name=topology.road.name,
+        topology_sha256=topology.sha256(),
+        topology=topology.model_dump(mode="json"),
+        versions=package_versions(),
+        sim_seconds=sim_seconds,
+        wall_seconds=wall_s,
+        vehicle_updates=counters.vehicle_updates,
+        warmup_steps=files.schedule_start_s - files.begin_s,
+        inserted=inserted,
+        exited=inserted - running,
+        present_at_end=running,
+        inserted_entrance=counters.inserted_entrance,
+        inserted_on_ramps=counters.inserted_on_ramps,
+        inserted_during_warmup=counters.inserted_during_warmup,
+        exited_end=inserted - running - counters.exited_off_ramps,
+        exited_off_ramps=counters.exited_off_ramps,
+        backlog_at_end=counters.backlog_at_end,
+        dropped=max(0, int(vehicles.get("loaded", 0)) - inserted - counters.backlog_at_end),
+        toll_outflow_veh_h=gate.saturated_outflow_veh_h if gate else None,
+        extras=extras,
+    )
 
 
 def run_sumo_study(
@@ -403,14 +408,16 @@ def run_sumo_study(
     car_following: str = "krauss",
     progress: bool = False,
     options: Mapping[str, Any] | None = None,
+    replace: bool = False,
+    on_progress: Callable[[int, int], None] | None = None,
 ) -> Path:
-    """Build and run the SUMO twin of ``topology``; write its outputs into ``out_dir``.
+    """Build and run the SUMO twin of ``topology``; write its run directory ``out_dir``.
 
     ``DIR/detectors.csv`` (the CA's columns), ``DIR/run.json``, ``DIR/spacetime.npz`` and
     the SUMO files in ``DIR/sumo/`` (``sumo-gui -c DIR/sumo/road.sumocfg`` replays it);
-    returns the directory.
-
-    Output is staged, so a failure leaves ``out_dir`` as it was.
+    returns the directory. Written through :class:`~mchca.RunRecord`: staged, and an
+    existing non-empty ``out_dir`` is refused unless ``replace``. ``progress`` shows a bar
+    on stderr; ``on_progress(done_s, total_s)`` reports simulated seconds to a caller.
     """
     started = time.perf_counter()
     check_car_following(car_following)
@@ -418,30 +425,23 @@ def run_sumo_study(
         msg = f"seed {seed!r}: must be a whole number from 0 to {2**31 - 1}"
         raise OptionError(msg)
     road_layout(topology)  # fail on an unsupported topology before touching the disk
+    check_output_dir(out_dir, replace=replace)
     interval_s = _units.s_to_steps(topology.detection.interval_s)
-    with staged_output_dir(out_dir) as stage, tempfile.TemporaryDirectory() as scratch:
-        files = write_sumo_files(topology, stage / "sumo", seed=seed, car_following=car_following)
-        fcd = Path(scratch) / "fcd.csv"
-        counters = _simulate(files, fcd, interval_s, progress)
+    with scratch_beside(out_dir) as scratch:
+        files = write_sumo_files(topology, scratch / "sumo", seed=seed, car_following=car_following)
+        fcd = scratch / "fcd.csv"
+        counters = _simulate(files, fcd, interval_s, progress, on_progress)
         output = files.directory / OUTPUT_DIR
         table = detector_table(files.plans, output, schedule_start_s=files.schedule_start_s)
-        write_detectors_csv(table, stage / "detectors.csv")
-        arrays = spacetime(
+        grid = spacetime(
             fcd,
             files.layout,
             schedule_start_s=files.schedule_start_s,
             duration_s=files.end_s - files.schedule_start_s,
         )
-        np.savez_compressed(
-            stage / "spacetime.npz",
-            position_m=arrays["position_m"],
-            t_start_min=arrays["t_start_min"],
-            density_veh_km_lane=arrays["density_veh_km_lane"],
-            speed_km_h=arrays["speed_km_h"],
-        )
         gate = gate_measurement(files.gate, output) if files.gate is not None else None
         stats = _statistics(output / "statistics.xml")
-        info = _run_json(
+        metadata = _run_json(
             topology,
             files,
             seed=seed,
@@ -452,5 +452,5 @@ def run_sumo_study(
             gate=gate,
             wall_s=time.perf_counter() - started,
         )
-        write_json(stage / "run.json", info)
-    return Path(out_dir)
+        record = RunRecord(table, metadata, grid)
+        return record.write(out_dir, replace=replace, attachments={"sumo": files.directory})

@@ -8,12 +8,12 @@ import json
 import pandas as pd
 import pytest
 
-from comparison import pair_topology, pair_warmup_steps, run_pair
+from comparison import pair_topology, run_pair
 from mchca import load_topology
 from mchca._cli import main
 from mchca._study import run_study
 from mchca._topology import packaged_topology_path
-from tests.test_comparison_report import REQUIRED_COLUMNS, check_report
+from test_comparison_report import REQUIRED_COLUMNS, check_report
 
 EXAMPLE = packaged_topology_path("example_toll.toml")
 SHORT_EXAMPLE = {
@@ -27,7 +27,7 @@ SHORT_EXAMPLE = {
 def test_pair_warmup_replaces_10_l_unless_the_user_sets_one():
     topology, note = pair_topology(None, {}, None)
     # two crossings of 64 km at 81 km/h: 5689 s, rounded up to 95 min
-    assert topology.warmup_steps == pair_warmup_steps(topology) == 5700
+    assert topology.warmup_steps == topology.short_warmup_steps == 5700
     assert "instead of the paper's 10 L" in note["warmup_note"]
     topology, note = pair_topology(None, {"demand.warmup": "20000"}, None)
     assert topology.warmup_steps == 20000

@@ -14,12 +14,11 @@ from mchca._plot import (
     DENSITY_FIGURE,
     SPACETIME_FIGURE,
     density_figure,
-    inflow_schedule,
     paper_detectors,
     plot_run,
-    read_run_dir,
     spacetime_figure,
 )
+from mchca._record import read_run
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -62,8 +61,8 @@ def test_plot_run_writes_both_figures(run_dir, tmp_path):
 
 
 def test_density_figure_has_one_panel_per_detector_and_the_inflow_axis(run_dir):
-    data = read_run_dir(run_dir)
-    fig = density_figure({"ca": data.table}, ["D1", "D17"], data.topology)
+    record = read_run(run_dir)
+    fig = density_figure({"ca": record.detectors}, ["D1", "D17"], record.topology())
     main_axes = [ax for ax in fig.axes if ax.get_ylabel() == "density (veh/km/lane)"]
     inflow_axes = [ax for ax in fig.axes if ax.get_ylabel() == "inflow (veh/h)"]
     assert len(main_axes) == len(inflow_axes) == 2
@@ -72,9 +71,9 @@ def test_density_figure_has_one_panel_per_detector_and_the_inflow_axis(run_dir):
 
 
 def test_spacetime_figures_share_one_colour_scale(run_dir):
-    data = read_run_dir(run_dir)
-    assert data.spacetime is not None
-    fig = spacetime_figure({"ca": data.spacetime, "again": data.spacetime})
+    grid = read_run(run_dir).spacetime
+    assert grid is not None
+    fig = spacetime_figure({"ca": grid, "again": grid})
     meshes = [ax.collections[0] for ax in fig.axes if ax.get_label() != "<colorbar>"]
     assert len(meshes) == 2
     assert len({(m.norm.vmin, m.norm.vmax) for m in meshes}) == 1
@@ -82,7 +81,7 @@ def test_spacetime_figures_share_one_colour_scale(run_dir):
 
 
 def test_inflow_schedule_is_table_1():
-    times, flows = inflow_schedule(load_topology())
+    times, flows = load_topology().demand.schedule()
     assert list(times) == [0, 60, 75, 90, 150, 210, 240, 350]
     assert list(flows) == [2000, 2500, 3000, 3500, 3000, 2500, 2000]
 
@@ -103,4 +102,4 @@ def test_cli_plot_writes_into_the_run_directory(run_dir, capsys):
     assert main(["plot", str(run_dir), "--detectors", "D15,D17"]) == 0
     assert (run_dir / DENSITY_FIGURE).exists()
     assert "wrote" in capsys.readouterr().out
-    assert np.isfinite(read_run_dir(run_dir).table["density_veh_km_lane"]).all()
+    assert np.isfinite(read_run(run_dir).detectors["density_veh_km_lane"]).all()

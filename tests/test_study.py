@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from conftest import SMALL_TOLL_TOML
 
-from mchca import DETECTOR_COLUMNS, run_study, topology_from_dict, write_study
+from mchca import DETECTOR_COLUMNS, read_run, run_study, topology_from_dict
 from mchca._output import read_detectors_csv
 
 
@@ -84,8 +84,8 @@ def test_spacetime_grid_is_consistent_with_the_road(result):
     assert np.nanmax(st.speed_km_h) <= 135.0
 
 
-def test_write_study_writes_all_files(tmp_path: Path, result):
-    out = write_study(result, tmp_path / "run")
+def test_written_record_holds_all_files_and_reads_back_equal(tmp_path: Path, result):
+    out = result.write(tmp_path / "run")
     assert sorted(p.name for p in out.iterdir()) == ["detectors.csv", "run.json", "spacetime.npz"]
     table = read_detectors_csv(out / "detectors.csv")
     assert len(table) == len(result.detectors)
@@ -94,3 +94,10 @@ def test_write_study_writes_all_files(tmp_path: Path, result):
     with np.load(out / "spacetime.npz") as npz:
         assert set(npz.files) >= {"position_m", "t_start_min", "density_veh_km_lane", "speed_km_h"}
     assert not list(tmp_path.glob(".run.partial-*"))
+    back = read_run(out)
+    pd.testing.assert_frame_equal(back.detectors, read_detectors_csv(out / "detectors.csv"))
+    assert back.spacetime is not None
+    assert np.array_equal(back.spacetime.speed_km_h, result.spacetime.speed_km_h, equal_nan=True)
+    assert back.spacetime.lane_density_veh_km is not None
+    assert back.metadata.inserted == result.metadata.inserted
+    assert back.metadata["model"] == result.metadata["model"]

@@ -11,7 +11,7 @@ import sumolib
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mchca import OptionError, Topology, topology_from_dict
+from mchca import OptionError, SumoError, Topology, topology_from_dict
 from sumo_net import build_network, detector_plans, road_layout, sumo_binary, toll_gate
 from sumo_net._binaries import run_tool
 from sumo_net._network import EXIT_EDGE_ID, MAX_EDGE_M, TOLL_TLS_ID
@@ -235,13 +235,13 @@ def test_netconvert_failure_carries_its_own_message(tmp_path: Path) -> None:
     (tmp_path / "a.nod.xml").write_text("<nodes><node id='a' x='0' y='0'/></nodes>")
     (tmp_path / "a.edg.xml").write_text("<edges><edge id='e' from='a' to='nowhere'/></edges>")
     args = ["--node-files", "a.nod.xml", "--edge-files", "a.edg.xml", "-o", "a.net.xml"]
-    with pytest.raises(OptionError, match=r"netconvert failed.*Error.*nowhere"):
+    with pytest.raises(SumoError, match=r"netconvert failed.*Error.*nowhere"):
         run_tool("netconvert", args, tmp_path)
 
 
 def test_a_missing_sumo_program_is_a_clear_error() -> None:
     assert sumo_binary("netconvert").is_file()
-    with pytest.raises(OptionError, match="SUMO cannot be found"):
+    with pytest.raises(SumoError, match="SUMO cannot be found"):
         sumo_binary("no-such-sumo-tool")
 
 

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mchca import OptionError, topology_from_dict
+from mchca import OptionError, OutputError, topology_from_dict
 from mchca._cli import main
 from mchca._output import DETECTOR_COLUMNS
 from mchca._topology import packaged_topology_path
@@ -94,8 +94,8 @@ def test_outputs_have_the_ca_shape(small_run: Path) -> None:
     assert set(info) >= RUN_KEYS
     assert info["source"] == "sumo"
     assert info["options"] == {"why": "test"}
-    assert info["warmup_steps"] == 450
-    assert info["sumo_warmup_s"] == 480  # rounded up to whole 120 s intervals
+    assert info["topology_warmup_steps"] == 450
+    assert info["warmup_steps"] == 480  # rounded up to whole 120 s intervals
     assert info["sim_seconds"] == 480 + 600
     assert info["teleports"] == 0
     assert info["collisions"] == 0
@@ -217,7 +217,7 @@ def test_bad_inputs_fail_clearly_and_write_nothing(tmp_path: Path) -> None:
     assert not target.exists()
     a_file = tmp_path / "file.txt"
     a_file.write_text("x")
-    with pytest.raises(OptionError, match="names a file"):
+    with pytest.raises(OutputError, match="names a file"):
         run_sumo_study(topology, a_file)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
