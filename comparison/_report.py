@@ -13,12 +13,8 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-import matplotlib as mpl
-
-mpl.use("Agg")
-
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from comparison._analysis import Analysis, comparison_table, summary
 from comparison._claims import FAILS, HOLDS, TOLERANCE_MIN
@@ -37,7 +33,6 @@ if TYPE_CHECKING:
     from pathlib import Path
 
     import pandas as pd
-    from matplotlib.figure import Figure
 
     from mchca._topology import Topology
 
@@ -60,13 +55,13 @@ class ReportFigure:
 def _png(fig: Figure) -> bytes:
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=100, bbox_inches="tight")
-    plt.close(fig)
     return buffer.getvalue()
 
 
 def fronts_figure(analysis: Analysis) -> Figure:
     """Onset time against position for each source, with the fitted fronts."""
-    fig, ax = plt.subplots(figsize=(8, 4.6))
+    fig = Figure(figsize=(8, 4.6))
+    ax = fig.subplots()
     for index, name in enumerate(analysis.aligned.sources):
         jams = analysis.jams[name]
         jammed = jams[np.isfinite(jams["onset_min"].to_numpy(dtype=float))]

@@ -51,7 +51,7 @@ def apply_variant(data: Mapping[str, Any], variant: str | None) -> dict[str, Any
     if variant is None:
         return result
     if variant not in VARIANTS:
-        msg = f"--variant {variant!r}: unknown variant; known ones: {', '.join(VARIANTS)}"
+        msg = f"variant {variant!r}: unknown; known ones: {', '.join(VARIANTS)}"
         raise OptionError(msg)
     return VARIANTS[variant][0](result)
 

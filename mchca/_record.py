@@ -218,13 +218,14 @@ class RunMetadata(Mapping[str, Any]):
         """A common key or an extra, by its ``run.json`` name."""
         if key in self.extras:
             return self.extras[key]
-        if key == "extras" or key not in self._common_names():
+        if key not in self.common_keys():
             raise KeyError(key)
         return getattr(self, key)
 
     @classmethod
-    def _common_names(cls) -> frozenset[str]:
-        return frozenset(f.name for f in fields(cls)) | {"vehicle_updates_per_s"}
+    def common_keys(cls) -> tuple[str, ...]:
+        """The keys every producer writes, in ``run.json`` order."""
+        return (*(f.name for f in fields(cls) if f.name != "extras"), "vehicle_updates_per_s")
 
 
 @dataclass(frozen=True)

@@ -13,14 +13,9 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-
-import matplotlib as mpl
-
-mpl.use("Agg")
-
 from typing import TYPE_CHECKING
 
-import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrowPatch, Rectangle
 
 from mchca._topology import Ramp, Topology, load_topology
@@ -29,7 +24,6 @@ if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from matplotlib.axes import Axes
-    from matplotlib.figure import Figure
 
 LANE_HEIGHT = 1.0
 """Height of one lane in the drawing (axis units)."""
@@ -184,13 +178,8 @@ def schematic_figure(topology: Topology) -> Figure:
     )
     rows = 2 if zoom else 1
     height = 2.4 + 0.22 * topology.max_lanes
-    fig, axes = plt.subplots(
-        rows,
-        1,
-        figsize=(11, height * rows),
-        squeeze=False,
-        height_ratios=[1.0, 1.3][:rows] if zoom else None,
-    )
+    fig = Figure(figsize=(11, height * rows))
+    axes = fig.subplots(rows, 1, squeeze=False, height_ratios=[1.0, 1.3][:rows] if zoom else None)
     draw_schematic(topology, axes[0][0])
     axes[0][0].set_title(topology.road.name, fontsize=10)
     if zoom:
@@ -215,7 +204,6 @@ def write_layout_png(topology: Topology, path: Path) -> Path:
     fig = schematic_figure(topology)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=130, bbox_inches="tight")
-    plt.close(fig)
     return path
 
 

@@ -7,13 +7,13 @@ import json
 
 import pandas as pd
 import pytest
+from test_comparison_report import REQUIRED_COLUMNS, check_report
 
 from comparison import pair_topology, run_pair
 from mchca import load_topology
 from mchca._cli import main
 from mchca._study import run_study
 from mchca._topology import packaged_topology_path
-from test_comparison_report import REQUIRED_COLUMNS, check_report
 
 EXAMPLE = packaged_topology_path("example_toll.toml")
 SHORT_EXAMPLE = {

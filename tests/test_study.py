@@ -1,5 +1,6 @@
 """Whole studies: schedule, detectors table, metadata, reproducibility, output files."""
 
+import hashlib
 import json
 import tomllib
 from pathlib import Path
@@ -11,6 +12,7 @@ from conftest import SMALL_TOLL_TOML
 
 from mchca import DETECTOR_COLUMNS, read_run, run_study, topology_from_dict
 from mchca._output import read_detectors_csv
+from mchca._topology import load_topology, packaged_topology_path
 
 
 def small_topology(**changes):
@@ -101,3 +103,36 @@ def test_written_record_holds_all_files_and_reads_back_equal(tmp_path: Path, res
     assert back.spacetime.lane_density_veh_km is not None
     assert back.metadata.inserted == result.metadata.inserted
     assert back.metadata["model"] == result.metadata["model"]
+
+
+def _digests(record):
+    """SHA-256 of the detector table as written and of every space-time array's bytes."""
+    csv = hashlib.sha256(record.detectors.to_csv(index=False, float_format="%.6g").encode())
+    grid = hashlib.sha256()
+    for name, array in sorted(record.spacetime.arrays().items()):
+        contiguous = np.ascontiguousarray(array)
+        grid.update(name.encode())
+        grid.update(str(contiguous.shape).encode())
+        grid.update(contiguous.tobytes())
+    return csv.hexdigest(), grid.hexdigest()
+
+
+# Digests of the CA's outputs as the code wrote them before the run record existed
+# (commit 8eb6f3c): the record changed where outputs are written, not what the CA computes.
+# A kernel change that alters outputs on purpose must update these and say why.
+STORED_DIGESTS = {
+    ("mexico_cuernavaca.toml", 1): (
+        "9ebad382e7c77b2e2ec98aba653bb0b6c9d4bccdb825550b9a4111b113aa24d2",
+        "bc65967db7cd34fd9c41309191113efadb2513cfe824e7aced0ecd93552ef726",
+    ),
+    ("example_toll.toml", 3): (
+        "99147adcf307a782f9cba4400c5b3676a006247b3f8ab5b256cb73693d0bd2b0",
+        "f8b855dd7df1825e4b93f1fe07bc75b1723870fb218ee9dadb394cb406413144",
+    ),
+}
+
+
+@pytest.mark.parametrize(("name", "seed"), sorted(STORED_DIGESTS))
+def test_outputs_are_byte_identical_to_the_stored_digests(name, seed):
+    record = run_study(load_topology(packaged_topology_path(name)), seed=seed)
+    assert _digests(record) == STORED_DIGESTS[(name, seed)]
