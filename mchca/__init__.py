@@ -13,6 +13,7 @@ The public API; the implementation lives in private modules. A study in a notebo
 
 from __future__ import annotations
 
+from mchca import _jit_cache  # noqa: F401 - first: sets numba's cache before any kernel
 from mchca._errors import (
     MchcaError,
     OptionError,
