@@ -114,7 +114,14 @@ class _SumoProcess:
         self._process = context.Process(target=_sumo_worker, args=(sender, job), daemon=True)
         self._outcome: tuple[str, str] = ("crash", "no result")
         self._bar = tqdm(
-            total=None, unit="sim s", desc="SUMO", disable=not progress, position=1, leave=False
+            total=None,
+            unit="s",
+            unit_scale=True,
+            desc="SUMO (simulated time)",
+            disable=not progress,
+            position=1,
+            leave=False,
+            dynamic_ncols=True,
         )
         self._process.start()
         sender.close()

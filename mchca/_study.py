@@ -214,7 +214,7 @@ def run_study(
         total=total,
         unit="s",
         unit_scale=True,
-        desc="mchca run",
+        desc="CA (simulated time)",
         disable=not progress,
         leave=False,
         dynamic_ncols=True,

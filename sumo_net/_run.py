@@ -226,12 +226,15 @@ def _simulate(
     total = files.end_s - files.begin_s
     bar = tqdm(
         total=total,
-        unit="sim s",
-        desc="SUMO",
+        unit="s",
+        unit_scale=True,
+        desc="SUMO (simulated time)",
         file=sys.stderr,
         disable=not progress,
         mininterval=0.5,
     )
+    if on_progress is not None:
+        on_progress(0, total)
     try:
         for t in range(files.begin_s + 1, files.end_s + 1):
             libsumo.simulationStep()
