@@ -1,4 +1,4 @@
-"""Writing run outputs: staged (nothing half-written is ever left in place), with metadata.
+"""Writing outputs: staged (nothing half-written is ever left in place), and their pieces.
 
 Shared by the CA, the SUMO twin and the comparison, so every output directory has the same
 shape: ``detectors.csv`` (exact columns below), ``run.json`` (seed, options, topology hash,
@@ -119,36 +119,16 @@ def check_output_dir(out_dir: str | Path, *, replace: bool = False) -> Path:
     return target
 
 
-@contextlib.contextmanager
-def publish_dir(out_dir: str | Path, *, replace: bool = False) -> Iterator[Path]:
-    """Yield an empty staging directory beside ``out_dir``; on success it becomes ``out_dir``.
-
-    ``out_dir`` must be absent or empty, or ``replace`` must be set: then the old directory
-    is replaced whole (never merged). On failure or interruption the staging directory is
-    removed and ``out_dir`` is left as it was. Leftovers of killed runs are removed first.
-    """
-    target = check_output_dir(out_dir, replace=replace)
+def _partial_dir(target: Path) -> Path:
+    """Create an empty ``.NAME.partial-HOST-PID-RANDOM`` directory beside ``target``."""
     parent = target.absolute().parent
-    tag = f"{socket.gethostname()}-{os.getpid()}-"
+    prefix = f".{target.name}{PARTIAL_MARK}{socket.gethostname()}-{os.getpid()}-"
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        remove_leftovers(parent, target.name)
-        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}{PARTIAL_MARK}{tag}", dir=parent))
+        return Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
     except OSError as err:
         msg = f"{target}: cannot create the output directory ({err.strerror})"
         raise OutputError(msg) from None
-    try:
-        yield staging
-        staging.chmod(0o777 & ~_umask())
-        if target.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{target.name}{PARTIAL_MARK}{tag}", dir=parent))
-            target.replace(old / "previous")
-            staging.replace(target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            staging.replace(target)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -158,19 +138,33 @@ def scratch_beside(out_dir: str | Path) -> Iterator[Path]:
     For files a producer writes while running and then moves into its output (SUMO's);
     named like a staging directory, so a killed run's scratch is cleaned up too.
     """
-    target = _check_target(out_dir)
-    parent = target.absolute().parent
-    tag = f"{socket.gethostname()}-{os.getpid()}-"
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-        scratch = Path(tempfile.mkdtemp(prefix=f".{target.name}{PARTIAL_MARK}{tag}", dir=parent))
-    except OSError as err:
-        msg = f"{target}: cannot create the output directory ({err.strerror})"
-        raise OutputError(msg) from None
+    scratch = _partial_dir(_check_target(out_dir))
     try:
         yield scratch
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def publish_dir(out_dir: str | Path, *, replace: bool = False) -> Iterator[Path]:
+    """Yield an empty staging directory beside ``out_dir``; on success it becomes ``out_dir``.
+
+    ``out_dir`` must be absent or empty, or ``replace`` must be set: then the old directory
+    is replaced whole (never merged). On failure or interruption the staging directory is
+    removed and ``out_dir`` is left as it was. Leftovers of killed runs are removed first.
+    """
+    target = check_output_dir(out_dir, replace=replace)
+    remove_leftovers(target.absolute().parent, target.name)
+    with scratch_beside(target) as staging:
+        yield staging
+        staging.chmod(0o777 & ~_umask())
+        if target.exists():
+            old = _partial_dir(target)
+            target.replace(old / "previous")
+            staging.replace(target)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            staging.replace(target)
 
 
 def _umask() -> int:
