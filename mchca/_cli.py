@@ -49,6 +49,14 @@ def _parse_sets(pairs: Sequence[str]) -> dict[str, str]:
     return overrides
 
 
+def _out_dir(text: str) -> Path:
+    """``--out``: a directory path; an empty one would mean the working directory."""
+    if not text.strip():
+        msg = "an empty path; name a directory, e.g. --out results/run1"
+        raise argparse.ArgumentTypeError(msg)
+    return Path(text)
+
+
 def _add_study_options(parser: argparse.ArgumentParser, default_out: str) -> None:
     parser.add_argument(
         "--topology",
@@ -58,7 +66,7 @@ def _add_study_options(parser: argparse.ArgumentParser, default_out: str) -> Non
     )
     parser.add_argument("--seed", type=int, default=1, help="random seed (default: 1)")
     parser.add_argument(
-        "--out", type=Path, default=Path(default_out), help=f"output directory ({default_out})"
+        "--out", type=_out_dir, default=Path(default_out), help=f"output directory ({default_out})"
     )
     parser.add_argument(
         "--set",
@@ -285,7 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
     fd.add_argument("--warmup", type=int, default=2000, help="discarded steps per density")
     fd.add_argument("--seed", type=int, default=1, help="random seed")
     fd.add_argument("--update", choices=("ordered", "parallel"), default="ordered")
-    fd.add_argument("--out", type=Path, default=Path("results/fd"), help="output directory")
+    fd.add_argument("--out", type=_out_dir, default=Path("results/fd"), help="output directory")
     fd.add_argument("--quiet", action="store_true", help="no progress bar")
     _add_force(fd)
     fd.set_defaults(func=_cmd_fd)
@@ -303,7 +311,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="detectors for the density figure (default: D1,D10,D15,D17 where the run has "
         "them, else its first four)",
     )
-    plot.add_argument("--out", type=Path, default=None, help="where to write (default: DIR)")
+    plot.add_argument("--out", type=_out_dir, default=None, help="where to write (default: DIR)")
     plot.set_defaults(func=_cmd_plot)
 
     sumo = sub.add_parser(
@@ -349,7 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument(
         "sources", nargs="+", type=Path, metavar="SOURCE", help="run directories or CSV files"
     )
-    report.add_argument("--out", type=Path, default=Path("results/report"))
+    report.add_argument("--out", type=_out_dir, default=Path("results/report"))
     report.add_argument("--topology", type=Path, default=None, help="topology for the schematic")
     _add_force(report)
     report.set_defaults(func=_cmd_report)
@@ -363,7 +371,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args.func(args)
     except OutputExistsError as err:
-        sys.stderr.write(f"mchca {args.command}: error: {err} (--force replaces it)\n")
+        sys.stderr.write(
+            f"mchca {args.command}: error: {err}; choose another --out, or add --force to "
+            "replace it whole\n"
+        )
         return EXIT_USAGE
     except MchcaError as err:
         text = " ".join(str(err).split())  # one line, whatever the library wrote

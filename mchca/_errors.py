@@ -40,10 +40,7 @@ class OutputExistsError(OutputError):
 
     def __init__(self, path: str | Path) -> None:
         self.path = str(path)
-        super().__init__(
-            f"{self.path}: the output directory exists and is not empty; choose another or "
-            "ask for it to be replaced"
-        )
+        super().__init__(f"{self.path}: the output directory exists and is not empty")
 
 
 class RunDirError(MchcaError):
