@@ -64,7 +64,7 @@ def _set(path: str, value):
 
 
 BAD = [
-    ("unknown key", _set("road.lenght_m", 5.0), "road.lenght_m", "unknown key"),
+    ("unknown key", _set("road.lenght_m", 5.0), "road.lenght_m", "did you mean 'length_m'"),
     ("non-positive lanes", _set("sections.0.lanes", 0), "sections[0].lanes", "greater than"),
     ("non-positive length", _set("road.length_m", -1.0), "road.length_m", "greater than"),
     ("gap in the road", _set("sections.1.start_m", 1600.0), "sections[1].start_m", "gap"),
@@ -100,7 +100,7 @@ BAD = [
     ),
     ("share above one", _set("on_ramps.0.share", 1.5), "on_ramps[0].share", "less than or equal"),
     ("empty schedule", _set("demand.periods", []), "demand.periods", "at least 1"),
-    ("negative warm-up", _set("demand.warmup", -3), "demand.warmup", ">= 0"),
+    ("negative warm-up", _set("demand.warmup", -3), "demand.warmup", "from 0 to"),
     (
         "speed limit below a cell",
         _set("sections.2.speed_limit_km_h", 10.0),
@@ -141,7 +141,7 @@ def test_overrides_change_values_and_refuse_unknown_keys():
     assert topo.model.R == 0.35
     assert topo.demand.periods[0].inflow_veh_h == 1000.0
     assert data["demand"]["periods"][0]["inflow_veh_h"] == 900.0  # the original is untouched
-    with pytest.raises(TopologyError, match=r"unknown key 'model\.RR'"):
+    with pytest.raises(TopologyError, match=r"unknown entry; did you mean 'R'"):
         apply_overrides(data, {"model.RR": "1"}, "x")
     with pytest.raises(TopologyError, match="no such list entry"):
         apply_overrides(data, {"demand.periods.9.inflow_veh_h": "1"}, "x")
