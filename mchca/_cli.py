@@ -49,6 +49,19 @@ def _parse_sets(pairs: Sequence[str]) -> dict[str, str]:
     return overrides
 
 
+def _seed(text: str) -> int:
+    """A ``--seed`` value: a whole number from 0 to 2**63 - 1 (argparse reports the error)."""
+    try:
+        seed = int(text)
+    except ValueError:
+        msg = f"expected a whole number from 0 to 2**63 - 1, got {text!r}"
+        raise argparse.ArgumentTypeError(msg) from None
+    if not 0 <= seed < 2**63:
+        msg = f"{seed} is out of range: seeds run from 0 to 2**63 - 1"
+        raise argparse.ArgumentTypeError(msg)
+    return seed
+
+
 def _add_study_options(parser: argparse.ArgumentParser, default_out: str) -> None:
     parser.add_argument(
         "--topology",
@@ -56,7 +69,7 @@ def _add_study_options(parser: argparse.ArgumentParser, default_out: str) -> Non
         type=Path,
         help="topology TOML file (default: the packaged Mexico City-Cuernavaca highway)",
     )
-    parser.add_argument("--seed", type=int, default=1, help="random seed (default: 1)")
+    parser.add_argument("--seed", type=_seed, default=1, help="random seed (default: 1)")
     parser.add_argument(
         "--out", type=Path, default=Path(default_out), help=f"output directory ({default_out})"
     )
@@ -264,7 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fd.add_argument("--steps", type=int, default=5000, help="measured steps per density")
     fd.add_argument("--warmup", type=int, default=2000, help="discarded steps per density")
-    fd.add_argument("--seed", type=int, default=1, help="random seed")
+    fd.add_argument("--seed", type=_seed, default=1, help="random seed")
     fd.add_argument("--update", choices=("ordered", "parallel"), default="ordered")
     fd.add_argument("--out", type=Path, default=Path("results/fd"), help="output directory")
     fd.add_argument("--quiet", action="store_true", help="no progress bar")

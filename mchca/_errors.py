@@ -28,4 +28,12 @@ class TopologyError(MchcaError):
 
 
 class OptionError(MchcaError):
-    """A command-line option or API argument is wrong."""
+    """A command-line option or API argument is wrong.
+
+    ``option`` names the argument in the library's words (``warmup``, ``seed``), so that
+    the command line can name its own flag; the message never names a flag itself.
+    """
+
+    def __init__(self, message: str, option: str | None = None) -> None:
+        self.option = option
+        super().__init__(message)

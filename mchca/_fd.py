@@ -26,6 +26,32 @@ if TYPE_CHECKING:
 BATCHES = 20
 """Measured steps are split into this many batches for the flow's standard error."""
 MIN_RING_CELLS = 2
+MAX_RING_CELLS = 1_000_000
+"""Longest ring (cells): 7500 km."""
+MAX_RING_VMAX = 100
+"""Highest top speed on a ring (cells/step)."""
+MAX_RING_STEPS = 100_000_000
+"""Most measured or warm-up steps per density."""
+MAX_SEED = 2**63
+"""Seeds are whole numbers from 0 to 2**63 - 1."""
+
+
+def _check_ring_arguments(
+    *, length: int, vmax: int, R: float, alpha: float, steps: int, warmup: int
+) -> None:
+    """Raise an OptionError naming the first argument out of its range."""
+    ranges: list[tuple[str, float, float, float, str]] = [
+        ("length", length, MIN_RING_CELLS, MAX_RING_CELLS, "cells"),
+        ("vmax", vmax, 1, MAX_RING_VMAX, "cells/step"),
+        ("R", R, 0.0, 1.0, ""),
+        ("alpha", alpha, 0.0, 1.0, ""),
+        ("steps", steps, BATCHES, MAX_RING_STEPS, "steps"),
+        ("warmup", warmup, 0, MAX_RING_STEPS, "steps"),
+    ]
+    for name, value, low, high, unit in ranges:
+        if not low <= value <= high:  # NaN fails too
+            where = f"from {low:g} to {high:g} {unit}".rstrip()
+            raise OptionError(f"{name} {value:g}: must be {where}", name)
 
 
 def ring_state(
@@ -95,20 +121,18 @@ def fundamental_diagram(
     progress: bool = False,
 ) -> pd.DataFrame:
     """Flow and speed at each density on a ring (columns density, flow, speed, ...)."""
-    if length < MIN_RING_CELLS:
-        raise OptionError(f"--length {length}: a ring needs at least 2 cells")
-    if vmax < 1:
-        raise OptionError(f"--vmax {vmax}: must be at least 1 cell/step")
-    if not 0 <= R <= 1 or not 0 <= alpha <= 1:
-        raise OptionError(f"--R {R} / --alpha {alpha}: both must lie in [0, 1]")
-    if steps < BATCHES or warmup < 0:
-        raise OptionError(f"--steps {steps}: needs at least {BATCHES} measured steps")
+    _check_ring_arguments(length=length, vmax=vmax, R=R, alpha=alpha, steps=steps, warmup=warmup)
+    if update not in {"ordered", "parallel"}:
+        raise OptionError(f"update {update!r}: must be 'ordered' or 'parallel'", "update")
+    if not isinstance(seed, np.random.Generator) and not 0 <= seed < MAX_SEED:
+        raise OptionError(f"seed {seed}: must be a whole number from 0 to 2**63 - 1", "seed")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     rows = []
     for rho in tqdm(densities, desc="mchca fd", disable=not progress, leave=False):
         vehicles = round(rho * length)
         if not 0 < vehicles < length:
-            raise OptionError(f"--densities: {rho} gives {vehicles} vehicles on {length} cells")
+            msg = f"densities: {rho} veh/cell gives {vehicles} vehicles on {length} cells"
+            raise OptionError(msg, "densities")
         rows.append(
             ring_flow(
                 length=length,
