@@ -671,7 +671,9 @@ def check_sumo_twin(topology: Topology, source: str = "<topology>") -> None:
 
 # -- loading -------------------------------------------------------------------------------
 
-_SKIPPED_LOC = ("function-", "tagged-union", "literal[", "int", "float", "str", "bool")
+_UNION_TAGS = frozenset({"int", "float", "str", "bool", "none"})
+"""Location parts pydantic adds for the members of a union (not entries of the file)."""
+_UNION_TAG_PREFIXES = ("function-", "tagged-union[", "literal[")
 
 
 def _format_loc(loc: tuple[int | str, ...]) -> str:
@@ -679,7 +681,7 @@ def _format_loc(loc: tuple[int | str, ...]) -> str:
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part.startswith(_SKIPPED_LOC):
+        elif part in _UNION_TAGS or part.startswith(_UNION_TAG_PREFIXES):
             continue
         else:
             out += f".{part}" if out else part
@@ -702,9 +704,10 @@ def _unknown_entry(loc: tuple[int | str, ...]) -> str:
     """'unknown entry', with the closest known name of the same table when one is close."""
     model = _model_at(loc[:-1])
     known = list(model.model_fields) if model is not None else []
-    close = difflib.get_close_matches(str(loc[-1]), known, n=1, cutoff=0.6)
+    by_lower = {name.lower(): name for name in known}
+    close = difflib.get_close_matches(str(loc[-1]).lower(), by_lower, n=1, cutoff=0.6)
     if close:
-        return f"unknown entry; did you mean {close[0]!r}?"
+        return f"unknown entry; did you mean {by_lower[close[0]]!r}?"
     if known:
         return f"unknown entry; the known ones here are {', '.join(known)}"
     return "unknown entry; see docs/topology.md"
