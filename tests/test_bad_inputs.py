@@ -603,6 +603,12 @@ def test_bad_topology_is_refused_naming_file_and_entry(
     assert_nothing_written(out)
 
 
+def test_check_says_how_much_of_the_road_the_ca_models(write, capsys):
+    file = write(edited(ROAD_2405))
+    assert main(["topology", "check", str(file)]) == 0
+    assert "2405 m = 320 cells of 7.5 m; the CA models 2400 m" in capsys.readouterr().out
+
+
 def test_a_byte_order_mark_is_accepted(write):
     with_bom = load_topology(write(b"\xef\xbb\xbf" + BASE.encode(), "bom.toml"))
     assert with_bom == load_topology(write(BASE))
@@ -725,6 +731,33 @@ def test_bad_option_is_refused_naming_it(case, args, option, fragment, write, tm
     assert option in line, (case, line)
     assert fragment in line, (case, line)
     assert_nothing_written(out)
+
+
+def test_out_naming_a_file_is_refused_and_the_file_kept(write, tmp_path: Path, capsys):
+    out = tmp_path / "results.txt"
+    out.write_text("keep me\n")
+    line = refused(capsys, _run_into(out, write))
+    assert str(out) in line
+    assert out.read_text() == "keep me\n"
+    assert not list(tmp_path.glob(".results.txt.partial-*"))
+
+
+@pytest.mark.parametrize(
+    ("argv", "fragment"),
+    [
+        (["plot", "{missing}"], "not a run directory"),
+        (["report", "{missing}.csv", "--out", "{out}"], "no such file"),
+        (["report", "{study}", "--out", "{out}"], "missing column(s) detector"),
+    ],
+    ids=["plot of a missing run", "report of a missing CSV", "report of a TOML file"],
+)
+def test_a_missing_source_is_named(argv, fragment, write, tmp_path: Path, capsys):
+    names = {"missing": str(tmp_path / "nothing"), "out": str(tmp_path / "out")}
+    names["study"] = str(write(BASE))
+    line = refused(capsys, [a.format(**names) for a in argv])
+    assert argv[1].format(**names) in line
+    assert fragment in line
+    assert_nothing_written(tmp_path / "out")
 
 
 def test_fd_names_the_warmup_not_the_steps(capsys, tmp_path):
