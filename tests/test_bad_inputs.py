@@ -5,7 +5,7 @@ option), the entry and the fault, that no traceback is printed and that nothing 
 written: the ``--out`` directory does not exist afterwards, and no staging directory
 ``.NAME.partial-*`` is left beside it. Most cases run in-process through
 ``mchca._cli.main``; a few go through ``python -m mchca`` to check the exit status end to
-end. The topology is a small 2.4 km road, so a valid run takes a few seconds.
+end. The topology is the suite's small 3 km toll road (tests/conftest.py).
 """
 
 from __future__ import annotations
@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+from conftest import SMALL_TOLL_TOML
 
 from mchca import TopologyError, load_topology
 from mchca._cli import main
@@ -36,51 +37,11 @@ from mchca._topology import (
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-BASE = """\
-[road]
-name = "bad-input test road"
-length_m = 2400.0
-
-[[sections]]
-name = "main"
-start_m = 0.0
-end_m = 1800.0
-lanes = 2
-
-[[sections]]
-name = "plaza"
-start_m = 1800.0
-end_m = 2400.0
-lanes = 2
-speed_limit_km_h = 81.0
-
-[[on_ramps]]
-id = "in"
-position_m = 600.0
-share = 0.1
-
-[[off_ramps]]
-id = "out"
-position_m = 300.0
-share = 0.05
-
-[toll]
-capacity_veh_h = 1500.0
-booths = 2
-
+BASE = (
+    SMALL_TOLL_TOML
+    + """
 [detection]
 interval_s = 60.0
-
-[[detectors]]
-id = "A"
-position_m = 150.0
-
-[[detectors]]
-id = "B"
-position_m = 1500.0
-
-[vehicles]
-slow_share = 0.2
 
 [vehicles.fast]
 vmax_km_h = 135.0
@@ -90,26 +51,17 @@ vmax_km_h = 81.0
 
 [model]
 overtaking_ban = true
-
-[demand]
-warmup = 300
-
-[[demand.periods]]
-duration_min = 2.0
-inflow_veh_h = 900.0
-
-[[demand.periods]]
-duration_min = 2.0
-inflow_veh_h = 1500.0
 """
+)
+"""The suite's small 3 km toll road, with the entries the cases below edit written out."""
 
-FIRST_PERIOD = "duration_min = 2.0\ninflow_veh_h = 900.0"
-SECOND_PERIOD = "duration_min = 2.0\ninflow_veh_h = 1500.0"
+FIRST_PERIOD = "duration_min = 10.0\ninflow_veh_h = 900.0"
+SECOND_PERIOD = "duration_min = 10.0\ninflow_veh_h = 1600.0"
 SECOND_ON_RAMP = '[[on_ramps]]\nid = "in2"\nposition_m = 1000.0\nshare = 0.05\n\n[[off_ramps]]'
 SECOND_OFF_RAMP = '[[off_ramps]]\nid = "out2"\nposition_m = 1200.0\nshare = 0.6\n\n[toll]'
-ROAD_2405 = [
-    ("length_m = 2400.0", "length_m = 2405.0"),
-    ("end_m = 2400.0", "end_m = 2405.0"),
+ROAD_3005 = [
+    ("length_m = 3000.0", "length_m = 3005.0"),
+    ("end_m = 3000.0", "end_m = 3005.0"),
 ]
 
 Edits = list[tuple[str, str]]
@@ -136,10 +88,10 @@ def add(table: str, line: str) -> Edits:
 # (case, edits, entry named, fragment of the message)
 TOPOLOGY_CASES: list[tuple[str, Edits, str, str]] = [
     # -- non-finite numbers
-    ("road inf", one("length_m = 2400.0", "length_m = inf"), "road.length_m", "finite"),
-    ("road nan", one("length_m = 2400.0", "length_m = nan"), "road.length_m", "finite"),
-    ("road -inf", one("length_m = 2400.0", "length_m = -inf"), "road.length_m", "finite"),
-    ("section end inf", one("end_m = 2400.0", "end_m = inf"), "sections[1].end_m", "finite"),
+    ("road inf", one("length_m = 3000.0", "length_m = inf"), "road.length_m", "finite"),
+    ("road nan", one("length_m = 3000.0", "length_m = nan"), "road.length_m", "finite"),
+    ("road -inf", one("length_m = 3000.0", "length_m = -inf"), "road.length_m", "finite"),
+    ("section end inf", one("end_m = 3000.0", "end_m = inf"), "sections[2].end_m", "finite"),
     (
         "detector position nan",
         one("position_m = 150.0", "position_m = nan"),
@@ -176,19 +128,19 @@ TOPOLOGY_CASES: list[tuple[str, Edits, str, str]] = [
     # -- sizes that cannot be allocated, and the other documented limits
     (
         "road of 1e12 m",
-        one("length_m = 2400.0", "length_m = 1e12"),
+        one("length_m = 3000.0", "length_m = 1e12"),
         "road.length_m",
         "above the limit of 1e+06 m (1000 km)",
     ),
     (
         "section end 1e12 m",
-        one("end_m = 2400.0", "end_m = 1e12"),
-        "sections[1].end_m",
+        one("end_m = 3000.0", "end_m = 1e12"),
+        "sections[2].end_m",
         "above the limit",
     ),
     (
         "17 lanes",
-        one("end_m = 1800.0\nlanes = 2", "end_m = 1800.0\nlanes = 17"),
+        one("end_m = 1500.0\nlanes = 2", "end_m = 1500.0\nlanes = 17"),
         "sections[0].lanes",
         "less than or equal to 16",
     ),
@@ -202,24 +154,24 @@ TOPOLOGY_CASES: list[tuple[str, Edits, str, str]] = [
         "schedule of more than seven days",
         [
             (FIRST_PERIOD, "duration_min = 6000.0\ninflow_veh_h = 900.0"),
-            (SECOND_PERIOD, "duration_min = 6000.0\ninflow_veh_h = 1500.0"),
+            (SECOND_PERIOD, "duration_min = 6000.0\ninflow_veh_h = 1600.0"),
         ],
         "demand.periods",
         "seven days",
     ),
     (
         "warm-up of 1e30 steps",
-        one("warmup = 300", "warmup = 1000000000000000000000000000000"),
+        one("warmup = 500", "warmup = 1000000000000000000000000000000"),
         "demand.warmup",
         "from 0 to 2000000",
     ),
     (
         "space-time grid too large",
         [
-            ("length_m = 2400.0", "length_m = 1000000.0"),
-            ("end_m = 2400.0", "end_m = 1000000.0"),
+            ("length_m = 3000.0", "length_m = 1000000.0"),
+            ("end_m = 3000.0", "end_m = 1000000.0"),
             (FIRST_PERIOD, "duration_min = 2000.0\ninflow_veh_h = 900.0"),
-            (SECOND_PERIOD, "duration_min = 2000.0\ninflow_veh_h = 1500.0"),
+            (SECOND_PERIOD, "duration_min = 2000.0\ninflow_veh_h = 1600.0"),
         ],
         "demand.periods",
         f"above the limit of {MAX_SPACETIME_VALUES:.3g}",
@@ -229,7 +181,7 @@ TOPOLOGY_CASES: list[tuple[str, Edits, str, str]] = [
         [
             ("interval_s = 60.0", "interval_s = 1.0"),
             (FIRST_PERIOD, "duration_min = 5000.0\ninflow_veh_h = 900.0"),
-            (SECOND_PERIOD, "duration_min = 5000.0\ninflow_veh_h = 1500.0"),
+            (SECOND_PERIOD, "duration_min = 5000.0\ninflow_veh_h = 1600.0"),
         ],
         "detection.interval_s",
         f"above the limit of {MAX_DETECTOR_ROWS:.3g}",
@@ -243,7 +195,7 @@ TOPOLOGY_CASES: list[tuple[str, Edits, str, str]] = [
     (
         "speed limit 1e300 km/h",
         one("speed_limit_km_h = 81.0", "speed_limit_km_h = 1e300"),
-        "sections[1].speed_limit_km_h",
+        "sections[2].speed_limit_km_h",
         "above the limit of 300 km/h",
     ),
     (
@@ -256,13 +208,13 @@ TOPOLOGY_CASES: list[tuple[str, Edits, str, str]] = [
     # -- cells: the road is whole cells of 7.5 m; shorter than a cell or a step
     (
         "detector in the last partial cell",
-        [*ROAD_2405, ("position_m = 1500.0", "position_m = 2401.0")],
+        [*ROAD_3005, ("position_m = 2000.0", "position_m = 3001.0")],
         "detectors[1].position_m",
-        "last partial cell: the road is modelled as 320 cells = 2400 m",
+        "last partial cell: the road is modelled as 400 cells = 3000 m",
     ),
     (
         "ramp in the last partial cell",
-        [*ROAD_2405, ("position_m = 600.0", "position_m = 2402.0")],
+        [*ROAD_3005, ("position_m = 600.0", "position_m = 3002.0")],
         "on_ramps[0].position_m",
         "last partial cell",
     ),
@@ -281,12 +233,12 @@ TOPOLOGY_CASES: list[tuple[str, Edits, str, str]] = [
     (
         "section shorter than a cell",
         [
-            ("length_m = 2400.0", "length_m = 2403.0"),
-            ("end_m = 2400.0", "end_m = 2403.0"),
-            ("end_m = 1800.0", "end_m = 2401.0"),
-            ("start_m = 1800.0", "start_m = 2401.0"),
+            ("length_m = 3000.0", "length_m = 3003.0"),
+            ("end_m = 3000.0", "end_m = 3003.0"),
+            ("end_m = 2700.0", "end_m = 3001.0"),
+            ("start_m = 2700.0", "start_m = 3001.0"),
         ],
-        "sections[1]",
+        "sections[2]",
         "shorter than one cell",
     ),
     (
@@ -303,9 +255,9 @@ TOPOLOGY_CASES: list[tuple[str, Edits, str, str]] = [
     ),
     (
         "interval longer than the schedule",
-        one("interval_s = 60.0", "interval_s = 600.0"),
+        one("interval_s = 60.0", "interval_s = 1500.0"),
         "detection.interval_s",
-        "longer than the whole schedule (240 s)",
+        "longer than the whole schedule (1200 s)",
     ),
     (
         "default detector length longer than the road",
@@ -328,10 +280,12 @@ TOPOLOGY_CASES: list[tuple[str, Edits, str, str]] = [
     (
         "vmax longer than the road",
         [
-            ("length_m = 2400.0", "length_m = 30.0"),
-            ("end_m = 1800.0", "end_m = 15.0"),
-            ("start_m = 1800.0", "start_m = 15.0"),
-            ("end_m = 2400.0", "end_m = 30.0"),
+            ("length_m = 3000.0", "length_m = 30.0"),
+            ("end_m = 1500.0", "end_m = 10.0"),
+            ("start_m = 1500.0", "start_m = 10.0"),
+            ("end_m = 2700.0", "end_m = 20.0"),
+            ("start_m = 2700.0", "start_m = 20.0"),
+            ("end_m = 3000.0", "end_m = 30.0"),
         ],
         "vehicles.fast.vmax_km_h",
         "not shorter than the whole road (4 cells)",
@@ -339,7 +293,7 @@ TOPOLOGY_CASES: list[tuple[str, Edits, str, str]] = [
     (
         "speed limit below a cell per step",
         one("speed_limit_km_h = 81.0", "speed_limit_km_h = 10.0"),
-        "sections[1].speed_limit_km_h",
+        "sections[2].speed_limit_km_h",
         "below one cell per step",
     ),
     (
@@ -379,19 +333,19 @@ TOPOLOGY_CASES: list[tuple[str, Edits, str, str]] = [
         "toll.capacity_veh_h",
         "more than one vehicle per step",
     ),
-    ("gap", one("start_m = 1800.0", "start_m = 1900.0"), "sections[1].start_m", "gap"),
-    ("overlap", one("start_m = 1800.0", "start_m = 1700.0"), "sections[1].start_m", "overlaps"),
-    ("road not covered", one("end_m = 2400.0", "end_m = 2300.0"), "sections[1].end_m", "cover"),
+    ("gap", one("start_m = 1500.0", "start_m = 1600.0"), "sections[1].start_m", "gap"),
+    ("overlap", one("start_m = 1500.0", "start_m = 1400.0"), "sections[1].start_m", "overlaps"),
+    ("road not covered", one("end_m = 3000.0", "end_m = 2900.0"), "sections[2].end_m", "cover"),
     # -- two things in one place; ids
     (
         "overlapping detectors",
-        one("position_m = 1500.0", "position_m = 200.0"),
+        one("position_m = 2000.0", "position_m = 200.0"),
         "detectors[1].position_m",
         "shares cells with 'A'",
     ),
     (
         "two detectors in one place",
-        one("position_m = 1500.0", "position_m = 150.0"),
+        one("position_m = 2000.0", "position_m = 150.0"),
         "detectors[1].position_m",
         "must not overlap",
     ),
@@ -439,44 +393,44 @@ TOPOLOGY_CASES: list[tuple[str, Edits, str, str]] = [
     ),
     (
         "lanes as a string",
-        one("end_m = 1800.0\nlanes = 2", 'end_m = 1800.0\nlanes = "2"'),
+        one("end_m = 1500.0\nlanes = 2", 'end_m = 1500.0\nlanes = "2"'),
         "sections[0].lanes",
         "must be a whole number",
     ),
     (
         "lanes as a float",
-        one("end_m = 1800.0\nlanes = 2", "end_m = 1800.0\nlanes = 2.0"),
+        one("end_m = 1500.0\nlanes = 2", "end_m = 1500.0\nlanes = 2.0"),
         "sections[0].lanes",
         "must be a whole number",
     ),
     ("booths 2.5", one("booths = 2", "booths = 2.5"), "toll.booths", "must be a whole number"),
-    ("warm-up true", one("warmup = 300", "warmup = true"), "demand.warmup", '"10L"'),
-    ("warm-up as a string", one("warmup = 300", 'warmup = "300"'), "demand.warmup", '"10L"'),
-    ("warm-up 10l", one("warmup = 300", 'warmup = "10l"'), "demand.warmup", '"10L"'),
-    ("warm-up as a float", one("warmup = 300", "warmup = 300.0"), "demand.warmup", '"10L"'),
-    ("warm-up negative", one("warmup = 300", "warmup = -3"), "demand.warmup", "from 0 to"),
+    ("warm-up true", one("warmup = 500", "warmup = true"), "demand.warmup", '"10L"'),
+    ("warm-up as a string", one("warmup = 500", 'warmup = "300"'), "demand.warmup", '"10L"'),
+    ("warm-up 10l", one("warmup = 500", 'warmup = "10l"'), "demand.warmup", '"10L"'),
+    ("warm-up as a float", one("warmup = 500", "warmup = 300.0"), "demand.warmup", '"10L"'),
+    ("warm-up negative", one("warmup = 500", "warmup = -3"), "demand.warmup", "from 0 to"),
     (
         "length as a string",
-        one("length_m = 2400.0", 'length_m = "2400"'),
+        one("length_m = 3000.0", 'length_m = "3000"'),
         "road.length_m",
         "must be a number",
     ),
     (
         "length as a boolean",
-        one("length_m = 2400.0", "length_m = true"),
+        one("length_m = 3000.0", "length_m = true"),
         "road.length_m",
         "must be a number",
     ),
     (
         "length as a date",
-        one("length_m = 2400.0", "length_m = 2024-01-01"),
+        one("length_m = 3000.0", "length_m = 2024-01-01"),
         "road.length_m",
         "must be a number",
     ),
     ("id as a number", one('id = "A"', "id = 5"), "detectors[0].id", "must be a quoted string"),
     (
         "road name as a number",
-        one('name = "bad-input test road"', "name = 7"),
+        one('name = "test road"', "name = 7"),
         "road.name",
         "string",
     ),
@@ -499,13 +453,13 @@ TOPOLOGY_CASES: list[tuple[str, Edits, str, str]] = [
     # -- misspelt keys are named as written, with a suggestion
     (
         "misspelt lanes",
-        one("end_m = 1800.0\nlanes = 2", "end_m = 1800.0\nlane = 2"),
+        one("end_m = 1500.0\nlanes = 2", "end_m = 1500.0\nlane = 2"),
         "sections[0].lane",
         "unknown entry; did you mean 'lanes'?",
     ),
     (
         "misspelt length",
-        one("length_m = 2400.0", "lenght_m = 2400.0"),
+        one("length_m = 3000.0", "lenght_m = 3000.0"),
         "road.lenght_m",
         "did you mean 'length_m'?",
     ),
@@ -535,7 +489,7 @@ TOPOLOGY_CASES: list[tuple[str, Edits, str, str]] = [
     ),
     # -- structure
     ("toll as a list", one("[toll]", "[[toll]]"), "toll", "must be a table"),
-    ("missing road length", one("length_m = 2400.0\n", ""), "road.length_m", "missing"),
+    ("missing road length", one("length_m = 3000.0\n", ""), "road.length_m", "missing"),
     (
         "empty periods",
         [(FIRST_PERIOD, ""), (SECOND_PERIOD, "")],
@@ -604,9 +558,9 @@ def test_bad_topology_is_refused_naming_file_and_entry(
 
 
 def test_check_says_how_much_of_the_road_the_ca_models(write, capsys):
-    file = write(edited(ROAD_2405))
+    file = write(edited(ROAD_3005))
     assert main(["topology", "check", str(file)]) == 0
-    assert "2405 m = 320 cells of 7.5 m; the CA models 2400 m" in capsys.readouterr().out
+    assert "3005 m = 400 cells of 7.5 m; the CA models 3000 m" in capsys.readouterr().out
 
 
 def test_a_byte_order_mark_is_accepted(write):
@@ -617,9 +571,9 @@ def test_a_byte_order_mark_is_accepted(write):
 FILE_CASES: list[tuple[str, str | bytes | None, str]] = [
     ("missing file", None, "no such file"),
     ("not UTF-8", BASE.replace("test road", "test road \xe9").encode("latin-1"), "not UTF-8"),
-    ("not TOML", '{"road": {"length_m": 2400.0}}', "not valid TOML"),
+    ("not TOML", '{"road": {"length_m": 3000.0}}', "not valid TOML"),
     ("binary garbage", bytes(range(1, 40)), "not valid TOML"),
-    ("duplicate key", BASE.replace("length_m = 2400.0", "length_m = 1.0\nlength_m = 2.0"), "TOML"),
+    ("duplicate key", BASE.replace("length_m = 3000.0", "length_m = 1.0\nlength_m = 2.0"), "TOML"),
     ("empty file", "", "road: required entry is missing"),
 ]
 
@@ -810,13 +764,13 @@ SUMO_CASES: list[tuple[str, Edits, str, str]] = [
     ),
     (
         "ramp into the toll plaza",
-        one("position_m = 600.0", "position_m = 1700.0"),
+        one("position_m = 600.0", "position_m = 2600.0"),
         "on_ramps[0].position_m",
         "reaches into the toll plaza",
     ),
     (
         "ramp up to the road end",
-        one("position_m = 600.0", "position_m = 2250.0"),
+        one("position_m = 600.0", "position_m = 2850.0"),
         "on_ramps[0].position_m",
         "ends at the road end",
     ),
@@ -895,7 +849,11 @@ def test_sumo_only_fault_is_refused_by_check_and_sumo(
 # -- output directories and damaged run files (the lead's run record) -------------------------
 
 LEAD = pytest.mark.xfail(reason="lead: run record", strict=False)
-SHORT_RUN = ["--set", "demand.warmup=100", "--set", "demand.periods.1.duration_min=1"]
+SHORT_RUN = [
+    *("--set", "demand.warmup=100"),
+    *("--set", "demand.periods.0.duration_min=2"),
+    *("--set", "demand.periods.1.duration_min=1"),
+]
 
 
 @pytest.fixture(scope="module")
