@@ -16,8 +16,10 @@ def topology_summary(topology: Topology, source: str) -> str:
     lines = [
         f"{source}: valid",
         f"road: {t.road.name}",
-        f"  length {t.road.length_m:g} m = {t.cells} cells of {_units.CELL_M:g} m; the CA "
-        f"models {_units.cell_to_m(t.cells):g} m (whole cells only)",
+        (
+            f"  length {t.road.length_m:g} m = {t.cells} cells of {_units.CELL_M:g} m; "
+            f"the CA models {_units.cell_to_m(t.cells):g} m (whole cells only)"
+        ),
         "sections (start-end m, lanes, limit):",
     ]
     for s in t.sections:

@@ -120,8 +120,6 @@ def _valid_warmup(value: object) -> object:
     raise ValueError(msg)
 
 
-Float = Annotated[float, Strict()]
-"""A finite float (a whole number is accepted; strings and booleans are not)."""
 Int = Annotated[int, Strict()]
 """A whole number (floats, strings and booleans are refused)."""
 Bool = Annotated[bool, Strict()]
@@ -130,6 +128,7 @@ Text = Annotated[str, Strict()]
 Id = Annotated[str, Strict(), AfterValidator(_valid_id)]
 """A ramp or detector id: printable, no commas, no surrounding spaces, 1-64 characters."""
 PositiveFloat = Annotated[float, Strict(), Field(gt=0)]
+"""A number > 0: a whole number is fine, strings and booleans are not (nor inf, nan)."""
 Position = Annotated[float, Strict(), Field(ge=0), _at_most(MAX_ROAD_M, "m", "1000 km")]
 Length = Annotated[float, Strict(), Field(gt=0), _at_most(MAX_ROAD_M, "m", "1000 km")]
 Speed = Annotated[float, Strict(), Field(gt=0), _at_most(MAX_SPEED_KM_H, "km/h")]
@@ -153,7 +152,7 @@ class Section(_Frozen):
     name: Text = ""
     start_m: Position
     end_m: Length
-    lanes: Annotated[int, Strict(), Field(ge=1, le=MAX_LANES)]
+    lanes: Annotated[Int, Field(ge=1, le=MAX_LANES)]
     speed_limit_km_h: Speed | None = None
 
     @model_validator(mode="after")
@@ -174,14 +173,14 @@ class Ramp(_Frozen):
     position_m: Position
     length_m: Length = 150.0
     share: Share
-    lane: Annotated[int, Strict(), Field(ge=0, lt=MAX_LANES)] = 0
+    lane: Annotated[Int, Field(ge=0, lt=MAX_LANES)] = 0
 
 
 class Toll(_Frozen):
     """The toll booth that closes the road: capacity over all booths (veh/h)."""
 
     capacity_veh_h: PositiveFloat
-    booths: Annotated[int, Strict(), Field(ge=1, le=MAX_LANES)]
+    booths: Annotated[Int, Field(ge=1, le=MAX_LANES)]
 
 
 class Detector(_Frozen):
