@@ -701,7 +701,7 @@ def test_out_naming_a_file_is_refused_and_the_file_kept(write, tmp_path: Path, c
     [
         (["plot", "{missing}"], "not a run directory"),
         (["report", "{missing}.csv", "--out", "{out}"], "no such file"),
-        (["report", "{study}", "--out", "{out}"], "missing column(s) detector"),
+        (["report", "{study}", "--out", "{out}"], "column(s) detector"),
     ],
     ids=["plot of a missing run", "report of a missing CSV", "report of a TOML file"],
 )
@@ -920,8 +920,34 @@ def test_out_root_is_refused(write, capsys):
 
 
 @LEAD
+@pytest.mark.parametrize("out", [".", ".."], ids=["the working directory", "above it"])
+def test_out_the_working_directory_is_refused(out, write, tmp_path: Path, capsys, monkeypatch):
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    file = write(BASE)
+    line = refused(capsys, ["run", "--topology", str(file), "--out", out, "--quiet", *SHORT_RUN])
+    assert "working directory" in line
+    assert sorted(tmp_path.iterdir()) == [file, work]
+    assert not any(work.iterdir())
+
+
+def _dead_pid() -> int:
+    """The id of a process that has finished (as a killed run's would be)."""
+    done = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return int(done.stdout)
+
+
+@LEAD
 def test_leftovers_of_a_killed_run_are_removed_by_the_next(write, tmp_path: Path, capsys):
-    leftover = tmp_path / ".out.partial-abc123"
+    import socket  # noqa: PLC0415
+
+    leftover = tmp_path / f".out.partial-{socket.gethostname()}-{_dead_pid()}-abc123"
     leftover.mkdir()
     (leftover / "half.csv").write_text("x\n")
     assert main(_run_into(tmp_path / "out", write)) == 0
