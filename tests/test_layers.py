@@ -1,0 +1,100 @@
+"""The package layers: the CLI on top, the library below it, and no arrow pointing up.
+
+Read from the source with ``ast``, so a new module is checked without being listed.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("mchca", "sumo_net", "comparison")
+CLI_MODULES = {"mchca._cli", "mchca.__main__"}
+FLAG = re.compile(r"(?<![\w-])--[a-z][a-z0-9-]+")
+
+
+def _modules() -> dict[str, ast.Module]:
+    found = {}
+    for package in PACKAGES:
+        for path in sorted((ROOT / package).rglob("*.py")):
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+            found[name] = ast.parse(path.read_text("utf-8"), str(path))
+    return found
+
+
+def _imports(tree: ast.Module) -> set[str]:
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+            names.update(f"{node.module}.{alias.name}" for alias in node.names)
+    return names
+
+
+MODULES = _modules()
+LIBRARY = sorted(set(MODULES) - CLI_MODULES)
+
+
+@pytest.mark.parametrize("module", [m for m in LIBRARY if m.startswith("mchca")])
+def test_mchca_library_imports_neither_sumo_net_nor_comparison(module: str) -> None:
+    upward = sorted(
+        n for n in _imports(MODULES[module]) if n.split(".")[0] in {"sumo_net", "comparison"}
+    )
+    assert upward == [], f"{module} imports {upward}"
+
+
+@pytest.mark.parametrize("module", [m for m in LIBRARY if m.startswith("sumo_net")])
+def test_sumo_net_does_not_import_comparison(module: str) -> None:
+    assert not [n for n in _imports(MODULES[module]) if n.startswith("comparison")]
+
+
+@pytest.mark.parametrize("module", LIBRARY)
+def test_no_library_module_imports_the_cli(module: str) -> None:
+    assert not [n for n in _imports(MODULES[module]) if n.startswith("mchca._cli")]
+
+
+def _message_strings(tree: ast.Module) -> list[str]:
+    """String parts of error messages: ``msg = ...`` values and ``raise X(...)`` arguments."""
+    texts: list[str] = []
+    for node in ast.walk(tree):
+        targets: list[ast.AST] = []
+        if isinstance(node, ast.Assign) and any(
+            isinstance(t, ast.Name) and t.id == "msg" for t in node.targets
+        ):
+            targets = [node.value]
+        elif isinstance(node, ast.Raise) and isinstance(node.exc, ast.Call):
+            targets = list(node.exc.args)
+        for target in targets:
+            texts.extend(
+                n.value
+                for n in ast.walk(target)
+                if isinstance(n, ast.Constant) and isinstance(n.value, str)
+            )
+    return texts
+
+
+@pytest.mark.parametrize("module", LIBRARY)
+def test_library_messages_name_no_command_line_flag(module: str) -> None:
+    flags = sorted({f for text in _message_strings(MODULES[module]) for f in FLAG.findall(text)})
+    assert flags == [], f"{module} names {flags}; only the CLI maps errors to flags"
+
+
+def test_importing_the_library_leaves_matplotlibs_backend_alone() -> None:
+    code = (
+        "import matplotlib; matplotlib.use('svg');"
+        "import mchca, mchca._plot, mchca._schematic, sumo_net, comparison;"
+        "print(matplotlib.get_backend())"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
+    )
+    assert result.stdout.strip() == "svg"
