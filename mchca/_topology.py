@@ -721,6 +721,7 @@ _TYPE_MESSAGES = {
     "tuple_type": "must be a list of entries ([[...]] tables or [...])",
     "model_type": "must be a table ([...] or {...})",
     "model_attributes_type": "must be a table ([...] or {...})",
+    "too_short": "must have at least one entry",
 }
 
 

@@ -99,7 +99,7 @@ BAD = [
         "'ordered' or 'parallel'",
     ),
     ("share above one", _set("on_ramps.0.share", 1.5), "on_ramps[0].share", "less than or equal"),
-    ("empty schedule", _set("demand.periods", []), "demand.periods", "at least 1"),
+    ("empty schedule", _set("demand.periods", []), "demand.periods", "at least one entry"),
     ("negative warm-up", _set("demand.warmup", -3), "demand.warmup", "from 0 to"),
     (
         "speed limit below a cell",
