@@ -34,6 +34,7 @@ from mchca._topology import (
     SHORT_WARMUP_TRAVERSALS,
     Topology,
     apply_overrides,
+    check_sumo_twin,
     load_topology,
     read_topology_dict,
     topology_from_dict,
@@ -55,6 +56,7 @@ def pair_topology(
     data = apply_variant(data, variant)
     where = f"{source} (variant {variant})" if variant else source
     topology = topology_from_dict(data, where)
+    check_sumo_twin(topology, where)
     note: dict[str, Any] = {"variant": variant, "warmup_steps": topology.warmup_steps}
     shorter = topology.short_warmup_steps
     if (

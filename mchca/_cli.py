@@ -12,7 +12,7 @@ import textwrap
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
-from mchca._errors import MchcaError, OptionError, OutputExistsError
+from mchca._errors import MchcaError, OptionError, OutputExistsError, TopologyError
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -110,17 +110,19 @@ def _add_car_following(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _load(args: argparse.Namespace, overrides: dict[str, str]) -> Topology:
+def _load(
+    args: argparse.Namespace, overrides: dict[str, str], *, sumo_twin: bool = False
+) -> Topology:
     from mchca._topology import load_topology  # noqa: PLC0415 - keeps --help fast
 
-    return load_topology(args.topology, overrides)
+    return load_topology(args.topology, overrides, sumo_twin=sumo_twin)
 
 
 def _cmd_topology_check(args: argparse.Namespace) -> None:
     from mchca._summary import topology_summary  # noqa: PLC0415
     from mchca._topology import load_topology  # noqa: PLC0415
 
-    topology = load_topology(args.file)
+    topology = load_topology(args.file, sumo_twin=True)
     sys.stdout.write(topology_summary(topology, str(args.file)) + "\n")
 
 
@@ -188,7 +190,7 @@ def _cmd_sumo(args: argparse.Namespace) -> None:
     from sumo_net import run_sumo_study  # noqa: PLC0415
 
     overrides = _parse_sets(args.sets)
-    topology = _load(args, overrides)
+    topology = _load(args, overrides, sumo_twin=True)
     options = {
         "topology": str(args.topology or "<default>"),
         "set": overrides,
@@ -377,6 +379,26 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _in_cli_words(err: MchcaError, args: argparse.Namespace) -> str:
+    """The library's message, with its argument named as this command's flag.
+
+    An :class:`OptionError` names the argument in the library's words (``warmup``); here it
+    becomes ``--warmup``. A topology fault found after loading (``<topology>``) gets the
+    file's name.
+    """
+    if isinstance(err, OptionError) and err.option:
+        flag = "--" + err.option.replace("_", "-")
+        text = str(err)
+        for lead in (f"{err.option} ", f"{err.option}:"):
+            if text.startswith(lead):
+                return flag + text[len(err.option) :]
+        return f"{flag}: {text}"
+    if isinstance(err, TopologyError) and err.source == "<topology>":
+        source = getattr(args, "topology", None) or "<default>"
+        return str(TopologyError(source, err.entry, err.message))
+    return str(err)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mchca`` command; returns the exit status."""
     parser = build_parser()
@@ -390,7 +412,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
         return EXIT_USAGE
     except MchcaError as err:
-        text = " ".join(str(err).split())  # one line, whatever the library wrote
+        text = " ".join(_in_cli_words(err, args).split())  # one line, whatever was written
         sys.stderr.write(f"mchca {args.command}: error: {text}\n")
         return EXIT_USAGE
     except KeyboardInterrupt:

@@ -14,7 +14,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from mchca import _kernel, _units
-from mchca._errors import TopologyError
+from mchca._errors import OptionError, TopologyError
 from mchca._model import ModelParams, RoadLayout, Simulation
 from mchca._output import package_versions
 from mchca._record import RunMetadata, RunRecord, SpaceTime
@@ -200,6 +200,11 @@ def run_study(
     recorded verbatim in the metadata (the CLI passes the file and the ``--set`` values).
     ``RunRecord.write(dir)`` writes the run directory.
     """
+    if not isinstance(seed, np.random.Generator) and (
+        isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63
+    ):
+        msg = f"seed {seed!r}: must be a whole number from 0 to 2**63 - 1, or a numpy Generator"
+        raise OptionError(msg, option="seed")
     wall0 = time.perf_counter()
     cpu0 = time.process_time()
     layout = RoadLayout.from_topology(topology, bin_m=SPACETIME_BIN_M)

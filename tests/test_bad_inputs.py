@@ -718,7 +718,7 @@ def test_a_missing_source_is_named(argv, fragment, write, tmp_path: Path, capsys
 
 def test_fd_names_the_warmup_not_the_steps(capsys, tmp_path):
     line = refused(capsys, ["fd", "--warmup", "-5", "--out", str(tmp_path / "fd")])
-    assert "warmup -5" in line
+    assert "--warmup -5: must be from 0" in line  # the library's 'warmup' as the CLI's flag
     assert "steps 5000" not in line
 
 
@@ -827,7 +827,6 @@ def test_the_packaged_topologies_suit_the_sumo_twin():
     load_topology(packaged_topology_path(EXAMPLE_TOPOLOGY), sumo_twin=True)
 
 
-@pytest.mark.xfail(reason="lead: topology check and sumo call check_sumo_twin", strict=False)
 @pytest.mark.parametrize("command", ["check", "sumo"])
 @pytest.mark.parametrize(
     ("case", "edits", "entry", "fragment"), SUMO_CASES[:2], ids=[c[0] for c in SUMO_CASES[:2]]
@@ -882,7 +881,6 @@ def _run_into(out: Path, write, *extra: str) -> list[str]:
     return ["run", "--topology", str(write(BASE)), "--out", str(out), "--quiet", *SHORT_RUN, *extra]
 
 
-@LEAD
 def test_an_existing_run_directory_is_refused_without_force(write, tmp_path: Path, capsys):
     out = tmp_path / "out"
     out.mkdir()
@@ -894,7 +892,6 @@ def test_an_existing_run_directory_is_refused_without_force(write, tmp_path: Pat
     assert not list(tmp_path.glob(".out.partial-*"))
 
 
-@LEAD
 def test_force_replaces_the_run_directory_whole(write, tmp_path: Path, capsys):
     out = tmp_path / "out"
     out.mkdir()
@@ -905,7 +902,6 @@ def test_force_replaces_the_run_directory_whole(write, tmp_path: Path, capsys):
     assert (out / "detectors.csv").is_file()
 
 
-@LEAD
 def test_out_empty_is_refused(write, tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch):
     monkeypatch.chdir(tmp_path)
     file = write(BASE)
@@ -914,14 +910,12 @@ def test_out_empty_is_refused(write, tmp_path: Path, capsys, monkeypatch: pytest
     assert sorted(tmp_path.iterdir()) == [file]
 
 
-@LEAD
 @pytest.mark.skipif(os.access("/", os.W_OK), reason="would write into / if not refused")
 def test_out_root_is_refused(write, capsys):
     line = refused(capsys, _run_into(Path("/"), write))
     assert "/" in line
 
 
-@LEAD
 @pytest.mark.parametrize("out", [".", ".."], ids=["the working directory", "above it"])
 def test_out_the_working_directory_is_refused(out, write, tmp_path: Path, capsys, monkeypatch):
     work = tmp_path / "work"
@@ -945,7 +939,6 @@ def _dead_pid() -> int:
     return int(done.stdout)
 
 
-@LEAD
 def test_leftovers_of_a_killed_run_are_removed_by_the_next(write, tmp_path: Path, capsys):
     import socket  # noqa: PLC0415
 
@@ -971,7 +964,6 @@ DAMAGES = [
 ]
 
 
-@LEAD
 @pytest.mark.parametrize("command", ["plot", "report"])
 @pytest.mark.parametrize(("case", "name", "damage"), DAMAGES, ids=[d[0] for d in DAMAGES])
 def test_a_damaged_run_file_is_named(

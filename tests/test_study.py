@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 from conftest import SMALL_TOLL_TOML
 
-from mchca import DETECTOR_COLUMNS, read_run, run_study, topology_from_dict
+from mchca import DETECTOR_COLUMNS, OptionError, read_run, run_study, topology_from_dict
 from mchca._output import read_detectors_csv
 from mchca._topology import load_topology, packaged_topology_path
 
@@ -136,3 +136,10 @@ STORED_DIGESTS = {
 def test_outputs_are_byte_identical_to_the_stored_digests(name, seed):
     record = run_study(load_topology(packaged_topology_path(name)), seed=seed)
     assert _digests(record) == STORED_DIGESTS[(name, seed)]
+
+
+@pytest.mark.parametrize("seed", [-1, 2**63, 1.5, True])
+def test_a_seed_that_cannot_drive_a_run_is_refused_by_name(seed):
+    with pytest.raises(OptionError, match=r"seed .*whole number") as caught:
+        run_study(small_topology(), seed=seed)
+    assert caught.value.option == "seed"
