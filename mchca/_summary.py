@@ -11,7 +11,7 @@ if TYPE_CHECKING:
 
 
 def topology_summary(topology: Topology, source: str) -> str:
-    """Several lines: length, sections, ramps, toll, detectors, vehicles, schedule."""
+    """Several lines: length, sections, ramps, toll, detectors, vehicles, schedule, expectations."""
     t = topology
     lines = [
         f"{source}: valid",
@@ -57,4 +57,19 @@ def topology_summary(topology: Topology, source: str) -> str:
         end = start + p.duration_min
         lines.append(f"  {start:>6g}-{end:<6g} min  {p.inflow_veh_h:g} veh/h")
         start = end
+    lines.extend(_expectation_lines(t))
     return "\n".join(lines)
+
+
+def _expectation_lines(topology: Topology) -> list[str]:
+    """What the study should show: one line per entry, its source below it."""
+    entries = topology.expectations
+    if not entries:
+        return ["expectations: none (the report will judge nothing)"]
+    lines = [f"expectations: {len(entries)}"]
+    for entry in entries:
+        under = entry.under_variant
+        scenario = f"under variant {under}" if under else "as given"
+        lines.append(f"  {entry.statement()} [{entry.kind}, {scenario}; expected: {entry.expected()}]")
+        lines.append(f"      source: {entry.source}")
+    return lines

@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from mchca import _units
 from mchca._errors import TopologyError
+from mchca._expectations import Expectation, check_expectations
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping
@@ -184,6 +185,8 @@ class Topology(_Frozen):
     vehicles: Vehicles = Vehicles()
     model: Model = Model()
     demand: Demand
+    expectations: tuple[Expectation, ...] = ()
+    """What the study should show (mchca/_expectations.py); it does not change a run."""
 
     @model_validator(mode="after")
     def _consistent(self) -> Topology:
@@ -193,6 +196,9 @@ class Topology(_Frozen):
         _check_toll(self)
         _check_detectors(self)
         _check_demand(self)
+        check_expectations(
+            self.expectations, {d.id for d in self.detectors}, has_toll=self.toll is not None
+        )
         return self
 
     # -- derived figures ---------------------------------------------------------------
@@ -230,8 +236,11 @@ class Topology(_Frozen):
         return self.demand.warmup
 
     def sha256(self) -> str:
-        """Hash of the validated content (stable across formatting and comments)."""
-        return hashlib.sha256(self.model_dump_json().encode()).hexdigest()
+        """Hash of the validated content (stable across formatting and comments).
+
+        The expectations are left out: they say what to look for, not what is run.
+        """
+        return hashlib.sha256(self.model_dump_json(exclude={"expectations"}).encode()).hexdigest()
 
 
 # -- cross-field checks: each raises ValueError("entry.field: what is wrong") -------------

@@ -1,0 +1,286 @@
+"""What a study should show, written in its topology file (``[[expectations]]``).
+
+Each entry has a ``kind``, the fields of that kind, a ``source`` (where the expectation
+comes from: a paper's section, a field survey) and optionally a ``text`` (the statement as
+the report shows it; by default one is built from the fields). The comparison report
+judges every source against these entries only; a road without them gets no verdicts.
+
+Kinds (times in minutes from the start of the first demand period):
+
+- ``never_jams``: none of ``detectors`` jams;
+- ``onset_window``: ``detector``'s jam onset falls in [``from_min``, ``to_min``], and, if
+  ``after`` names a detector, later than that detector's onset;
+- ``jam_reaches``: the jam reaches ``to_detector`` ``after_min`` +- ``tolerance_min``
+  after ``from_detector`` (onset difference);
+- ``rise_reaches``: the demand rise reaches ``to_detector`` ``after_min`` +-
+  ``tolerance_min`` after ``from_detector`` (delay of the inflow schedule);
+- ``variant_free``: under the what-if ``variant``, no detector jams;
+- ``variant_jam_remains``: under the what-if ``variant``, a queue still arrives somewhere.
+
+A variant's entries are judged only on runs of that variant; every other entry only on
+runs of the topology as given. Faults are reported as ``expectations[i].field: ...`` by
+the topology loader (one line, naming the file).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    PlainSerializer,
+    PlainValidator,
+    SerializationInfo,
+)
+
+TOLERANCE_MIN = 5.0
+"""Default tolerance of the time kinds (min): one 5-min detector interval."""
+
+VARIANT_NEEDS = {"no_toll": "a toll booth", "extra_lane": ""}
+"""The what-ifs a study may name, and what a road needs for each to apply ('' = nothing)."""
+
+Minutes = Annotated[float, Field(ge=0)]
+Text = Annotated[str, Field(min_length=1)]
+
+
+def _as_tuple(value: object) -> object:
+    """Let ``detectors`` be one id or a list of ids."""
+    return (value,) if isinstance(value, str) else value
+
+
+class _Entry(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    source: Text
+    """Where the expectation comes from (free text, shown in the report)."""
+    text: str = ""
+    """The statement as shown; empty: built from the fields."""
+
+    @property
+    def under_variant(self) -> str | None:
+        """The what-if the entry is about (None: the topology as given)."""
+        return None
+
+    def detectors_named(self) -> tuple[str, ...]:
+        """Every detector id the entry names."""
+        return ()
+
+    def statement(self) -> str:
+        """The statement shown in the report."""
+        return self.text or self.default_text()
+
+    def default_text(self) -> str:
+        """A statement built from the fields."""
+        raise NotImplementedError
+
+    def expected(self) -> str:
+        """The expected figure, in a few words."""
+        raise NotImplementedError
+
+
+class NeverJams(_Entry):
+    """None of ``detectors`` jams."""
+
+    kind: Literal["never_jams"]
+    detectors: Annotated[
+        tuple[Text, ...], Field(min_length=1), BeforeValidator(_as_tuple)
+    ]
+
+    def detectors_named(self) -> tuple[str, ...]:
+        """The detectors that must stay free."""
+        return self.detectors
+
+    def default_text(self) -> str:
+        """E.g. ``D1, D2 never jam``."""
+        verb = "never jams" if len(self.detectors) == 1 else "never jam"
+        return f"{', '.join(self.detectors)} {verb}"
+
+    def expected(self) -> str:
+        """``no jam``."""
+        return "no jam"
+
+
+class OnsetWindow(_Entry):
+    """``detector``'s onset lies in [from_min, to_min] (and after ``after``'s onset)."""
+
+    kind: Literal["onset_window"]
+    detector: Text
+    from_min: Minutes
+    to_min: Minutes
+    after: str | None = None
+
+    def detectors_named(self) -> tuple[str, ...]:
+        """The detector, and the one it must follow."""
+        return (self.detector,) if self.after is None else (self.detector, self.after)
+
+    def default_text(self) -> str:
+        """E.g. ``D17 jams between minute 130 and 140``."""
+        later = f", after {self.after}" if self.after else ""
+        return f"{self.detector} jams between minute {self.from_min:g} and {self.to_min:g}{later}"
+
+    def expected(self) -> str:
+        """E.g. ``onset 130-140 min``."""
+        later = f", after {self.after}" if self.after else ""
+        return f"onset {self.from_min:g}-{self.to_min:g} min{later}"
+
+
+class _Reaches(_Entry):
+    from_detector: Text
+    to_detector: Text
+    after_min: Minutes
+    tolerance_min: Minutes = TOLERANCE_MIN
+
+    def detectors_named(self) -> tuple[str, ...]:
+        """Both detectors."""
+        return (self.from_detector, self.to_detector)
+
+    def expected(self) -> str:
+        """E.g. ``15 +- 5 min``."""
+        return f"{self.after_min:g} +- {self.tolerance_min:g} min"
+
+
+class JamReaches(_Reaches):
+    """The jam reaches ``to_detector`` ``after_min`` (+- tolerance) after ``from_detector``."""
+
+    kind: Literal["jam_reaches"]
+
+    def default_text(self) -> str:
+        """E.g. ``The jam reaches D15 about 15 min after D17``."""
+        return (
+            f"The jam reaches {self.to_detector} about {self.after_min:g} min after "
+            f"{self.from_detector}"
+        )
+
+
+class RiseReaches(_Reaches):
+    """The demand rise reaches ``to_detector`` ``after_min`` (+- tolerance) after ``from``."""
+
+    kind: Literal["rise_reaches"]
+
+    def default_text(self) -> str:
+        """E.g. ``D10 sees the inflow rise about 15 min after D1``."""
+        return (
+            f"{self.to_detector} sees the inflow rise about {self.after_min:g} min after "
+            f"{self.from_detector}"
+        )
+
+
+class _UnderVariant(_Entry):
+    variant: Text
+
+    @property
+    def under_variant(self) -> str | None:
+        """The what-if the entry is about."""
+        return self.variant
+
+
+class VariantFree(_UnderVariant):
+    """Under ``variant``, no detector jams."""
+
+    kind: Literal["variant_free"]
+
+    def default_text(self) -> str:
+        """E.g. ``Under no_toll the road stays in free flow``."""
+        return f"Under {self.variant} the road stays in free flow"
+
+    def expected(self) -> str:
+        """``no jam``."""
+        return "no jam"
+
+
+class VariantJamRemains(_UnderVariant):
+    """Under ``variant``, a queue still arrives at some detector."""
+
+    kind: Literal["variant_jam_remains"]
+
+    def default_text(self) -> str:
+        """E.g. ``Under extra_lane the jam remains``."""
+        return f"Under {self.variant} the jam remains"
+
+    def expected(self) -> str:
+        """``the jam remains``."""
+        return "the jam remains"
+
+
+KINDS: dict[str, type[_Entry]] = {
+    "never_jams": NeverJams,
+    "onset_window": OnsetWindow,
+    "jam_reaches": JamReaches,
+    "rise_reaches": RiseReaches,
+    "variant_free": VariantFree,
+    "variant_jam_remains": VariantJamRemains,
+}
+"""Every kind by its ``kind`` value."""
+
+
+def _parse(value: Any) -> _Entry:  # noqa: ANN401 - any parsed TOML value may arrive here
+    """Validate one entry by its kind (faults keep the entry's own field names)."""
+    if isinstance(value, _Entry):
+        return value
+    if not isinstance(value, dict):
+        msg = "must be a table with a kind (see docs/topology.md)"
+        raise ValueError(msg)  # noqa: TRY004 - pydantic turns only ValueError into a fault
+    kind = value.get("kind")
+    model = KINDS.get(kind) if isinstance(kind, str) else None
+    if model is None:
+        msg = f"kind: unknown kind {kind!r}; known kinds: {', '.join(KINDS)}"
+        raise ValueError(msg)
+    return model.model_validate(value)
+
+
+def _dump(entry: _Entry, info: SerializationInfo) -> dict[str, Any]:
+    """Serialise an entry as its own kind (the union alone does not know which it is)."""
+    return entry.model_dump(mode=info.mode)
+
+
+Expectation = Annotated[
+    NeverJams | OnsetWindow | JamReaches | RiseReaches | VariantFree | VariantJamRemains,
+    PlainValidator(_parse),
+    PlainSerializer(_dump),
+]
+"""One entry of ``[[expectations]]``, any kind."""
+
+
+def variant_fault(variant: str, *, has_toll: bool) -> str:
+    """Why ``variant`` cannot apply to a road (empty when it can)."""
+    if variant not in VARIANT_NEEDS:
+        return f"unknown variant {variant!r}; known ones: {', '.join(VARIANT_NEEDS)}"
+    if VARIANT_NEEDS[variant] == "a toll booth" and not has_toll:
+        return f"variant {variant!r} does not apply: the road has no toll booth"
+    return ""
+
+
+def check_expectations(
+    expectations: tuple[_Entry, ...], detector_ids: set[str], *, has_toll: bool
+) -> None:
+    """Cross-check against the road: ValueError("expectations[i].field: what is wrong")."""
+    for index, entry in enumerate(expectations):
+        where = f"expectations[{index}]"
+        for name in entry.detectors_named():
+            if name not in detector_ids:
+                field = _field_naming(entry, name)
+                msg = f"{where}.{field}: no detector {name!r} in this topology"
+                raise ValueError(msg)
+        if isinstance(entry, OnsetWindow) and entry.to_min < entry.from_min:
+            msg = f"{where}.to_min: {entry.to_min:g} is before from_min ({entry.from_min:g})"
+            raise ValueError(msg)
+        if isinstance(entry, _Reaches) and entry.from_detector == entry.to_detector:
+            msg = f"{where}.to_detector: the same detector as from_detector"
+            raise ValueError(msg)
+        if isinstance(entry, _UnderVariant):
+            fault = variant_fault(entry.variant, has_toll=has_toll)
+            if fault:
+                msg = f"{where}.variant: {fault}"
+                raise ValueError(msg)
+
+
+def _field_naming(entry: _Entry, detector: str) -> str:
+    """The field of ``entry`` that names ``detector``."""
+    for field in ("detectors", "detector", "after", "from_detector", "to_detector"):
+        value = getattr(entry, field, None)
+        if value == detector or (isinstance(value, tuple) and detector in value):
+            return field
+    return "detectors"
