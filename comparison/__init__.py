@@ -10,34 +10,46 @@ from __future__ import annotations
 
 from comparison._align import Aligned, Source, align, load_source
 from comparison._analysis import Analysis, analyse, comparison_table
-from comparison._claims import CLAIMS, claims_table
-from comparison._jams import FrontFit, JamCriteria, detector_jams, fit_front
+from comparison._claims import claims_table
+from comparison._jams import (
+    FrontFit,
+    JamCriteria,
+    Queue,
+    detector_jams,
+    find_queues,
+    fit_front,
+    main_queue,
+)
 from comparison._metrics import PairResult, best_lag, compare_pair, geh, hourly_flows, rmse, theil_u
 from comparison._pair import pair_topology, pair_warmup_steps, report_from_sources, run_pair
-from comparison._report import write_report
-from comparison._variants import VARIANTS, apply_variant
+from comparison._report import Section, write_report
+from comparison._variants import VARIANTS, applicable_variants, apply_variant
 
 __all__ = [
-    "CLAIMS",
     "VARIANTS",
     "Aligned",
     "Analysis",
     "FrontFit",
     "JamCriteria",
     "PairResult",
+    "Queue",
+    "Section",
     "Source",
     "align",
     "analyse",
+    "applicable_variants",
     "apply_variant",
     "best_lag",
     "claims_table",
     "compare_pair",
     "comparison_table",
     "detector_jams",
+    "find_queues",
     "fit_front",
     "geh",
     "hourly_flows",
     "load_source",
+    "main_queue",
     "pair_topology",
     "pair_warmup_steps",
     "report_from_sources",

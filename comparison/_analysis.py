@@ -13,45 +13,55 @@ import pandas as pd
 
 from comparison._align import Aligned, Source, align, unique_names
 from comparison._claims import SourceView, claims_table
-from comparison._jams import FrontFit, JamCriteria, detector_jams, fit_front
+from comparison._jams import (
+    NO_FRONT,
+    FrontFit,
+    JamCriteria,
+    Queue,
+    detector_jams,
+    find_queues,
+    main_queue,
+)
 from comparison._metrics import PairResult, compare_pair
 from mchca._errors import OptionError
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
+    from mchca._expectations import Expectation
     from mchca._topology import Topology
 
 
 @dataclass(frozen=True)
 class Analysis:
-    """Everything the report shows (``pairs[i]`` compares source i + 1 with source 0)."""
+    """Everything the report shows (``pairs[i]`` compares source i + 1 with source 0).
+
+    ``queues[source]`` lists its queues downstream first; ``fronts[source]`` is the front
+    of its main queue (the one with the most detectors; ``NO_FRONT`` if it has none), the
+    one the pairs compare. ``variants[source]`` is the what-if it ran (None: as given).
+    """
 
     sources: tuple[Source, ...]
     aligned: Aligned
     criteria: JamCriteria
     jams: dict[str, pd.DataFrame]
+    queues: dict[str, tuple[Queue, ...]]
     fronts: dict[str, FrontFit]
     pairs: tuple[PairResult, ...]
     claims: pd.DataFrame
     topology: Topology | None
-    scenarios: dict[str, str] = field(default_factory=dict)
+    expectations: tuple[Expectation, ...] = ()
+    variants: dict[str, str | None] = field(default_factory=dict)
 
 
-def scenario_of(source: Source, topology: Topology | None) -> str:
-    """Return the scenario of a source: ``default``, ``no_toll`` or ``extra_lane``.
+def variant_of(source: Source) -> str | None:
+    """The what-if a source ran: the ``variant`` of its run.json options (None: as given).
 
-    The variant named in run.json, else ``no_toll`` for a road without a toll booth, else
-    ``default``.
+    An observed source, or a run without a variant, is the topology as given.
     """
     options = (source.run or {}).get("options") or {}
     variant = options.get("variant") if isinstance(options, dict) else None
-    if isinstance(variant, str) and variant:
-        return variant
-    topo = source.topology or topology
-    if topo is not None and topo.toll is None:
-        return "no_toll"
-    return "default"
+    return variant if isinstance(variant, str) and variant else None
 
 
 def analyse(
@@ -59,10 +69,11 @@ def analyse(
     *,
     topology: Topology | None = None,
     criteria: JamCriteria | None = None,
+    expectations: Sequence[Expectation] | None = None,
 ) -> Analysis:
-    """Align ``sources``, find jams and fronts, compare each with the first, check claims.
+    """Align ``sources``, find jams and queues, compare each with the first, judge claims.
 
-    ``topology`` defaults to the first source's own.
+    ``topology`` defaults to the first source's own; ``expectations`` to the topology's.
     """
     if not sources:
         msg = "nothing to compare: give at least one source"
@@ -70,16 +81,19 @@ def analyse(
     criteria = criteria or JamCriteria()
     named = unique_names(sources)
     topology = topology or next((s.topology for s in named if s.topology is not None), None)
+    if expectations is None:
+        expectations = topology.expectations if topology is not None else ()
     aligned = align({s.name: s.table for s in named})
     jams = {name: detector_jams(aligned, name, criteria) for name in aligned.sources}
-    fronts = {name: fit_front(jams[name], aligned.interval_min) for name in aligned.sources}
+    queues = {name: find_queues(jams[name], aligned.interval_min) for name in aligned.sources}
+    fronts = {name: _main_front(queues[name]) for name in aligned.sources}
     reference = aligned.sources[0]
     pairs = tuple(
         compare_pair(aligned, reference, other, jams, fronts) for other in aligned.sources[1:]
     )
-    scenarios = {s.name: scenario_of(s, topology) for s in named}
+    variants = {s.name: variant_of(s) for s in named}
     views = [
-        SourceView(s.name, aligned, jams[s.name], s.topology or topology, scenarios[s.name])
+        SourceView(s.name, aligned, jams[s.name], s.topology or topology, variants[s.name])
         for s in named
     ]
     return Analysis(
@@ -87,12 +101,23 @@ def analyse(
         aligned,
         criteria,
         jams,
+        queues,
         fronts,
         pairs,
-        claims_table(views),
+        claims_table(expectations, views),
         topology,
-        scenarios,
+        tuple(expectations),
+        variants,
     )
+
+
+def _main_front(queues: tuple[Queue, ...]) -> FrontFit:
+    queue = main_queue(queues)
+    return NO_FRONT if queue is None or queue.front is None else queue.front
+
+
+CENSORING_FLAGS = ("jammed_from_start", "onset_censored", "ongoing_at_end")
+"""The per-detector flags of a jam the data cut off (comparison.csv: ``FLAG_<source>``)."""
 
 
 def comparison_table(analysis: Analysis) -> pd.DataFrame:
@@ -108,8 +133,11 @@ def comparison_table(analysis: Analysis) -> pd.DataFrame:
         }
     )
     for name in names:
-        base[f"onset_{name}_min"] = analysis.jams[name]["onset_min"].to_numpy()
-        base[f"dissolution_{name}_min"] = analysis.jams[name]["dissolution_min"].to_numpy()
+        jams = analysis.jams[name]
+        base[f"onset_{name}_min"] = jams["onset_min"].to_numpy()
+        base[f"dissolution_{name}_min"] = jams["dissolution_min"].to_numpy()
+        for flag in CENSORING_FLAGS:
+            base[f"{flag}_{name}"] = jams[flag].to_numpy()
     if not analysis.pairs:
         return base
     frames = []
@@ -123,16 +151,19 @@ def comparison_table(analysis: Analysis) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True)
 
 
-def front_summary(fit: FrontFit) -> dict[str, Any]:
-    """Return a front fit as plain numbers (km/h, m, min)."""
+def queue_summary(queue: Queue) -> dict[str, Any]:
+    """Return a queue and its front as plain numbers (km/h, m, min)."""
+    front = queue.front or NO_FRONT
     return {
-        "detectors": list(fit.detectors),
-        "front_speed_km_h": fit.speed_km_h,
-        "front_speed_se_km_h": fit.speed_se_km_h,
-        "queue_tail_m": fit.queue_tail_m,
-        "queue_head_m": fit.queue_head_m,
-        "queue_length_m": fit.queue_length_m,
-        "queue_tail_reached_min": fit.queue_tail_reached_min,
+        "detectors": list(queue.detectors),
+        "onsets_min": list(queue.onsets_min),
+        "front_speed_km_h": front.speed_km_h,
+        "front_speed_se_km_h": front.speed_se_km_h,
+        "no_front": queue.no_front or None,
+        "queue_head_m": queue.head_m,
+        "queue_tail_m": queue.tail_m,
+        "queue_length_m": queue.length_m,
+        "queue_tail_reached_min": queue.tail_reached_min,
     }
 
 
@@ -142,21 +173,29 @@ def summary(analysis: Analysis) -> dict[str, Any]:
     for source in analysis.sources:
         run = source.run or {}
         jams = analysis.jams[source.name]
+        queues = analysis.queues[source.name]
+        main = main_queue(queues)
         sources[source.name] = {
             "kind": source.kind,
             "path": str(source.path) if source.path is not None else None,
-            "scenario": analysis.scenarios.get(source.name),
+            "variant": analysis.variants.get(source.name),
             "seed": run.get("seed"),
             "options": run.get("options"),
             "versions": run.get("versions"),
             "wall_seconds": run.get("wall_seconds"),
             "topology_sha256": run.get("topology_sha256"),
             "detectors_jammed": int(jams["onset_min"].notna().sum()),
-            "front": front_summary(analysis.fronts[source.name]),
+            "detectors_censored": sorted(
+                str(d)
+                for d in jams.loc[jams["onset_censored"] | jams["jammed_from_start"], "detector"]
+            ),
+            "queues": [_clean(queue_summary(q)) for q in queues],
+            "front": _clean(queue_summary(main)) if main is not None else None,
         }
     claims = analysis.claims.to_dict(orient="records")
     return {
         "jam_criteria": {
+            "rule": analysis.criteria.rule,
             "speed_below_km_h": analysis.criteria.speed_below_km_h,
             "density_above_veh_km_lane": analysis.criteria.density_above_veh_km_lane,
             "min_intervals": analysis.criteria.min_intervals,

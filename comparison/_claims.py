@@ -1,9 +1,10 @@
-"""The paper's claims (MODEL.md, "What the paper reports") checked against one source.
+"""A topology's expectations (mchca/_expectations.py) judged on each source.
 
-Each claim belongs to a scenario: the default study under Table 1, or one of the what-if
-variants. A claim is judged (holds / does not hold) only on a source of its scenario;
-elsewhere its figure is still measured and shown, marked "n/a". Time claims allow
-``TOLERANCE_MIN`` either way (one 5-min detector interval).
+An expectation of the topology as given is judged (holds / does not hold) on a run of
+the topology as given (any observed source counts as one); an expectation about a
+variant only on a run of that variant. Elsewhere its figure is still measured and shown,
+marked "n/a". Where a figure cannot be measured (a detector missing, no schedule known)
+the verdict is "not measurable".
 """
 
 from __future__ import annotations
@@ -16,28 +17,42 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from comparison._jams import censoring_note
+from mchca._expectations import (
+    JamReaches,
+    NeverJams,
+    OnsetWindow,
+    RiseReaches,
+    VariantFree,
+    VariantJamRemains,
+)
 from mchca._plot import inflow_schedule
 
 if TYPE_CHECKING:
-    from collections.abc import Callable
+    from collections.abc import Sequence
 
     from comparison._align import Aligned
+    from mchca._expectations import Expectation
     from mchca._topology import Topology
 
 FloatArray = npt.NDArray[np.float64]
-
-TOLERANCE_MIN = 5.0
-"""How far (min) a measured time may sit from the paper's and still count as agreeing."""
 
 HOLDS = "holds"
 FAILS = "does not hold"
 NOT_APPLICABLE = "n/a"
 NOT_MEASURABLE = "not measurable"
+AS_GIVEN = "as given"
+"""The scenario label of a run of the topology as given (no variant)."""
+
+
+def scenario_label(variant: str | None) -> str:
+    """``as given``, or ``variant NAME``."""
+    return AS_GIVEN if variant is None else f"variant {variant}"
 
 
 @dataclass(frozen=True)
 class Verdict:
-    """What one source shows for one claim."""
+    """What one source shows for one expectation."""
 
     measured: str
     verdict: str
@@ -46,52 +61,78 @@ class Verdict:
 
 @dataclass(frozen=True)
 class SourceView:
-    """What the claims need to know about one source."""
+    """What the judgement needs to know about one source."""
 
     name: str
     aligned: Aligned
     jams: pd.DataFrame
     topology: Topology | None
-    scenario: str
-    """``default``, ``no_toll`` or ``extra_lane``."""
+    """For the inflow schedule (rise_reaches)."""
+    variant: str | None
+    """The what-if the source ran (None: the topology as given)."""
 
 
-@dataclass(frozen=True)
-class Claim:
-    """One of the paper's statements: its words, the paper's figure, its scenario."""
+Check = tuple[str, bool | None, float]
+"""(measured figure in words, holds? (None: not measurable), value)."""
 
-    key: str
-    text: str
-    paper: str
-    scenario: str
-    check: Callable[[SourceView], tuple[str, bool | None, float]]
-    """Returns (measured figure, holds?, value); holds None = not measurable."""
+
+def _row(view: SourceView, detector: str) -> pd.Series | None:
+    rows = view.jams.loc[view.jams["detector"] == detector]
+    return None if rows.empty else rows.iloc[0]
 
 
 def _onset(view: SourceView, detector: str) -> float | None:
-    rows = view.jams.loc[view.jams["detector"] == detector, "onset_min"]
-    return None if rows.empty else float(rows.iloc[0])
+    row = _row(view, detector)
+    return None if row is None else float(row["onset_min"])
 
 
-def _describe_onset(detector: str, onset: float) -> str:
-    return f"{detector} jams at {onset:g} min" if np.isfinite(onset) else f"{detector}: no jam"
+def _describe_onset(view: SourceView, detector: str) -> str:
+    row = _row(view, detector)
+    if row is None or not np.isfinite(float(row["onset_min"])):
+        return f"{detector}: no jam"
+    note = censoring_note(row) if bool(row["onset_censored"]) else ""
+    return f"{detector} jams at {float(row['onset_min']):g} min" + (f" ({note})" if note else "")
 
 
-def _never_jam(
-    detectors: tuple[str, ...],
-) -> Callable[[SourceView], tuple[str, bool | None, float]]:
-    def check(view: SourceView) -> tuple[str, bool | None, float]:
-        present = [d for d in detectors if d in view.aligned.detectors]
-        if not present:
-            return f"no detector {' or '.join(detectors)}", None, math.nan
-        onsets = {d: _onset(view, d) for d in present}
-        jammed = {d: o for d, o in onsets.items() if o is not None and np.isfinite(o)}
-        if not jammed:
-            return f"{', '.join(present)}: no jam", True, 0.0
-        words = "; ".join(_describe_onset(d, o) for d, o in jammed.items())
-        return words, False, float(min(jammed.values()))
+def _never_jams(entry: NeverJams, view: SourceView) -> Check:
+    present = [d for d in entry.detectors if d in view.aligned.detectors]
+    if not present:
+        return f"no detector {' or '.join(entry.detectors)}", None, math.nan
+    onsets = {d: _onset(view, d) for d in present}
+    jammed = {d: o for d, o in onsets.items() if o is not None and np.isfinite(o)}
+    if not jammed:
+        return f"{', '.join(present)}: no jam", True, 0.0
+    words = "; ".join(_describe_onset(view, d) for d in jammed)
+    return words, False, float(min(jammed.values()))
 
-    return check
+
+def _onset_window(entry: OnsetWindow, view: SourceView) -> Check:
+    onset = _onset(view, entry.detector)
+    if onset is None:
+        return f"no detector {entry.detector}", None, math.nan
+    holds = bool(np.isfinite(onset) and entry.from_min <= onset <= entry.to_min)
+    words = _describe_onset(view, entry.detector)
+    before = _onset(view, entry.after) if entry.after is not None else None
+    if before is not None and np.isfinite(before) and np.isfinite(onset):
+        words += f" ({onset - before:+g} min after {entry.after})"
+        holds = holds and onset > before
+    return words, holds, onset
+
+
+def _jam_reaches(entry: JamReaches, view: SourceView) -> Check:
+    first, then = _onset(view, entry.from_detector), _onset(view, entry.to_detector)
+    if first is None or then is None:
+        missing = [d for d in entry.detectors_named() if _onset(view, d) is None]
+        return f"no detector {', '.join(missing)}", None, math.nan
+    if not (np.isfinite(first) and np.isfinite(then)):
+        words = "; ".join(_describe_onset(view, d) for d in entry.detectors_named())
+        return words, False, math.nan
+    delay = then - first
+    words = (
+        f"{delay:+g} min ({entry.from_detector} at {first:g} min, "
+        f"{entry.to_detector} at {then:g} min)"
+    )
+    return words, abs(delay - entry.after_min) <= entry.tolerance_min, delay
 
 
 MAX_DELAY_MIN = 60.0
@@ -172,49 +213,30 @@ def demand_delay_min(
     return float(delays[found]), float(spread.std()) if spread.size else math.nan
 
 
-def _rise_lag(view: SourceView) -> tuple[str, bool | None, float]:
-    missing = [d for d in ("D1", "D10") if d not in view.aligned.detectors]
+def _rise_reaches(entry: RiseReaches, view: SourceView) -> Check:
+    first, then = entry.from_detector, entry.to_detector
+    missing = [d for d in (first, then) if d not in view.aligned.detectors]
     if missing:
         return f"no detector {', '.join(missing)}", None, math.nan
     if view.topology is None:
         return "no inflow schedule known", None, math.nan
-    (d1, se1), (d10, se10) = (
+    (d1, se1), (d2, se2) = (
         demand_delay_min(
             view.aligned.series(view.name, "flow_veh_h", d),
             view.aligned.t_start_min,
             view.aligned.t_end_min,
             view.topology,
         )
-        for d in ("D1", "D10")
+        for d in (first, then)
     )
-    lag = d10 - d1
+    lag = d2 - d1
     if not np.isfinite(lag):
         return "no clear rise in the flow", None, math.nan
     words = (
-        f"{lag:.1f} +- {math.hypot(se1, se10):.1f} min (the inflow reaches D1 after "
-        f"{d1:.1f} min, D10 after {d10:.1f})"
+        f"{lag:.1f} +- {math.hypot(se1, se2):.1f} min (the inflow reaches {first} after "
+        f"{d1:.1f} min, {then} after {d2:.1f})"
     )
-    return words, abs(lag - 15) <= TOLERANCE_MIN, lag
-
-
-def _d17_onset(view: SourceView) -> tuple[str, bool | None, float]:
-    onset = _onset(view, "D17")
-    if onset is None:
-        return "no detector D17", None, math.nan
-    holds = bool(np.isfinite(onset) and abs(onset - 135.0) <= TOLERANCE_MIN)
-    return _describe_onset("D17", onset), holds, onset
-
-
-def _d15_onset(view: SourceView) -> tuple[str, bool | None, float]:
-    onset, onset_17 = _onset(view, "D15"), _onset(view, "D17")
-    if onset is None:
-        return "no detector D15", None, math.nan
-    holds = bool(np.isfinite(onset) and abs(onset - 155.0) <= TOLERANCE_MIN)
-    words = _describe_onset("D15", onset)
-    if onset_17 is not None and np.isfinite(onset_17) and np.isfinite(onset):
-        words += f" ({onset - onset_17:+g} min after D17)"
-        holds = holds and onset > onset_17
-    return words, holds, onset
+    return words, abs(lag - entry.after_min) <= entry.tolerance_min, lag
 
 
 def _road_jams(view: SourceView) -> tuple[str, int, int]:
@@ -239,86 +261,64 @@ def _road_jams(view: SourceView) -> tuple[str, int, int]:
     return "; ".join(parts) or "no detector jams", len(queues), int(standing.sum())
 
 
-def _free_road(view: SourceView) -> tuple[str, bool | None, float]:
+def _variant_free(view: SourceView) -> Check:
     words, queues, standing = _road_jams(view)
     return words, queues + standing == 0, float(queues + standing)
 
 
-def _jam_remains(view: SourceView) -> tuple[str, bool | None, float]:
+def _jam_remains(view: SourceView) -> Check:
     words, queues, _ = _road_jams(view)
     return words, queues > 0, float(queues)
 
 
-CLAIMS: tuple[Claim, ...] = (
-    Claim(
-        "d1_free", "D1 / D2 never jam under Table 1", "no jam", "default", _never_jam(("D1", "D2"))
-    ),
-    Claim("d10_free", "D10 never jams under Table 1", "no jam", "default", _never_jam(("D10",))),
-    Claim(
-        "d10_lag",
-        "D10 sees the inflow rise about 15 min after D1",
-        "about 15 min",
-        "default",
-        _rise_lag,
-    ),
-    Claim(
-        "d17_onset",
-        "D17 is free before minute 135 and jammed by minute 140",
-        "onset in the 135-140 min interval",
-        "default",
-        _d17_onset,
-    ),
-    Claim(
-        "d15_onset",
-        "The jam spreads upstream and reaches D15 at about minute 155",
-        "about 155 min, 15 min after D17",
-        "default",
-        _d15_onset,
-    ),
-    Claim(
-        "no_toll_free",
-        "Without the toll booth the road stays in free flow",
-        "no jam",
-        "no_toll",
-        _free_road,
-    ),
-    Claim(
-        "extra_lane_jam",
-        "Extra lanes do not remove the jam",
-        "the jam remains",
-        "extra_lane",
-        _jam_remains,
-    ),
-)
-"""The claims, in the order of MODEL.md."""
+def measure(entry: Expectation, view: SourceView) -> Check:
+    """Measure the expectation's figure in ``view``: (words, holds?, value)."""
+    if isinstance(entry, NeverJams):
+        return _never_jams(entry, view)
+    if isinstance(entry, OnsetWindow):
+        return _onset_window(entry, view)
+    if isinstance(entry, JamReaches):
+        return _jam_reaches(entry, view)
+    if isinstance(entry, RiseReaches):
+        return _rise_reaches(entry, view)
+    if isinstance(entry, VariantFree):
+        return _variant_free(view)
+    if isinstance(entry, VariantJamRemains):
+        return _jam_remains(view)
+    msg = f"no check for expectations of kind {entry.kind!r}"  # pragma: no cover
+    raise AssertionError(msg)  # pragma: no cover
 
 
-def evaluate(claim: Claim, view: SourceView) -> Verdict:
-    """Measure the claim's figure in ``view`` and judge whether it holds there."""
-    measured, holds, value = claim.check(view)
+def evaluate(entry: Expectation, view: SourceView) -> Verdict:
+    """Measure the expectation's figure in ``view`` and judge whether it holds there."""
+    measured, holds, value = measure(entry, view)
     if holds is None:
         return Verdict(measured, NOT_MEASURABLE, value)
-    if claim.scenario != view.scenario:
+    if entry.under_variant != view.variant:
         return Verdict(measured, NOT_APPLICABLE, value)
     return Verdict(measured, HOLDS if holds else FAILS, value)
 
 
-def claims_table(views: list[SourceView]) -> pd.DataFrame:
-    """Tabulate the claims: one row per claim, one pair of columns per source.
+def claims_table(expectations: Sequence[Expectation], views: Sequence[SourceView]) -> pd.DataFrame:
+    """Tabulate the expectations: one row each, one pair of columns per source.
 
-    Columns: the claim's text, scenario, the paper's figure, and per source the measured
-    figure and verdict (``<source>_measured``, ``<source>_verdict``).
+    Columns: ``claim`` (the statement), ``scenario`` (as given / variant NAME),
+    ``expected``, ``source`` (where the expectation comes from), and per source the
+    measured figure and verdict (``<source>_measured``, ``<source>_verdict``).
     """
     rows = []
-    for claim in CLAIMS:
+    for entry in expectations:
         row: dict[str, object] = {
-            "claim": claim.text,
-            "scenario": claim.scenario,
-            "paper": claim.paper,
+            "claim": entry.statement(),
+            "scenario": scenario_label(entry.under_variant),
+            "expected": entry.expected(),
+            "source": entry.source,
         }
         for view in views:
-            verdict = evaluate(claim, view)
+            verdict = evaluate(entry, view)
             row[f"{view.name}_measured"] = verdict.measured
             row[f"{view.name}_verdict"] = verdict.verdict
         rows.append(row)
-    return pd.DataFrame(rows)
+    columns = ["claim", "scenario", "expected", "source"]
+    columns += [f"{v.name}_{part}" for v in views for part in ("measured", "verdict")]
+    return pd.DataFrame(rows, columns=columns)

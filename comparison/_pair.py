@@ -199,7 +199,8 @@ def run_pair(
             dataclasses.replace(load_source(staging / name), path=out_dir / name)
             for name in ("ca", "sumo")
         ]
-        analysis = analyse(sources, topology=topology)
+        expectations = load_topology(topology_path, overrides).expectations  # the file's own
+        analysis = analyse(sources, topology=topology, expectations=expectations)
         warmup = note.get("warmup_note", f"{note['warmup_steps']} s as the topology says")
         intro = [
             (

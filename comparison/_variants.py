@@ -1,13 +1,16 @@
 """The paper's what-ifs as ready variants of a topology.
 
 They apply to the raw mapping before validation, so the result is checked like any
-topology file.
+topology file. A variant is offered only where it applies (``no_toll`` needs a toll).
 
 - ``no_toll``: the toll booth is removed; the plaza section stays, so the road's geometry
   is unchanged and only the booth's capacity limit goes.
 - ``extra_lane``: every section gets one more lane, except the toll plaza (the last
   section when there is a toll), which keeps its booths and their capacity: the paper's
   question is whether a wider road helps while the toll stays as it is.
+
+The varied road carries no expectations of its own: those of the file as given (some of
+them about this very variant) are what the report judges its runs against.
 """
 
 from __future__ import annotations
@@ -16,9 +19,12 @@ import copy
 from typing import TYPE_CHECKING, Any
 
 from mchca._errors import OptionError
+from mchca._expectations import VARIANT_NEEDS, variant_fault
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping
+
+    from mchca._topology import Topology
 
 
 def _no_toll(data: dict[str, Any]) -> dict[str, Any]:
@@ -42,7 +48,15 @@ VARIANTS: dict[str, tuple[Callable[[dict[str, Any]], dict[str, Any]], str]] = {
         "one more lane on every section; the toll plaza and its booths unchanged",
     ),
 }
-"""Variant name -> (function on the raw topology mapping, one-line description)."""
+"""Variant name -> (function on the raw topology mapping, one-line description).
+
+Its names are those of ``mchca._expectations.VARIANT_NEEDS`` (a test checks it)."""
+
+
+def applicable_variants(topology: Topology) -> tuple[str, ...]:
+    """The variants that apply to ``topology`` (no ``no_toll`` on a road without a toll)."""
+    has_toll = topology.toll is not None
+    return tuple(v for v in VARIANT_NEEDS if not variant_fault(v, has_toll=has_toll))
 
 
 def apply_variant(data: Mapping[str, Any], variant: str | None) -> dict[str, Any]:
@@ -51,13 +65,18 @@ def apply_variant(data: Mapping[str, Any], variant: str | None) -> dict[str, Any
     if variant is None:
         return result
     if variant not in VARIANTS:
-        msg = f"--variant {variant!r}: unknown variant; known ones: {', '.join(VARIANTS)}"
+        msg = f"variant {variant!r}: unknown; known ones: {', '.join(VARIANTS)}"
         raise OptionError(msg)
+    fault = variant_fault(variant, has_toll="toll" in result)
+    if fault:
+        msg = f"topology: {fault}"
+        raise OptionError(msg)
+    result.pop("expectations", None)
     return VARIANTS[variant][0](result)
 
 
 def describe_variant(variant: str | None) -> str:
     """One line for reports."""
     if variant is None:
-        return "the topology as given (no variant)"
+        return "none: the topology as given"
     return f"{variant}: {VARIANTS[variant][1]}"

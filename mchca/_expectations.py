@@ -85,9 +85,7 @@ class NeverJams(_Entry):
     """None of ``detectors`` jams."""
 
     kind: Literal["never_jams"]
-    detectors: Annotated[
-        tuple[Text, ...], Field(min_length=1), BeforeValidator(_as_tuple)
-    ]
+    detectors: Annotated[tuple[Text, ...], Field(min_length=1), BeforeValidator(_as_tuple)]
 
     def detectors_named(self) -> tuple[str, ...]:
         """The detectors that must stay free."""

@@ -70,6 +70,8 @@ def _expectation_lines(topology: Topology) -> list[str]:
     for entry in entries:
         under = entry.under_variant
         scenario = f"under variant {under}" if under else "as given"
-        lines.append(f"  {entry.statement()} [{entry.kind}, {scenario}; expected: {entry.expected()}]")
+        lines.append(
+            f"  {entry.statement()} [{entry.kind}, {scenario}; expected: {entry.expected()}]"
+        )
         lines.append(f"      source: {entry.source}")
     return lines
