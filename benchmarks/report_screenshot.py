@@ -6,8 +6,10 @@ Without REPORT_HTML it writes a report from synthetic CA/SUMO-like runs on the d
 topology first (a second or two). Then it
 
 - takes a screenshot of the page at ``--width`` (default 1280 px) to ``DIR/report.png``;
-- routes every request of the browser through a local recording proxy: any request is a
-  resource from outside the file (the report must load none);
+- lists every resource the page asked for (the browser's resource timing) and routes
+  every request of the browser through a local recording proxy; apart from Chromium's
+  own calls home (``BROWSER_SERVICES``), any request is a resource from outside the file
+  (the report must load none);
 - measures the laid-out page with a probe script in a copy of the page: its width against
   the window's (tables must scroll inside their box, not widen the page), and each
   figure's shown and natural width.
@@ -50,6 +52,7 @@ window.addEventListener("load", () => {
     text_px: body.getBoundingClientRect().width,
     height_px: document.documentElement.scrollHeight,
     figures, boxes,
+    resources: performance.getEntriesByType("resource").map(e => e.name),
   });
   body.appendChild(out);
 });
@@ -69,8 +72,16 @@ _QUIET = (
     "--disable-sync",
     "--metrics-recording-only",
     "--no-default-browser-check",
+    "--disable-client-side-phishing-detection",
+    "--disable-features=NetworkTimeServiceQuerying,OptimizationHints,Translate,MediaRouter",
+    "--no-pings",
+    "--safebrowsing-disable-auto-update",
 )
 """Flags that keep Chromium's own background traffic away, so any request is the page's."""
+
+
+BROWSER_SERVICES = ("update.googleapis.com", "accounts.google.com", "clients2.google.com")
+"""Hosts Chromium itself calls (updates, sign-in, time) whatever the page: not the page's."""
 
 
 class RecordingProxy:
@@ -139,8 +150,9 @@ def check_report(report: Path, out_dir: Path, width_px: int = 1280) -> dict[str,
             probe_page = Path(tmp) / "probe.html"
             text = report.read_text("utf-8")
             probe_page.write_text(text.replace("</body>", PROBE + "</body>"), "utf-8")
-            dom = _run(browser, proxy, [f"--window-size={width_px},900", "--dump-dom",
-                                        probe_page.as_uri()])
+            dom = _run(
+                browser, proxy, [f"--window-size={width_px},900", "--dump-dom", probe_page.as_uri()]
+            )
             found = re.search(r'<pre id="probe">(.*?)</pre>', dom, re.DOTALL)
             if found is None:
                 msg = "the probe script did not run"
@@ -148,17 +160,22 @@ def check_report(report: Path, out_dir: Path, width_px: int = 1280) -> dict[str,
             layout = json.loads(found.group(1).replace("&quot;", '"').replace("&amp;", "&"))
             height = int(layout["height_px"]) + 20
             shot = out_dir / "report.png"
-            _run(browser, proxy, [f"--window-size={width_px},{height}",
-                                  f"--screenshot={shot}", report.as_uri()])
+            _run(
+                browser,
+                proxy,
+                [f"--window-size={width_px},{height}", f"--screenshot={shot}", report.as_uri()],
+            )
     finally:
         proxy.close()
     figures = layout["figures"]
     narrow = [f["name"] for f in figures if f["shown_px"] < 0.95 * layout["text_px"]]
+    page_requests = [r for r in proxy.requests if not any(h in r for h in BROWSER_SERVICES)]
     return {
         "screenshot": str(shot),
         "screenshot_bytes": shot.stat().st_size,
         "screenshot_px": [width_px, height],
-        "external_requests": proxy.requests,
+        "external_requests": sorted({*page_requests, *layout["resources"]}),
+        "browser_own_requests": len(proxy.requests) - len(page_requests),
         "page_px": layout["page_px"],
         "window_px": layout["window_px"],
         "text_column_px": layout["text_px"],
@@ -179,8 +196,12 @@ def _synthetic_report(directory: Path) -> Path:
     data = topology.model_dump(mode="json")
     for name, onset, speed, seed in (("ca", 135.0, 12.0, 1), ("sumo", 145.0, 9.0, 2)):
         table = queue_table(
-            positions, bottleneck_m=63_400.0, onset_min=onset, front_speed_km_h=speed,
-            noise=0.05, seed=seed,
+            positions,
+            bottleneck_m=63_400.0,
+            onset_min=onset,
+            front_speed_km_h=speed,
+            noise=0.05,
+            seed=seed,
         )
         write_run_dir(directory / name, table, source=name, topology=data)
     return report_from_sources(

@@ -233,7 +233,7 @@ def _rise_reaches(entry: RiseReaches, view: SourceView) -> Check:
     if not np.isfinite(lag):
         return "no clear rise in the flow", None, math.nan
     words = (
-        f"{lag:.1f} +- {math.hypot(se1, se2):.1f} min (the inflow reaches {first} after "
+        f"{lag:.1f} ± {math.hypot(se1, se2):.1f} min (the inflow reaches {first} after "
         f"{d1:.1f} min, {then} after {d2:.1f})"
     )
     return words, abs(lag - entry.after_min) <= entry.tolerance_min, lag

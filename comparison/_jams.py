@@ -280,7 +280,7 @@ def fit_front(
     speed_se = _M_PER_MIN_TO_KM_H * slope_se / float(slope) ** 2
     if speed_se >= speed:
         return None, (
-            f"the fit gives {speed:.1f} +- {speed_se:.1f} km/h: its uncertainty is not "
+            f"the fit gives {speed:.1f} ± {speed_se:.1f} km/h: its uncertainty is not "
             "below its value"
         )
     return FrontFit(speed, speed_se, float(intercept), float(slope)), ""

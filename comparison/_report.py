@@ -15,6 +15,7 @@ import base64
 import html
 import io
 import math
+import re
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -247,6 +248,7 @@ def _density_figure(analysis: Analysis) -> ReportFigure:
     tables = {name: analysis.aligned.table(name) for name in analysis.aligned.sources}
     chosen = paper_detectors(analysis.aligned.detectors)
     fig = density_figure(tables, chosen, topology)
+    fig.set_size_inches(FIGURE_WIDTH_IN, fig.get_figheight())
     interval = analysis.aligned.interval_min
     schedule = topology is not None
     fig.suptitle(
@@ -254,6 +256,7 @@ def _density_figure(analysis: Analysis) -> ReportFigure:
         + (" and the inflow schedule at the entrance" if schedule else ""),
         fontsize=_FONT_PT,
     )
+    fig.tight_layout()
     paper = " as in the paper's Figures 3 and 4" if tuple(chosen) == PAPER_DETECTORS else ""
     caption = f"Density at {', '.join(chosen)} for every source"
     caption += (
@@ -277,7 +280,10 @@ def _spacetime_figure(analysis: Analysis) -> ReportFigure:
             f" {', '.join(coarse)} carry no space-time grid: drawn from the detectors, each "
             "detector's speed filling the stretch up to the next one."
         )
-    return ReportFigure("spacetime.png", caption, _png(spacetime_figure(spacetimes)))
+    fig = spacetime_figure(spacetimes)
+    if fig.get_figwidth() < FIGURE_WIDTH_IN:
+        fig.set_size_inches(FIGURE_WIDTH_IN, fig.get_figheight())
+    return ReportFigure("spacetime.png", caption, _png(fig))
 
 
 def _fronts_report_figure(analysis: Analysis) -> ReportFigure:
@@ -297,11 +303,16 @@ def build_figures(analysis: Analysis) -> list[ReportFigure]:
 
 # -- tables ---------------------------------------------------------------------------------
 
-_PLAIN_BELOW = 1e4
-"""Numbers below this are shown to 3 significant digits, larger ones as integers."""
+_WHOLE_FROM = 100.0
+"""Numbers from this size on are shown whole."""
+_PLAIN_FROM = 1e-3
+"""Numbers smaller than this (but not 0) are shown in e-notation."""
+_NUMBER = re.compile(r"^[-+]?\d+(\.\d+)?( ± \d+(\.\d+)?)?$")
+"""A cell that holds only a number (or a number ± its error) is aligned right."""
 
 
 def _fmt(value: object) -> str:
+    """A cell: numbers to 3 significant digits, whole from 100 on, never in e-notation."""
     if value is None:
         return "-"
     if isinstance(value, bool | np.bool_):
@@ -309,9 +320,14 @@ def _fmt(value: object) -> str:
     if isinstance(value, int | np.integer):
         return str(int(value))
     if isinstance(value, float | np.floating):
-        if not math.isfinite(float(value)):
+        number = float(value)
+        if not math.isfinite(number):
             return "-"
-        return f"{float(value):.3g}" if abs(float(value)) < _PLAIN_BELOW else f"{float(value):.0f}"
+        if abs(number) >= _WHOLE_FROM or number == 0:
+            return f"{number:.0f}"
+        if abs(number) < _PLAIN_FROM:
+            return f"{number:.2e}"
+        return f"{number:.3g}"
     return str(value)
 
 

@@ -136,8 +136,8 @@ class _Reaches(_Entry):
         return (self.from_detector, self.to_detector)
 
     def expected(self) -> str:
-        """E.g. ``15 +- 5 min``."""
-        return f"{self.after_min:g} +- {self.tolerance_min:g} min"
+        """E.g. ``15 ± 5 min``."""
+        return f"{self.after_min:g} ± {self.tolerance_min:g} min"
 
 
 class JamReaches(_Reaches):

@@ -252,7 +252,7 @@ def test_a_front_whose_uncertainty_exceeds_its_value_is_not_stated():
         np.array([63_000.0, 62_900.0, 61_000.0]), np.array([100.0, 105.0, 105.0]), 5.0
     )
     assert front is None
-    assert reason == "the fit gives 43.5 +- 68.2 km/h: its uncertainty is not below its value"
+    assert reason == "the fit gives 43.5 ± 68.2 km/h: its uncertainty is not below its value"
 
 
 def test_a_chain_that_jams_at_once_has_no_front():
