@@ -312,7 +312,7 @@ _NUMBER = re.compile(r"^[-+]?\d+(\.\d+)?( ± \d+(\.\d+)?)?$")
 
 
 def _fmt(value: object) -> str:
-    """A cell: numbers to 3 significant digits, whole from 100 on, never in e-notation."""
+    """A cell: numbers to 3 significant digits, whole from 100 on (e-notation below 1e-3)."""
     if value is None:
         return "-"
     if isinstance(value, bool | np.bool_):
@@ -320,15 +320,16 @@ def _fmt(value: object) -> str:
     if isinstance(value, int | np.integer):
         return str(int(value))
     if isinstance(value, float | np.floating):
-        number = float(value)
-        if not math.isfinite(number):
-            return "-"
-        if abs(number) >= _WHOLE_FROM or number == 0:
-            return f"{number:.0f}"
-        if abs(number) < _PLAIN_FROM:
-            return f"{number:.2e}"
-        return f"{number:.3g}"
+        return _fmt_float(float(value))
     return str(value)
+
+
+def _fmt_float(number: float) -> str:
+    if not math.isfinite(number):
+        return "-"
+    if abs(number) >= _WHOLE_FROM or number == 0:
+        return f"{number:.0f}"
+    return f"{number:.2e}" if abs(number) < _PLAIN_FROM else f"{number:.3g}"
 
 
 _VERDICT_CLASS = {HOLDS: "holds", FAILS: "fails", NOT_APPLICABLE: "na", NOT_MEASURABLE: "na"}

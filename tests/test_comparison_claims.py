@@ -1,11 +1,12 @@
-"""The claims table judges the paper's statements on synthetic sources with known behaviour."""
+"""The claims table judges a topology's expectations on synthetic sources with known
+behaviour: the default's come from its file, a road without expectations gets none."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from comparison import CLAIMS, analyse
+from comparison import JamCriteria, analyse
 from comparison._align import Source, check_table
 from comparison._claims import (
     FAILS,
@@ -15,7 +16,20 @@ from comparison._claims import (
     scheduled_inflow,
 )
 from comparison._synthetic import queue_table
-from mchca import load_topology
+from mchca import load_topology, topology_from_dict
+from mchca._topology import read_topology_dict
+
+TODAYS_CLAIMS = (
+    "D1 / D2 never jam under Table 1",
+    "D10 never jams under Table 1",
+    "D10 sees the inflow rise about 15 min after D1",
+    "D17 is free before minute 135 and jammed by minute 140",
+    "The jam spreads upstream and reaches D15 at about minute 155",
+    "Without the toll booth the road stays in free flow",
+    "Extra lanes do not remove the jam",
+)
+"""The claims the suite checked in code before they moved into mexico_cuernavaca.toml."""
+VARIANT_CLAIMS = {TODAYS_CLAIMS[5]: "no_toll", TODAYS_CLAIMS[6]: "extra_lane"}
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +57,14 @@ def _source(name, table, topology, variant=None):
     return Source(name, check_table(table, name), run=run, topology=topology)
 
 
+def test_the_default_topology_carries_the_same_claims_as_before(topology):
+    assert tuple(e.statement() for e in topology.expectations) == TODAYS_CLAIMS
+    assert {e.statement(): e.under_variant for e in topology.expectations} == {
+        text: VARIANT_CLAIMS.get(text) for text in TODAYS_CLAIMS
+    }
+    assert all(e.source.startswith("[paper]") for e in topology.expectations)
+
+
 def test_paper_like_source_satisfies_the_default_claims(topology):
     # D17 (63.4 km) jams at 135 min; a 12 km/h front reaches D15 (60.5 km) 14.5 min later.
     table = queue_table(
@@ -57,13 +79,14 @@ def test_paper_like_source_satisfies_the_default_claims(topology):
     verdicts = dict(
         zip(analysis.claims["claim"], analysis.claims["paperlike_verdict"], strict=True)
     )
-    for claim in CLAIMS:
-        expected = HOLDS if claim.scenario == "default" else NOT_APPLICABLE
-        assert verdicts[claim.text] == expected, claim.text
+    assert list(analysis.claims["claim"]) == list(TODAYS_CLAIMS)
+    for text in TODAYS_CLAIMS:
+        expected = NOT_APPLICABLE if text in VARIANT_CLAIMS else HOLDS
+        assert verdicts[text] == expected, text
     measured = dict(
         zip(analysis.claims["claim"], analysis.claims["paperlike_measured"], strict=True)
     )
-    lag = float(measured["D10 sees the inflow rise about 15 min after D1"].split()[0])
+    lag = float(measured[TODAYS_CLAIMS[2]].split()[0])
     assert lag == pytest.approx(15.25, abs=0.5)  # built with 0.5 min/km: 30.5 km, 15.25 min
 
 
@@ -119,6 +142,85 @@ def test_scheduled_inflow_averages_the_step_over_each_interval(topology):
     np.testing.assert_allclose(averaged, [2000.0, 2250.0, 2500.0])
 
 
+def test_a_road_without_expectations_gets_no_claims_and_no_variant_verdict():
+    data, _ = read_topology_dict()
+    data.pop("toll")
+    data.pop("expectations")
+    no_toll = topology_from_dict(data)
+    free = queue_table(_positions(no_toll), bottleneck_m=0.0, onset_min=1e9, front_speed_km_h=12.0)
+    source = Source("free", check_table(free, "free"), run={"source": "ca", "options": {}})
+    analysis = analyse([source], topology=no_toll)
+    assert analysis.claims.empty
+    assert analysis.variants == {"free": None}  # the road as given, not "no_toll"
+
+
+def test_the_speed_rule_leaves_a_dense_moving_state_out_of_the_claims(topology):
+    # D10 (31 km, just past the two-lane stretch) carries 56 veh/km/lane at 60 km/h from
+    # minute 90 on: moving high flow. The old rule (speed or density) called it a jam.
+    table = queue_table(
+        _positions(topology), bottleneck_m=63_400.0, onset_min=135.0, front_speed_km_h=12.0
+    )
+    dense = (table["detector"] == "D10") & (table["t_start_min"] >= 90.0)
+    table.loc[dense, ["density_veh_km_lane", "speed_km_h"]] = (56.0, 60.0)
+    source = _source("dense", table, topology)
+    verdicts = analyse([source], topology=topology).claims.set_index("claim")["dense_verdict"]
+    assert verdicts[TODAYS_CLAIMS[1]] == HOLDS
+    old = analyse([source], topology=topology, criteria=JamCriteria(rule="speed_or_density"))
+    assert old.claims.set_index("claim").loc[TODAYS_CLAIMS[1], "dense_verdict"] == FAILS
+
+
+def test_a_jam_cut_off_by_the_end_of_the_data_counts_and_says_so(topology):
+    table = queue_table(
+        _positions(topology), bottleneck_m=0.0, onset_min=1e9, front_speed_km_h=12.0
+    )
+    last = (table["detector"] == "D10") & (table["t_start_min"] == table["t_start_min"].max())
+    table.loc[last, "speed_km_h"] = 10.0
+    analysis = analyse([_source("late", table, topology)], topology=topology)
+    row = analysis.claims.set_index("claim").loc[TODAYS_CLAIMS[1]]
+    assert row["late_verdict"] == FAILS
+    assert row["late_measured"] == (
+        "D10 jams at 355 min (starts in the last interval(s): cut off by the end of the data)"
+    )
+
+
+def test_jam_reaches_judges_the_delay_between_two_onsets(topology):
+    data, _ = read_topology_dict()
+    data["expectations"] = [
+        {
+            "kind": "jam_reaches",
+            "from_detector": "D17",
+            "to_detector": "D15",
+            "after_min": 15.0,
+            "source": "test",
+        },
+        {"kind": "never_jams", "detectors": "D1", "source": "test"},
+    ]
+    road = topology_from_dict(data)
+    # D17 at 63.4 km jams at 135 min; 12 km/h = 200 m/min reaches D15 (60.5 km) 14.5 min on
+    table = queue_table(
+        _positions(road),
+        bottleneck_m=63_400.0,
+        onset_min=135.0,
+        front_speed_km_h=12.0,
+        reach_m=40_000.0,
+    )
+    slow = queue_table(
+        _positions(road),
+        bottleneck_m=63_400.0,
+        onset_min=135.0,
+        front_speed_km_h=4.0,
+        reach_m=40_000.0,
+    )
+    analysis = analyse([_source("fast", table, road), _source("slow", slow, road)], topology=road)
+    claims = analysis.claims.set_index("claim")
+    reach = "The jam reaches D15 about 15 min after D17"
+    assert claims.loc[reach, "expected"] == "15 ± 5 min"
+    assert claims.loc[reach, "fast_verdict"] == HOLDS
+    assert claims.loc[reach, "fast_measured"] == "+15 min (D17 at 135 min, D15 at 150 min)"
+    assert claims.loc[reach, "slow_verdict"] == FAILS
+    assert claims.loc["D1 never jams", "fast_verdict"] == HOLDS
+
+
 def test_slowing_at_the_booths_alone_is_not_a_jam_that_remains(topology):
     table = queue_table(
         _positions(topology), bottleneck_m=0.0, onset_min=1e9, front_speed_km_h=12.0
@@ -127,6 +229,6 @@ def test_slowing_at_the_booths_alone_is_not_a_jam_that_remains(topology):
     table.loc[booths, ["speed_km_h", "density_veh_km_lane"]] = (20.0, 50.0)
     analysis = analyse([_source("wide", table, topology, "extra_lane")], topology=topology)
     claims = analysis.claims.set_index("claim")
-    row = claims.loc["Extra lanes do not remove the jam"]
+    row = claims.loc[TODAYS_CLAIMS[6]]
     assert row["wide_verdict"] == FAILS
     assert row["wide_measured"] == "D18 slow from the start"

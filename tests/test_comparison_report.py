@@ -4,6 +4,7 @@ summary, comparison.csv and summary.json; built from finished runs and observed 
 from __future__ import annotations
 
 import base64
+import html
 import json
 from html.parser import HTMLParser
 from typing import TYPE_CHECKING
@@ -11,10 +12,11 @@ from typing import TYPE_CHECKING
 import pandas as pd
 import pytest
 
-from comparison import CLAIMS, report_from_sources
+from comparison import report_from_sources
 from comparison._synthetic import queue_table, write_run_dir
-from mchca import OptionError, load_topology
+from mchca import OptionError, load_topology, topology_from_dict
 from mchca._cli import main
+from mchca._topology import packaged_topology_path, read_topology_dict
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -111,14 +113,19 @@ def test_report_from_two_runs(runs, tmp_path):
     table = pd.read_csv(tmp_path / "rep" / "comparison.csv")
     assert set(table.columns) >= REQUIRED_COLUMNS
     assert len(table) == 18
-    assert len(summary["claims"]) == len(CLAIMS)
+    expectations = load_topology().expectations
+    assert [c["claim"] for c in summary["claims"]] == [e.statement() for e in expectations]
     assert summary["sources"]["ca"]["front"]["front_speed_km_h"] == pytest.approx(12.0, rel=0.1)
     text = html_path.read_text("utf-8")
-    for claim in CLAIMS:
-        assert claim.text in text
+    for entry in expectations:
+        assert html.escape(entry.statement()) in text
+    assert "cellular automaton run" in text
+    assert "SUMO run" in text
     markdown = (tmp_path / "rep" / "report.md").read_text("utf-8")
-    assert "## The paper's claims" in markdown
+    assert "## Expectations" in markdown
     assert "(figures/density.png)" in markdown
+    assert "2e+03" not in text  # positions in km with fixed decimals, never e-notation
+    assert '<td class="num">63.40</td>' in text  # D17
 
 
 def test_report_with_an_observed_csv_compares_each_source_with_the_first(runs, tmp_path):
@@ -128,6 +135,8 @@ def test_report_with_an_observed_csv_compares_each_source_with_the_first(runs, t
         topology_path=None,
     )
     summary = check_report(html_path)
+    assert summary["sources"]["observed"]["variant"] is None
+    assert "observed detector data (CSV)" in html_path.read_text("utf-8")
     assert list(summary["comparisons"]) == ["ca vs observed", "sumo vs observed"]
     table = pd.read_csv(tmp_path / "rep" / "comparison.csv")
     assert set(table["compared"]) == {"ca vs observed", "sumo vs observed"}
@@ -154,3 +163,57 @@ def test_report_command_refuses_mismatched_sources_without_writing(runs, tmp_pat
 def test_report_refuses_a_missing_source(tmp_path):
     with pytest.raises(OptionError, match="no such file or directory"):
         report_from_sources([tmp_path / "nope"], out_dir=tmp_path / "rep", topology_path=None)
+
+
+def _no_toll_lane_drop() -> dict:
+    """A 30 km three-lane motorway narrowing to two, no toll, no expectations."""
+    return {
+        "road": {"name": "lane drop", "length_m": 30_000.0},
+        "sections": [
+            {"start_m": 0.0, "end_m": 20_000.0, "lanes": 3},
+            {"start_m": 20_000.0, "end_m": 30_000.0, "lanes": 2},
+        ],
+        "detectors": [{"id": f"D{i + 1}", "position_m": 1000.0 + 2500.0 * i} for i in range(11)],
+        "demand": {"warmup": 600, "periods": [{"duration_min": 120.0, "inflow_veh_h": 4500.0}]},
+    }
+
+
+@pytest.mark.parametrize("road", ["example", "lane_drop"])
+def test_a_road_without_expectations_gets_no_mch_claim_and_no_variant_verdict(road, tmp_path):
+    if road == "example":
+        topology = load_topology(packaged_topology_path("example_toll.toml"))
+    else:
+        topology = topology_from_dict(_no_toll_lane_drop())
+    positions = {d.id: d.position_m for d in topology.detectors}
+    last = max(positions.values())
+    table = queue_table(
+        positions, bottleneck_m=last, onset_min=30.0, front_speed_km_h=10.0, duration_min=80.0
+    )
+    write_run_dir(tmp_path / "ca", table, source="ca", topology=topology.model_dump(mode="json"))
+    html_path = report_from_sources([tmp_path / "ca"], out_dir=tmp_path / "rep", topology_path=None)
+    summary = check_report(html_path)
+    assert summary["claims"] == []
+    assert summary["sources"]["ca"]["variant"] is None
+    text = html_path.read_text("utf-8")
+    assert "The topology states no expectations, so nothing is judged." in text
+    for entry in load_topology().expectations:
+        assert html.escape(entry.statement()) not in text
+    for word in ("no_toll", "extra_lane", 'class="holds"', 'class="fails"', "Table 1"):
+        assert word not in text
+    assert "as given" in text
+
+
+def test_the_report_page_loads_nothing_and_fits_a_1280_px_window(runs, tmp_path):
+    screenshot = pytest.importorskip("benchmarks.report_screenshot")
+    if screenshot.chromium() is None:
+        pytest.skip("chromium is not installed")
+    html_path = report_from_sources(
+        [runs / "observed.csv", runs / "ca", runs / "sumo"],
+        out_dir=tmp_path / "rep",
+        topology_path=None,
+    )
+    result = screenshot.check_report(html_path, tmp_path / "shot", 1280)
+    assert result["external_requests"] == []
+    assert result["page_px"] <= 1280
+    assert result["narrow_figures"] == []
+    assert (tmp_path / "shot" / "report.png").read_bytes()[:8] == PNG_SIGNATURE

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import pytest
 
-from comparison import VARIANTS, apply_variant, pair_topology
-from mchca import OptionError, topology_from_dict
-from mchca._topology import read_topology_dict
+from comparison import VARIANTS, applicable_variants, apply_variant, pair_topology
+from mchca import OptionError, load_topology, topology_from_dict
+from mchca._expectations import VARIANT_NEEDS
+from mchca._topology import packaged_topology_path, read_topology_dict
 
 
 def test_no_toll_removes_the_booth_and_keeps_the_road():
@@ -31,8 +32,29 @@ def test_extra_lane_widens_every_section_but_the_toll_plaza():
 def test_extra_lane_without_a_toll_widens_everything():
     data, _ = read_topology_dict()
     data.pop("toll")
+    data.pop("expectations")  # one of them is about no_toll, which needs a toll
     topology = topology_from_dict(apply_variant(data, "extra_lane"))
     assert [s.lanes for s in topology.sections] == [4, 4, 4, 3, 4, 15]
+
+
+def test_no_toll_is_offered_only_on_a_road_with_a_toll():
+    assert applicable_variants(load_topology()) == ("no_toll", "extra_lane")
+    data, _ = read_topology_dict()
+    data.pop("toll")
+    data.pop("expectations")
+    assert applicable_variants(topology_from_dict(data)) == ("extra_lane",)
+    with pytest.raises(OptionError, match="'no_toll' does not apply: the road has no toll"):
+        apply_variant(data, "no_toll")
+    example = load_topology(packaged_topology_path("example_toll.toml"))
+    assert applicable_variants(example) == ("no_toll", "extra_lane")
+
+
+def test_a_variant_road_carries_no_expectations_of_its_own():
+    data, _ = read_topology_dict()
+    for variant in VARIANTS:
+        varied = topology_from_dict(apply_variant(data, variant))
+        assert varied.expectations == ()
+    assert set(VARIANTS) == set(VARIANT_NEEDS)
 
 
 def test_unknown_variant_lists_the_known_ones():
