@@ -7,6 +7,7 @@ with a one-line :class:`~mchca.OptionError` that names the source and the mismat
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -14,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from comparison._pems import StationMap, is_pems_file, read_pems_stations
 from mchca._errors import OptionError
 from mchca._output import DETECTOR_COLUMNS, read_detectors_csv
 from mchca._plot import SpaceTime, read_run_dir
@@ -47,6 +49,8 @@ class Source:
     run: dict[str, Any] | None = None
     spacetime: SpaceTime | None = None
     topology: Topology | None = None
+    origin: str = ""
+    """What an observed source is, in words (empty: a detector CSV or a run)."""
 
     @property
     def kind(self) -> str:
@@ -94,8 +98,12 @@ class Aligned:
         return pd.DataFrame(frame, columns=list(DETECTOR_COLUMNS))
 
 
-def load_source(path: Path) -> Source:
-    """Load a run directory (``detectors.csv`` and ``run.json``) or an observed CSV file."""
+def load_source(path: Path, stations: StationMap | None = None) -> Source:
+    """Load a run directory (``detectors.csv`` and ``run.json``) or an observed file.
+
+    An observed file is a CSV with the columns of ``detectors.csv``, or, given a station
+    map, a PeMS station_5min file (comparison/_pems.py).
+    """
     if path.is_dir():
         data = read_run_dir(path)
         name = str((data.run or {}).get("source", path.name))
@@ -104,6 +112,13 @@ def load_source(path: Path) -> Source:
     if not path.exists():
         msg = f"{path}: no such file or directory (expected a run directory or a CSV file)"
         raise OptionError(msg)
+    if stations is not None and is_pems_file(path):
+        table = check_table(read_pems_stations(path, stations), str(path))
+        origin = (
+            f"observed: PeMS station file, {len(stations.detector)} stations, density from "
+            f"occupancy with a {stations.effective_length_m:g} m effective vehicle length"
+        )
+        return Source(path.name.split(".")[0], table, path, origin=origin)
     _check_header_units(path)
     table = check_table(read_detectors_csv(path), str(path))
     return Source(path.stem, table, path)
@@ -124,9 +139,7 @@ def unique_names(sources: Sequence[Source]) -> list[Source]:
         while name in taken:
             name, number = f"{base}-{number}", number + 1
         taken.add(name)
-        renamed.append(
-            Source(name, source.table, source.path, source.run, source.spacetime, source.topology)
-        )
+        renamed.append(dataclasses.replace(source, name=name))
     return renamed
 
 

@@ -40,6 +40,8 @@ from mchca._units import km_h_to_m_s, s_to_steps
 if TYPE_CHECKING:
     from multiprocessing.connection import Connection
 
+    from comparison._pems import StationMap
+
 PAIR_WARMUP_TRAVERSALS = 2
 """The pair's warm-up: this many road crossings by a slow vehicle at its top speed."""
 
@@ -226,12 +228,19 @@ def run_pair(
     return out_dir / "report.html"
 
 
-def report_from_sources(sources: list[Path], *, out_dir: Path, topology_path: Path | None) -> Path:
-    """Compare finished runs and observed CSVs (the first is the reference).
+def report_from_sources(
+    sources: list[Path],
+    *,
+    out_dir: Path,
+    topology_path: Path | None,
+    stations: StationMap | None = None,
+) -> Path:
+    """Compare finished runs and observed data (the first is the reference).
 
-    Writes the report into ``out_dir``; returns the path of ``report.html``.
+    ``stations`` maps PeMS station files to detectors (comparison/_pems.py). Writes the
+    report into ``out_dir``; returns the path of ``report.html``.
     """
-    loaded = [load_source(Path(p)) for p in sources]
+    loaded = [load_source(Path(p), stations) for p in sources]
     topology = load_topology(topology_path) if topology_path is not None else None
     analysis = analyse(loaded, topology=topology)
     names = ", ".join(s.name for s in analysis.sources)

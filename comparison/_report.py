@@ -382,9 +382,7 @@ def _source_kind(source: Source) -> str:
     kinds = {"ca": "cellular automaton run", "sumo": "SUMO run"}
     if source.run is not None:
         return kinds.get(source.kind, f"{source.kind} run")
-    if source.path is not None and source.path.suffix.lower() != ".csv":
-        return "observed station data"
-    return "observed detector data (CSV)"
+    return source.origin or "observed detector data (CSV)"
 
 
 def _sources_table(analysis: Analysis) -> Table:

@@ -187,8 +187,17 @@ def _cmd_pair(args: argparse.Namespace) -> None:
 
 def _cmd_report(args: argparse.Namespace) -> None:
     from comparison import report_from_sources  # noqa: PLC0415
+    from comparison._pems import read_station_map  # noqa: PLC0415
 
-    report = report_from_sources(args.sources, out_dir=args.out, topology_path=args.topology)
+    stations = None
+    if args.pems_stations is not None:
+        stations = read_station_map(args.pems_stations, args.effective_vehicle_length)
+    elif args.effective_vehicle_length is not None:
+        msg = "--effective-vehicle-length applies only with --pems-stations"
+        raise OptionError(msg)
+    report = report_from_sources(
+        args.sources, out_dir=args.out, topology_path=args.topology, stations=stations
+    )
     sys.stdout.write(f"report: {report}\n")
 
 
@@ -321,13 +330,37 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=_examples(
             "mchca report results/ca results/sumo --out results/report",
             "mchca report results/ca observed.csv --out results/vs-observed",
+            "mchca report d07_text_station_5min_2024_05_01.txt results/ca "
+            "--pems-stations stations.csv --topology my.toml --out results/vs-pems",
         ),
     )
     report.add_argument(
         "sources", nargs="+", type=Path, metavar="SOURCE", help="run directories or CSV files"
     )
     report.add_argument("--out", type=Path, default=Path("results/report"))
-    report.add_argument("--topology", type=Path, default=None, help="topology for the schematic")
+    report.add_argument(
+        "--topology",
+        type=Path,
+        default=None,
+        help="topology whose road, schedule and expectations the sources are judged against "
+        "(default: the one the first run carries)",
+    )
+    report.add_argument(
+        "--pems-stations",
+        type=Path,
+        default=None,
+        metavar="MAP.csv",
+        help="read PeMS station_5min files among the sources; MAP.csv gives "
+        "station,detector,position_m[,lanes] for the stations to use",
+    )
+    report.add_argument(
+        "--effective-vehicle-length",
+        type=float,
+        default=None,
+        metavar="M",
+        help="effective vehicle length (m) for density from PeMS occupancy "
+        "(default 6.7 m: a car plus a loop detector)",
+    )
     report.set_defaults(func=_cmd_report)
     return parser
 

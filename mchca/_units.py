@@ -7,6 +7,14 @@ metres, km/h, veh/h and veh/km/lane. Every conversion in the project goes throug
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, TypeVar
+
+if TYPE_CHECKING:
+    import numpy as np
+    import numpy.typing as npt
+
+Values = TypeVar("Values", float, "npt.NDArray[np.float64]")
+"""One value or an array of them (the conversions of observed data take whole columns)."""
 
 CELL_M = 7.5
 """Length of one CA cell in metres (the paper's cell)."""
@@ -83,3 +91,20 @@ def s_to_steps(seconds: float) -> int:
 def veh_per_cell_to_veh_km(density: float) -> float:
     """A density in vehicles per cell (per lane) as veh/km (per lane)."""
     return density * 1000.0 / CELL_M
+
+
+MILE_M = 1609.344
+"""One international mile in metres (observed data in US units)."""
+
+
+def mph_to_km_h(speed_mph: Values) -> Values:
+    """A speed in miles per hour as km/h."""
+    return speed_mph * MILE_M / 1000.0
+
+
+def occupancy_to_veh_km(occupancy: Values, effective_length_m: float) -> Values:
+    """A detector's time occupancy (0-1) as density (veh/km per lane).
+
+    k = occupancy / effective vehicle length (the vehicle plus the detector's own length).
+    """
+    return occupancy * 1000.0 / effective_length_m

@@ -183,7 +183,7 @@ def test_a_jam_cut_off_by_the_end_of_the_data_counts_and_says_so(topology):
     )
 
 
-def test_jam_reaches_judges_the_delay_between_two_onsets(topology):
+def test_jam_reaches_judges_the_delay_between_two_onsets():
     data, _ = read_topology_dict()
     data["expectations"] = [
         {

@@ -16,7 +16,7 @@ from comparison import report_from_sources
 from comparison._synthetic import queue_table, write_run_dir
 from mchca import OptionError, load_topology, topology_from_dict
 from mchca._cli import main
-from mchca._topology import packaged_topology_path, read_topology_dict
+from mchca._topology import packaged_topology_path
 
 if TYPE_CHECKING:
     from pathlib import Path
