@@ -4,7 +4,6 @@ into the detector table they came from, and judged in a report against a topolog
 from __future__ import annotations
 
 import json
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -17,9 +16,6 @@ from mchca import OptionError, load_topology
 from mchca._cli import main
 from mchca._topology import packaged_topology_path
 from mchca._units import MILE_M
-
-if TYPE_CHECKING:
-    from pathlib import Path
 
 LANES = 3
 START = pd.Timestamp("2024-05-03 16:00:00")
