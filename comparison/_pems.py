@@ -24,7 +24,7 @@ from the entrance of the modelled road). Conversions:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -87,14 +87,7 @@ def read_station_map(path: Path, effective_length_m: float | None = None) -> Sta
 
     ``effective_length_m`` defaults to ``EFFECTIVE_VEHICLE_LENGTH_M``.
     """
-    try:
-        table = pd.read_csv(path, dtype={"station": str, "detector": str})
-    except FileNotFoundError:
-        msg = f"{path}: no such station map"
-        raise OptionError(msg) from None
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        msg = f"{path}: not a station map CSV ({err})"
-        raise OptionError(msg) from None
+    table = _read_csv(path, "station map CSV", dtype={"station": str, "detector": str})
     missing = [c for c in _MAP_COLUMNS if c not in table.columns]
     if missing:
         msg = (
@@ -199,15 +192,20 @@ def read_pems_stations(path: Path, stations: StationMap) -> pd.DataFrame:
     return table.loc[:, list(DETECTOR_COLUMNS)]
 
 
-def _read_rows(path: Path) -> pd.DataFrame:
+def _read_csv(path: Path, what: str, **options: Any) -> pd.DataFrame:  # noqa: ANN401 - pandas options
+    """Read a CSV; a missing or unreadable file is a one-line OptionError naming ``what``."""
     try:
-        raw = pd.read_csv(path, header=None, dtype=str, skipinitialspace=True)
+        return pd.read_csv(path, **options)
     except FileNotFoundError:
-        msg = f"{path}: no such file"
+        msg = f"{path}: no such file (expected a {what})"
         raise OptionError(msg) from None
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        msg = f"{path}: not a PeMS station file ({err})"
+        msg = f"{path}: not a {what} ({err})"
         raise OptionError(msg) from None
+
+
+def _read_rows(path: Path) -> pd.DataFrame:
+    raw = _read_csv(path, "PeMS station file", header=None, dtype=str, skipinitialspace=True)
     if raw.shape[1] < len(PEMS_COLUMNS):
         msg = (
             f"{path}: {raw.shape[1]} columns; a PeMS station_5min file has at least "
