@@ -86,6 +86,8 @@ class Table:
     header: tuple[str, ...]
     rows: tuple[tuple[Any, ...], ...]
     note: str = ""
+    footnotes: tuple[str, ...] = ()
+    """Numbered notes below the table (cells refer to them as [1], [2], ...)."""
 
 
 @dataclass(frozen=True)
@@ -357,15 +359,7 @@ def _is_number(value: object) -> bool:
         return False
     if isinstance(value, int | float | np.integer | np.floating):
         return True
-    return isinstance(value, str) and _looks_numeric(value)
-
-
-def _looks_numeric(text: str) -> bool:
-    try:
-        float(text.split(" ", maxsplit=1)[0].replace("±", ""))
-    except ValueError:
-        return False
-    return True
+    return isinstance(value, str) and _NUMBER.match(value) is not None
 
 
 def _rows_md(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
@@ -565,25 +559,25 @@ def _claims_table(analysis: Analysis) -> Table | None:
         "road",
         "expected",
         *(f"{n}: {part}" for n in names for part in ("measured", "verdict")),
-        "from",
     )
+    records = frame.to_dict(orient="records")
     rows = tuple(
         (
-            row["claim"],
+            f"{row['claim']} [{number}]",
             row["scenario"],
             row["expected"],
             *(row[f"{n}_{part}"] for n in names for part in ("measured", "verdict")),
-            row["source"],
         )
-        for row in frame.to_dict(orient="records")
+        for number, row in enumerate(records, start=1)
     )
+    sources = tuple(str(row["source"]) for row in records)
     note = (
         f"The topology's expectations. Times have the tolerance written in each entry "
         f"(default {TOLERANCE_MIN:g} min). An expectation about a variant is judged only on "
         "runs of that variant, the others only on runs of the road as given; elsewhere the "
-        "figure is shown and marked n/a."
+        "figure is shown and marked n/a. Where each expectation comes from:"
     )
-    return Table("Expectations", header, rows, note)
+    return Table("Expectations", header, rows, note, sources)
 
 
 _OVERALL_LABELS = (
@@ -820,6 +814,9 @@ def _figure_html(figure: ReportFigure) -> str:
 
 def _table_html(table: Table, titled: bool) -> str:
     note = f'<p class="note">{html.escape(table.note)}</p>' if table.note else ""
+    if table.footnotes:
+        items = "".join(f"<li>{html.escape(f)}</li>" for f in table.footnotes)
+        note += f'<ol class="note">{items}</ol>'
     head = f"<h3>{html.escape(table.title)}</h3>" if titled else ""
     return f"{head}{_rows_html(table.header, table.rows)}{note}"
 
@@ -839,6 +836,8 @@ def render_markdown(title: str, intro: Sequence[str], sections: Sequence[Section
             parts += [_rows_md(table.header, table.rows), ""]
             if table.note:
                 parts += [table.note, ""]
+            if table.footnotes:
+                parts += [*(f"{i}. {f}" for i, f in enumerate(table.footnotes, 1)), ""]
     parts += [
         (
             f"Per-detector figures: [{COMPARISON_CSV}]({COMPARISON_CSV}); the full report "
