@@ -5,6 +5,7 @@ The first source is the reference; every other source is compared against it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -17,6 +18,7 @@ from comparison._jams import (
     NO_FRONT,
     FrontFit,
     JamCriteria,
+    JamRule,
     Queue,
     detector_jams,
     find_queues,
@@ -52,6 +54,8 @@ class Analysis:
     topology: Topology | None
     expectations: tuple[Expectation, ...] = ()
     variants: dict[str, str | None] = field(default_factory=dict)
+    rule_moves: tuple[str, ...] = ()
+    """Verdicts another jam rule would move (see :func:`rule_moves`)."""
 
 
 def variant_of(source: Source) -> str | None:
@@ -96,6 +100,7 @@ def analyse(
         SourceView(s.name, aligned, jams[s.name], s.topology or topology, variants[s.name])
         for s in named
     ]
+    claims = claims_table(expectations, views)
     return Analysis(
         tuple(named),
         aligned,
@@ -104,11 +109,51 @@ def analyse(
         queues,
         fronts,
         pairs,
-        claims_table(expectations, views),
+        claims,
         topology,
         tuple(expectations),
         variants,
+        rule_moves(claims, expectations, views, criteria),
     )
+
+
+FORMER_RULE: JamRule = "speed_or_density"
+"""The jam rule the report used before speed alone became the default."""
+
+
+def rule_moves(
+    claims: pd.DataFrame,
+    expectations: Sequence[Expectation],
+    views: Sequence[SourceView],
+    criteria: JamCriteria,
+) -> tuple[str, ...]:
+    """Name each verdict the former jam rule (speed or density) would give otherwise.
+
+    One line per expectation and source: the verdict and figure under each rule, so a
+    reader sees by how much the choice of rule moves it. Empty when nothing moves or the
+    former rule is the one in use. Expectations that do not use jams are left out.
+    """
+    if criteria.rule == FORMER_RULE or claims.empty:
+        return ()
+    former = dataclasses.replace(criteria, rule=FORMER_RULE)
+    jam_based = [i for i, e in enumerate(expectations) if e.kind != "rise_reaches"]
+    entries = [expectations[i] for i in jam_based]
+    other_views = [
+        dataclasses.replace(v, jams=detector_jams(v.aligned, v.name, former)) for v in views
+    ]
+    other = claims_table(entries, other_views)
+    lines = []
+    for row, index in enumerate(jam_based):
+        for view in views:
+            now = claims.iloc[index][f"{view.name}_verdict"]
+            then = other.iloc[row][f"{view.name}_verdict"]
+            if now != then:
+                lines.append(
+                    f"{claims.iloc[index]['claim']} ({view.name}): {now} by {criteria.rule} "
+                    f"({claims.iloc[index][f'{view.name}_measured']}); {then} by speed or "
+                    f"density ({other.iloc[row][f'{view.name}_measured']})"
+                )
+    return tuple(lines)
 
 
 def _main_front(queues: tuple[Queue, ...]) -> FrontFit:

@@ -719,7 +719,15 @@ def _claims_section(analysis: Analysis) -> Section:
             "Expectations",
             lines=("The topology states no expectations, so nothing is judged.",),
         )
-    return Section("Expectations", tables=(table,))
+    lines: tuple[str, ...] = ()
+    if analysis.rule_moves:
+        lines = (
+            "Where the jam rule matters: the former rule (speed or density) would move these "
+            "verdicts: " + "; ".join(analysis.rule_moves) + ".",
+        )
+    elif analysis.criteria.rule != "speed_or_density":
+        lines = ("The former jam rule (speed or density) gives the same verdicts.",)
+    return Section("Expectations", lines=lines, tables=(table,))
 
 
 def _agreement_section(analysis: Analysis) -> Section | None:

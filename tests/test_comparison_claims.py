@@ -163,8 +163,13 @@ def test_the_speed_rule_leaves_a_dense_moving_state_out_of_the_claims(topology):
     dense = (table["detector"] == "D10") & (table["t_start_min"] >= 90.0)
     table.loc[dense, ["density_veh_km_lane", "speed_km_h"]] = (56.0, 60.0)
     source = _source("dense", table, topology)
-    verdicts = analyse([source], topology=topology).claims.set_index("claim")["dense_verdict"]
+    analysis = analyse([source], topology=topology)
+    verdicts = analysis.claims.set_index("claim")["dense_verdict"]
     assert verdicts[TODAYS_CLAIMS[1]] == HOLDS
+    assert analysis.rule_moves == (
+        "D10 never jams under Table 1 (dense): holds by speed (D10: no jam); does not hold "
+        "by speed or density (D10 jams at 90 min)",
+    )
     old = analyse([source], topology=topology, criteria=JamCriteria(rule="speed_or_density"))
     assert old.claims.set_index("claim").loc[TODAYS_CLAIMS[1], "dense_verdict"] == FAILS
 
