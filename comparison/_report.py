@@ -509,7 +509,7 @@ def _front_words(queue: Queue) -> tuple[str, str]:
 
 
 def _queues_table(analysis: Analysis) -> Table:
-    header = (
+    header: tuple[str, ...] = (
         "source",
         "queue",
         "detectors (downstream first)",
@@ -520,7 +520,7 @@ def _queues_table(analysis: Analysis) -> Table:
         "front speed upstream (km/h)",
         "note",
     )
-    rows = []
+    rows: list[tuple[str, ...]] = []
     for name in analysis.aligned.sources:
         queues = analysis.queues[name]
         if not queues:
@@ -540,6 +540,8 @@ def _queues_table(analysis: Analysis) -> Table:
                     note,
                 )
             )
+    if not any(row[-1] for row in rows):
+        header, rows = header[:-1], [row[:-1] for row in rows]
     note = (
         f"Jammed: {analysis.criteria.describe()}. A queue is a chain of neighbouring jammed "
         "detectors whose onsets do not get earlier going upstream; a front is fitted only "
@@ -715,10 +717,15 @@ def _jams_section(analysis: Analysis) -> Section:
 def _claims_section(analysis: Analysis) -> Section:
     table = _claims_table(analysis)
     if table is None:
-        return Section(
-            "Expectations",
-            lines=("The topology states no expectations, so nothing is judged.",),
-        )
+        varied = sorted({v for v in analysis.variants.values() if v is not None})
+        line = "The topology states no expectations, so nothing is judged."
+        if varied:
+            line = (
+                f"These runs are of variant {', '.join(varied)}, whose road carries no "
+                "expectations of its own, so nothing is judged; name the topology file the "
+                "variant was made from to judge them against its expectations."
+            )
+        return Section("Expectations", lines=(line,))
     lines: tuple[str, ...] = ()
     if analysis.rule_moves:
         lines = (

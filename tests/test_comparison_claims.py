@@ -167,8 +167,10 @@ def test_the_speed_rule_leaves_a_dense_moving_state_out_of_the_claims(topology):
     verdicts = analysis.claims.set_index("claim")["dense_verdict"]
     assert verdicts[TODAYS_CLAIMS[1]] == HOLDS
     assert analysis.rule_moves == (
-        "D10 never jams under Table 1 (dense): holds by speed (D10: no jam); does not hold "
-        "by speed or density (D10 jams at 90 min)",
+        (
+            "D10 never jams under Table 1 (dense): holds by speed (D10: no jam); does not hold "
+            "by speed or density (D10 jams at 90 min)"
+        ),
     )
     old = analyse([source], topology=topology, criteria=JamCriteria(rule="speed_or_density"))
     assert old.claims.set_index("claim").loc[TODAYS_CLAIMS[1], "dense_verdict"] == FAILS
