@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
-from comparison import VARIANTS, applicable_variants, apply_variant, pair_topology
+from comparison import VARIANTS, applicable_variants, apply_variant, pair_topology, run_pair
 from mchca import OptionError, load_topology, topology_from_dict
 from mchca._expectations import VARIANT_NEEDS
 from mchca._topology import packaged_topology_path, read_topology_dict
@@ -69,3 +71,43 @@ def test_pair_topology_applies_the_variant_after_the_overrides():
     assert topology.toll is not None
     assert topology.toll.capacity_veh_h == 2500.0
     assert note["variant"] == "extra_lane"
+
+
+def test_a_variant_pair_is_judged_against_the_file_s_expectations_about_it(tmp_path):
+    pytest.importorskip("sumo_net")
+    text = packaged_topology_path("example_toll.toml").read_text("utf-8")
+    text += """
+[[expectations]]
+kind = "variant_free"
+variant = "no_toll"
+source = "test: without the booth the 5 km road carries 1500 veh/h freely"
+
+[[expectations]]
+kind = "never_jams"
+detectors = ["D1"]
+source = "test"
+"""
+    path = tmp_path / "example.toml"
+    path.write_text(text, "utf-8")
+    short = {
+        "demand.warmup": "600",
+        "demand.periods.0.duration_min": "10",
+        "demand.periods.1.duration_min": "15",
+        "demand.periods.2.duration_min": "10",
+    }
+    report = run_pair(
+        topology_path=path,
+        overrides=short,
+        out_dir=tmp_path / "out",
+        seed=3,
+        car_following="krauss",
+        variant="no_toll",
+        progress=False,
+    )
+    summary = json.loads((report.parent / "summary.json").read_text())
+    claims = {c["claim"]: c for c in summary["claims"]}
+    free = claims["Under no_toll the road stays in free flow"]
+    assert free["scenario"] == "variant no_toll"
+    assert free["ca_verdict"] in {"holds", "does not hold"}  # judged, not n/a
+    assert claims["D1 never jams"]["ca_verdict"] == "n/a"  # about the road as given
+    assert summary["sources"]["ca"]["variant"] == "no_toll"
