@@ -677,14 +677,16 @@ def _per_detector_table(analysis: Analysis) -> Table:
 
 def _what_was_compared(analysis: Analysis) -> Section:
     tables: list[Table | None] = [_sources_table(analysis), _run_counters_table(analysis)]
-    figures: tuple[ReportFigure, ...] = ()
     if analysis.topology is not None:
         tables.append(_parameters_table(analysis.topology))
-        figures = (_layout_figure(analysis.topology),)
     tables.append(_versions_table(analysis))
-    return Section(
-        "What was compared", figures=figures, tables=tuple(t for t in tables if t is not None)
-    )
+    return Section("What was compared", tables=tuple(t for t in tables if t is not None))
+
+
+def _road_section(analysis: Analysis) -> Section | None:
+    if analysis.topology is None:
+        return None
+    return Section("The road", figures=(_layout_figure(analysis.topology),))
 
 
 def _density_section(analysis: Analysis) -> Section:
@@ -748,6 +750,7 @@ def _per_detector_section(analysis: Analysis) -> Section:
 
 SECTION_BUILDERS: tuple[Callable[[Analysis], Section | None], ...] = (
     _what_was_compared,
+    _road_section,
     _density_section,
     _spacetime_section,
     _jams_section,
