@@ -249,6 +249,7 @@ def summary(analysis: Analysis) -> dict[str, Any]:
         "sources": sources,
         "comparisons": {pair.label: _clean(pair.overall) for pair in analysis.pairs},
         "claims": claims,
+        "verdicts_the_former_jam_rule_moves": list(analysis.rule_moves),
     }
 
 
