@@ -43,6 +43,8 @@ from mchca._topology import (
 if TYPE_CHECKING:
     from multiprocessing.connection import Connection
 
+    from comparison._pems import StationMap
+
 
 def pair_topology(
     topology_path: Path | None, overrides: dict[str, str], variant: str | None
@@ -224,7 +226,8 @@ def run_pair(
             source_from_record(ca, out_dir / "ca"),
             dataclasses.replace(load_source(staging / "sumo"), path=out_dir / "sumo"),
         ]
-        analysis = analyse(sources, topology=topology)
+        expectations = load_topology(topology_path, overrides).expectations  # the file's own
+        analysis = analyse(sources, topology=topology, expectations=expectations)
         warmup = note.get("warmup_note", f"{note['warmup_steps']} s as the topology says")
         intro = [
             (
@@ -251,14 +254,20 @@ def run_pair(
 
 
 def report_from_sources(
-    sources: list[Path], *, out_dir: Path, topology_path: Path | None, replace: bool = False
+    sources: list[Path],
+    *,
+    out_dir: Path,
+    topology_path: Path | None,
+    stations: StationMap | None = None,
+    replace: bool = False,
 ) -> Path:
-    """Compare finished runs and observed CSVs (the first is the reference).
+    """Compare finished runs and observed data (the first is the reference).
 
-    Writes the report into ``out_dir`` (refused if it exists and is not empty, unless
-    ``replace``); returns the path of ``report.html``.
+    ``stations`` maps PeMS station files to detectors (comparison/_pems.py). Writes the
+    report into ``out_dir`` (refused if it exists and is not empty, unless ``replace``);
+    returns the path of ``report.html``.
     """
-    loaded = [load_source(Path(p)) for p in sources]
+    loaded = [load_source(Path(p), stations) for p in sources]
     topology = load_topology(topology_path) if topology_path is not None else None
     analysis = analyse(loaded, topology=topology)
     names = ", ".join(s.name for s in analysis.sources)

@@ -36,6 +36,7 @@ from pydantic import (
 
 from mchca import _units
 from mchca._errors import TopologyError
+from mchca._expectations import Expectation, check_expectations
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -293,6 +294,8 @@ class Topology(_Frozen):
     vehicles: Vehicles = Vehicles()
     model: Model = Model()
     demand: Demand
+    expectations: tuple[Expectation, ...] = ()
+    """What the study should show (mchca/_expectations.py); it does not change a run."""
 
     @model_validator(mode="after")
     def _consistent(self) -> Topology:
@@ -305,6 +308,9 @@ class Topology(_Frozen):
         _check_detection(self)
         _check_detectors(self)
         _check_sizes(self)
+        check_expectations(
+            self.expectations, {d.id for d in self.detectors}, has_toll=self.toll is not None
+        )
         return self
 
     # -- derived figures ---------------------------------------------------------------
@@ -362,8 +368,11 @@ class Topology(_Frozen):
         return self.sections[-1] if self.toll is not None else None
 
     def sha256(self) -> str:
-        """Hash of the validated content (stable across formatting and comments)."""
-        return hashlib.sha256(self.model_dump_json().encode()).hexdigest()
+        """Hash of the validated content (stable across formatting and comments).
+
+        The expectations are left out: they say what to look for, not what is run.
+        """
+        return hashlib.sha256(self.model_dump_json(exclude={"expectations"}).encode()).hexdigest()
 
 
 # -- cross-field checks: each raises ValueError("entry.field: what is wrong") -------------
