@@ -203,16 +203,27 @@ def _check_numbers(table: pd.DataFrame, where: str) -> None:
         bad = converted.isna() & table[column].notna()
         if bad.any():
             value = table.loc[bad, column].iloc[0]
-            msg = f"{where}: column {column} holds {value!r}, not a number"
+            row = _row_of(table, bad.to_numpy())
+            msg = f"{where}: {row}, column {column}: {value!r} is not a number"
             raise OptionError(msg)
         table[column] = converted.astype(float)
-        if column != "speed_km_h" and table[column].isna().any():
-            msg = f"{where}: column {column} has empty cells (only speed_km_h may be empty)"
+        empty = table[column].isna().to_numpy()
+        if column != "speed_km_h" and empty.any():
+            msg = (
+                f"{where}: {_row_of(table, empty)}, column {column}: an empty cell (only "
+                "speed_km_h may be empty, where no vehicle passed)"
+            )
+            raise OptionError(msg)
+    for column in DETECTOR_COLUMNS[1:]:
+        infinite = np.isinf(table[column].to_numpy(dtype=float))
+        if infinite.any():
+            msg = f"{where}: {_row_of(table, infinite)}, column {column}: not a finite number"
             raise OptionError(msg)
     for column in QUANTITIES:
-        values = table[column].dropna()
-        if (values < 0).any():
-            msg = f"{where}: column {column} has negative values"
+        values = table[column]
+        negative = (values < 0).to_numpy()
+        if negative.any():
+            msg = f"{where}: {_row_of(table, negative)}, column {column}: a negative value"
             raise OptionError(msg)
         bound = _UPPER_BOUNDS.get(column)
         if bound is not None and (values > bound).any():
@@ -224,6 +235,12 @@ def _check_numbers(table: pd.DataFrame, where: str) -> None:
     if (table["t_end_min"] <= table["t_start_min"]).any():
         msg = f"{where}: some intervals end before they start (t_end_min <= t_start_min)"
         raise OptionError(msg)
+
+
+def _row_of(table: pd.DataFrame, mask: npt.NDArray[np.bool_]) -> str:
+    """The first flagged row, counted as in the file (row 1 = the first line after the header)."""
+    index = int(table.index[np.flatnonzero(mask)[0]])
+    return f"row {index + 1} (line {index + 2})"
 
 
 def _check_interval_grid(table: pd.DataFrame, where: str) -> None:

@@ -849,7 +849,6 @@ def test_sumo_only_fault_is_refused_by_check_and_sumo(
 
 # -- output directories and damaged run files (the lead's run record) -------------------------
 
-LEAD = pytest.mark.xfail(reason="lead: run record", strict=False)
 SHORT_RUN = [
     *("--set", "demand.warmup=100"),
     *("--set", "demand.periods.0.duration_min=2"),
@@ -984,7 +983,6 @@ def test_a_damaged_run_file_is_named(
 OBSERVED_FAULTS = [("inf flow", "inf"), ("negative flow", "-5")]
 
 
-@LEAD
 @pytest.mark.parametrize(("case", "value"), OBSERVED_FAULTS, ids=[o[0] for o in OBSERVED_FAULTS])
 def test_report_refuses_bad_observed_flows_naming_row_and_column(
     case, value, finished_run: Path, tmp_path: Path, capsys

@@ -80,7 +80,9 @@ def test_refuses_duplicate_rows_and_text_in_number_columns():
         check_table(pd.concat([raw, raw.iloc[:1]]), "obs.csv")
     raw["flow_veh_h"] = raw["flow_veh_h"].astype(object)
     raw.loc[3, "flow_veh_h"] = "lots"
-    with pytest.raises(OptionError, match=r"obs\.csv: column flow_veh_h holds 'lots'"):
+    with pytest.raises(
+        OptionError, match=r"obs\.csv: row 4 \(line 5\), column flow_veh_h: 'lots' is not"
+    ):
         check_table(raw, "obs.csv")
 
 
