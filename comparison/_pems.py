@@ -24,14 +24,14 @@ from the entrance of the modelled road). Conversions:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
 from mchca._errors import OptionError
-from mchca._output import DETECTOR_COLUMNS
+from mchca._output import DETECTOR_COLUMNS, read_csv_file
 from mchca._units import mph_to_km_h, occupancy_to_veh_km
 
 if TYPE_CHECKING:
@@ -87,7 +87,9 @@ def read_station_map(path: Path, effective_length_m: float | None = None) -> Sta
 
     ``effective_length_m`` defaults to ``EFFECTIVE_VEHICLE_LENGTH_M``.
     """
-    table = _read_csv(path, "station map CSV", dtype={"station": str, "detector": str})
+    table = read_csv_file(
+        path, "station map CSV", error=OptionError, dtype={"station": str, "detector": str}
+    )
     missing = [c for c in _MAP_COLUMNS if c not in table.columns]
     if missing:
         msg = (
@@ -192,20 +194,10 @@ def read_pems_stations(path: Path, stations: StationMap) -> pd.DataFrame:
     return table.loc[:, list(DETECTOR_COLUMNS)]
 
 
-def _read_csv(path: Path, what: str, **options: Any) -> pd.DataFrame:  # noqa: ANN401 - pandas options
-    """Read a CSV; a missing or unreadable file is a one-line OptionError naming ``what``."""
-    try:
-        return pd.read_csv(path, **options)
-    except FileNotFoundError:
-        msg = f"{path}: no such file (expected a {what})"
-        raise OptionError(msg) from None
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        msg = f"{path}: not a {what} ({err})"
-        raise OptionError(msg) from None
-
-
 def _read_rows(path: Path) -> pd.DataFrame:
-    raw = _read_csv(path, "PeMS station file", header=None, dtype=str, skipinitialspace=True)
+    raw = read_csv_file(
+        path, "PeMS station file", error=OptionError, header=None, dtype=str, skipinitialspace=True
+    )
     if raw.shape[1] < len(PEMS_COLUMNS):
         msg = (
             f"{path}: {raw.shape[1]} columns; a PeMS station_5min file has at least "

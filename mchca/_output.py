@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from mchca._errors import OutputError, OutputExistsError, RunDirError
+from mchca._errors import MchcaError, OutputError, OutputExistsError, RunDirError
 
 DETECTOR_COLUMNS = (
     "detector",
@@ -240,22 +240,36 @@ def write_detectors_csv(table: pd.DataFrame, path: Path) -> None:
     table.loc[:, list(DETECTOR_COLUMNS)].to_csv(path, index=False, float_format="%.6g")
 
 
-def read_detectors_csv(path: str | Path) -> pd.DataFrame:
-    """Read a ``detectors.csv``; a missing or malformed file is a :class:`RunDirError`."""
+def read_csv_file(
+    path: str | Path,
+    what: str,
+    *,
+    error: type[MchcaError] = RunDirError,
+    **options: Any,  # noqa: ANN401 - pandas options
+) -> pd.DataFrame:
+    """Read a CSV file; a missing, unreadable or malformed one is a one-line ``error``.
+
+    ``what`` says what the file should have been (``detector CSV``, ``PeMS station file``).
+    """
     file = Path(path)
     try:
-        table = pd.read_csv(file, dtype={"detector": str})
+        return pd.read_csv(file, **options)
     except FileNotFoundError:
-        msg = f"{file}: no such file"
-        raise RunDirError(msg) from None
+        msg = f"{file}: no such file (expected a {what})"
+        raise error(msg) from None
     except IsADirectoryError:
-        msg = f"{file}: is a directory, not a detector CSV file"
-        raise RunDirError(msg) from None
+        msg = f"{file}: is a directory, not a {what}"
+        raise error(msg) from None
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        msg = f"{file}: not a detector CSV ({err})"
-        raise RunDirError(msg) from None
+        msg = f"{file}: not a {what} ({err})"
+        raise error(msg) from None
+
+
+def read_detectors_csv(path: str | Path) -> pd.DataFrame:
+    """Read a ``detectors.csv``; a missing or malformed file is a :class:`RunDirError`."""
+    table = read_csv_file(path, "detector CSV", dtype={"detector": str})
     try:
-        check_detector_table(table, str(file))
+        check_detector_table(table, str(path))
     except ValueError as err:
         raise RunDirError(str(err)) from None
     return table
