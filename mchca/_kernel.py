@@ -15,7 +15,10 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numba import njit, uint64
+from llvmlite import ir
+from numba import njit, types, uint64
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 FAR = 1 << 40
 """A gap that never binds (cells)."""
@@ -58,6 +61,10 @@ RECORDERS = (
 )
 """Order of the accumulator arrays passed to :func:`movement` as one tuple."""
 
+PHASES = ("ramps", "lane_changes", "entries", "movement")
+"""Phases of one open-road step, in order: the slots of ``phase_cycles`` in
+:func:`advance_road` (benchmarks/ca_profile.py reads them)."""
+
 SATURATION_CELLS = 5
 """An exit lane counts as saturated while its leader is within this many cells of the end."""
 
@@ -66,6 +73,19 @@ def seed_stream(rng: np.random.Generator) -> np.ndarray:
     """The kernel's random stream state (4 x uint64, not all zero), drawn from ``rng``."""
     state = rng.integers(1, np.iinfo(np.uint64).max, size=4, dtype=np.uint64, endpoint=True)
     return state.astype(np.uint64)
+
+
+@intrinsic
+def _cycle_counter(typingctx: Any) -> Any:  # noqa: ARG001 - numba's intrinsic signature
+    """The CPU's cycle counter (rdtsc on x86): about 25 cycles a read, for phase timing."""
+    sig = types.int64()
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:  # noqa: ARG001
+        fnty = ir.FunctionType(ir.IntType(64), [])
+        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.readcyclecounter")
+        return builder.call(fn, [])
+
+    return sig, codegen
 
 
 @njit(cache=True, inline="always")
@@ -809,27 +829,49 @@ def advance_road(
     next_id: np.ndarray,
     rs: np.ndarray,
     counters: np.ndarray,
+    phase_cycles: np.ndarray,
 ) -> None:
-    """Advance the open road ``steps`` whole steps (boundaries, ramps, two sub-steps)."""
+    """Advance the open road ``steps`` whole steps (boundaries, ramps, two sub-steps).
+
+    ``phase_cycles``: empty, or one slot per PHASES entry that accumulates the cycle
+    counter's ticks spent in that phase (two counter reads per phase and step: noise).
+    """
     cells = vlimit.shape[0]
+    timed = phase_cycles.shape[0] > 0
     for _ in range(steps):
+        if timed:
+            t0 = _cycle_counter()
         ramps(
             pos, vel, typ, vid, n, on_ramps, q_on, on_backlog, off_ramps, q_off,
             lane_ok, obstacle, exit_lane, vmax, slow_share, queue, cells, next_id, rs,
             counters,
         )  # fmt: skip
+        if timed:
+            t1 = _cycle_counter()
+            phase_cycles[0] += t1 - t0
+            t0 = t1
         if multilane == 1:
             lane_changes(
                 pos, vel, typ, vid, n, buf_pos, buf_vel, buf_typ, buf_vid, scratch, arrivals,
                 n_arr, lane_ok, obstacle, exit_lane, keep_lane, antic, cells, overtaker_first,
                 counters,
             )  # fmt: skip
+        if timed:
+            t1 = _cycle_counter()
+            phase_cycles[1] += t1 - t0
+            t0 = t1
         place_entries(
             pos, vel, typ, vid, n, entry_lanes, q_in, entry_backlog, vmax, vmax_all,
             slow_share, queue, next_id, rs, counters,
         )  # fmt: skip
+        if timed:
+            t1 = _cycle_counter()
+            phase_cycles[2] += t1 - t0
+            t0 = t1
         movement(
             pos, vel, typ, vid, n, buf_pos, buf_vel, buf_typ, buf_vid, scratch, lane_scratch,
             obstacle, vlimit, exit_lane, q_out, vmax, antic, R, update, ban, ban_min, queue,
             entry_backlog, cells, det_offset, record, recorders, rs, counters,
         )  # fmt: skip
+        if timed:
+            phase_cycles[3] += _cycle_counter() - t0

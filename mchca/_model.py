@@ -25,6 +25,11 @@ if TYPE_CHECKING:
 _advance_road: Callable[..., None] = _kernel.advance_road
 _lane_changes: Callable[..., None] = _kernel.lane_changes
 
+PHASE_CYCLES = np.zeros(0, np.int64)
+"""Where :meth:`Simulation.advance` accumulates the kernel's per-phase cycle counts: empty
+(no timing) unless a profiler (benchmarks/ca_profile.py) puts one slot per
+``_kernel.PHASES`` entry here."""
+
 NO_LIMIT = 1 << 20
 """Speed limit (cells/step) of a section without one."""
 
@@ -394,7 +399,7 @@ class Simulation:
             queue, ban, ban_min, overtaker_first,
             1 if self.layout.lanes > 1 and lane_changes else 0,
             self._det_offset, 1 if record else 0, self._recorders, self._next_id, self._stream,
-            self.counters,
+            self.counters, PHASE_CYCLES,
         )  # fmt: skip
 
     def lane_change_substep(self) -> None:
