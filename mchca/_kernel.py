@@ -726,13 +726,20 @@ def movement(
             if ban == 1 and left < lanes:
                 while j < n[left] and pos[left, j] >= x:
                     j += 1
-                if j > 0:
-                    vl = newv[left, j - 1]
+                # Every left-lane vehicle at or ahead within reach counts, not only the
+                # nearest: a slow one level with me must not hide a banned one ahead of it
+                # (the issue-12 audit's two violations). New positions keep the lane's
+                # order, so the nearest banned one binds.
+                i = j - 1
+                while i >= 0 and pos[left, i] <= x + v:
+                    vl = newv[left, i]
                     if vl >= ban_min:
-                        allowed = pos[left, j - 1] + vl - x
+                        allowed = pos[left, i] + vl - x
                         if v > allowed:
                             v = allowed
                             counters[BAN_INTERVENTIONS] += 1
+                        break
+                    i -= 1
             newv[lane, k] = v
             x_new = x + v
             counters[VEHICLE_UPDATES] += 1
