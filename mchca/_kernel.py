@@ -94,12 +94,13 @@ def _rotl(x: Any, k: Any) -> Any:
 
 
 @njit(cache=True, inline="always")
-def uniform(rs: np.ndarray) -> float:
-    """Next draw in [0, 1) from the xoshiro256+ stream ``rs`` (advanced in place)."""
-    s0 = rs[0]
-    s1 = rs[1]
-    s2 = rs[2]
-    s3 = rs[3]
+def _xoshiro(s0: Any, s1: Any, s2: Any, s3: Any) -> tuple[float, Any, Any, Any, Any]:
+    """One xoshiro256+ draw in [0, 1) and the advanced state (four uint64 words).
+
+    Hot loops keep the state in local variables (registers) and store it back once: as
+    array elements it is stored and reloaded every draw (the compiler cannot rule out
+    that another array aliases it), about 4 ns per vehicle-update of the default study.
+    """
     result = s0 + s3
     t = s1 << uint64(17)
     s2 ^= s0
@@ -108,22 +109,43 @@ def uniform(rs: np.ndarray) -> float:
     s0 ^= s3
     s2 ^= t
     s3 = _rotl(s3, uint64(45))
+    return float(result >> uint64(11)) * (1.0 / 9007199254740992.0), s0, s1, s2, s3
+
+
+@njit(cache=True, inline="always")
+def uniform(rs: np.ndarray) -> float:
+    """Next draw in [0, 1) from the xoshiro256+ stream ``rs`` (advanced in place)."""
+    u, s0, s1, s2, s3 = _xoshiro(rs[0], rs[1], rs[2], rs[3])
     rs[0] = s0
     rs[1] = s1
     rs[2] = s2
     rs[3] = s3
-    return float(result >> uint64(11)) * (1.0 / 9007199254740992.0)
+    return u
+
+
+@njit(cache=True, inline="always")
+def _accelerate_randomise_s(
+    v: int, vmax_local: int, R: float, s0: Any, s1: Any, s2: Any, s3: Any
+) -> tuple[int, Any, Any, Any, Any]:
+    """R1 then R2: v -> min(v + 1, vmax_local), then v -> v - 1 with probability R.
+
+    Branch-free (one draw per vehicle, whatever its speed): several times faster compiled.
+    Returns the speed and the advanced random state (see :func:`_xoshiro`).
+    """
+    u = min(v + 1, vmax_local)
+    r, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
+    return u - int(r < R and u > 0), s0, s1, s2, s3
 
 
 @njit(cache=True, inline="always")
 def _accelerate_randomise(v: int, vmax_local: int, R: float, rs: np.ndarray) -> int:
-    """R1 then R2: v -> min(v + 1, vmax_local), then v -> v - 1 with probability R.
-
-    Branch-free (one draw per vehicle, whatever its speed): several times faster compiled.
-    """
-    u = min(v + 1, vmax_local)
-    dawdle = uniform(rs) < R
-    return u - int(dawdle and u > 0)
+    """:func:`_accelerate_randomise_s` on the stream ``rs`` (advanced in place)."""
+    u, s0, s1, s2, s3 = _accelerate_randomise_s(v, vmax_local, R, rs[0], rs[1], rs[2], rs[3])
+    rs[0] = s0
+    rs[1] = s1
+    rs[2] = s2
+    rs[3] = s3
+    return u
 
 
 # ==========================================================================================
@@ -383,12 +405,7 @@ def lane_changes(
     pos: np.ndarray,
     vel: np.ndarray,
     typ: np.ndarray,
-    vid: np.ndarray,
     n: np.ndarray,
-    buf_pos: np.ndarray,
-    buf_vel: np.ndarray,
-    buf_typ: np.ndarray,
-    buf_vid: np.ndarray,
     target: np.ndarray,
     arrivals: np.ndarray,
     n_arr: np.ndarray,
@@ -411,8 +428,11 @@ def lane_changes(
     the one moving left), the other stays. Where ``keep_lane[x]`` is 1 (the toll plaza,
     unless ``plaza_keep_right``), vehicles do not return right: queues spread over the booths.
 
-    ``arrivals[2 * l + s, :]`` lists, downstream first, the indices (in their own lane) of
-    the vehicles moving into lane l from the right (s = 0) and from the left (s = 1).
+    Only decisions are written: ``target[l, k]`` (the lane of entry k of lane l after the
+    sub-step) and ``arrivals[2 * l + s, :]``, downstream first, the indices (in their own
+    lane) of the vehicles moving into lane l from the right (s = 0) and from the left
+    (s = 1). The lists are merged where they are next read (:func:`_merge_next`): a
+    separate rebuild pass copied every vehicle twice, 10 to 12 % of the default study.
     """
     lanes = n.shape[0]
     n_arr[:] = 0
@@ -420,6 +440,9 @@ def lane_changes(
         m = n[lane]
         left = lane + 1
         right = lane - 1
+        # counts of the neighbour lanes, read once (stores to target/arrivals could alias)
+        m_left = n[left] if left < lanes else 0
+        m_right = n[right] if right >= 0 else 0
         jl = 0  # pointers: entries 0..j-1 of that lane lie at or ahead of x
         jr = 0
         for k in range(m):
@@ -441,6 +464,7 @@ def lane_changes(
                     if v <= ds_own or left >= lanes:
                         continue
                     other = left
+                    m_other = m_left
                     needed = v
                     j = jl
                 else:
@@ -449,11 +473,12 @@ def lane_changes(
                     if v > 0 and ds_own < 3 * v and v <= ds_own:
                         break
                     other = right
+                    m_other = m_right
                     needed = 3 * v
                     j = jr
                 if lane_ok[other, x] == 0:
                     continue
-                while j < n[other] and pos[other, j] >= x:
+                while j < m_other and pos[other, j] >= x:
                     j += 1
                 if side == 0:
                     jl = j
@@ -469,13 +494,18 @@ def lane_changes(
                 if v > 0 and ds_t < needed:
                     continue
                 # the follower on the target lane must not have to brake: d_su^s >= v_su
-                if j < n[other] and x - pos[other, j] - 1 + antic[typ[other, j], v] < vel[other, j]:
+                if j < m_other and x - pos[other, j] - 1 + antic[typ[other, j], v] < vel[other, j]:
                     continue
                 target[lane, k] = other
                 slot = 2 * other + side
                 arrivals[slot, n_arr[slot]] = k
                 n_arr[slot] += 1
                 break
+    changes_left = 0
+    changes_right = 0
+    for lane in range(lanes):
+        changes_left += n_arr[2 * lane]
+        changes_right += n_arr[2 * lane + 1]
     # Conflicts: the same cell wanted from the right (a left move) and from the left.
     for lane in range(1, lanes - 1):
         a = 2 * lane
@@ -491,61 +521,16 @@ def lane_changes(
                 counters[CONFLICTS] += 1
                 if overtaker_first == 1:
                     target[lane + 1, arrivals[b, ib]] = lane + 1
+                    changes_right -= 1
                 else:
                     target[lane - 1, arrivals[a, ia]] = lane - 1
-    # Rebuild the lists that changed: stayers merged with arrivals, downstream first.
-    changes_left = 0
-    changes_right = 0
-    for lane in range(lanes):
-        if not _touched(lane, lanes, n_arr):
-            continue
-        a = 2 * lane
-        b = 2 * lane + 1
-        ia = _next_arrival(arrivals, n_arr, target, a, 0, lane - 1, lane)
-        ib = _next_arrival(arrivals, n_arr, target, b, 0, lane + 1, lane)
-        xa = pos[lane - 1, arrivals[a, ia]] if ia < n_arr[a] else -FAR
-        xb = pos[lane + 1, arrivals[b, ib]] if ib < n_arr[b] else -FAR
-        out = 0
-        m = n[lane]
-        for k in range(m + 1):
-            x = pos[lane, k] if k < m else -FAR + 1
-            if k < m and target[lane, k] != lane:
-                continue
-            while xa > x or xb > x:
-                if xa > xb:
-                    src, idx = lane - 1, arrivals[a, ia]
-                    ia = _next_arrival(arrivals, n_arr, target, a, ia + 1, lane - 1, lane)
-                    xa = pos[lane - 1, arrivals[a, ia]] if ia < n_arr[a] else -FAR
-                    changes_left += 1
-                else:
-                    src, idx = lane + 1, arrivals[b, ib]
-                    ib = _next_arrival(arrivals, n_arr, target, b, ib + 1, lane + 1, lane)
-                    xb = pos[lane + 1, arrivals[b, ib]] if ib < n_arr[b] else -FAR
-                    changes_right += 1
-                buf_pos[lane, out] = pos[src, idx]
-                buf_vel[lane, out] = vel[src, idx]
-                buf_typ[lane, out] = typ[src, idx]
-                buf_vid[lane, out] = vid[src, idx]
-                out += 1
-            if k == m:
-                break
-            buf_pos[lane, out] = x
-            buf_vel[lane, out] = vel[lane, k]
-            buf_typ[lane, out] = typ[lane, k]
-            buf_vid[lane, out] = vid[lane, k]
-            out += 1
-        target[lane, m] = out  # new count, kept past the lane's entries until all merged
-    for lane in range(lanes):
-        if not _touched(lane, lanes, n_arr):
-            continue
-        m = target[lane, n[lane]]
-        n[lane] = m
-        pos[lane, :m] = buf_pos[lane, :m]
-        vel[lane, :m] = buf_vel[lane, :m]
-        typ[lane, :m] = buf_typ[lane, :m]
-        vid[lane, :m] = buf_vid[lane, :m]
+                    changes_left -= 1
     counters[CHANGES_LEFT] += changes_left
     counters[CHANGES_RIGHT] += changes_right
+
+
+NONE = -FAR
+"""Position of an exhausted source in :func:`_merge_next` (below every cell)."""
 
 
 @njit(cache=True, inline="always")
@@ -566,22 +551,155 @@ def _next_arrival(
 
 
 @njit(cache=True, inline="always")
-def _touched(lane: int, lanes: int, n_arr: np.ndarray) -> bool:
-    """Whether any vehicle was to move into or out of ``lane`` (its list was rebuilt)."""
-    if n_arr[2 * lane] > 0 or n_arr[2 * lane + 1] > 0:
-        return True
-    if lane - 1 >= 0 and n_arr[2 * (lane - 1) + 1] > 0:
-        return True
-    return lane + 1 < lanes and n_arr[2 * (lane + 1)] > 0
+def _next_stayer(target: np.ndarray, lane: int, start: int, m: int, changes: int) -> int:
+    """Index of the next entry of ``lane`` from ``start`` that stays in it (all if no
+    lane changes were decided this step)."""
+    k = start
+    while changes == 1 and k < m and target[lane, k] != lane:
+        k += 1
+    return k
+
+
+@njit(cache=True, inline="always")
+def _merge_next(
+    pos: np.ndarray,
+    target: np.ndarray,
+    arrivals: np.ndarray,
+    n_arr: np.ndarray,
+    changes: int,
+    lane: int,
+    m: int,
+    ks: int,
+    ia: int,
+    ib: int,
+) -> tuple[int, int, int, int, int]:
+    """The next vehicle (downstream first) of ``lane`` after the lane-change decisions.
+
+    Three sorted sources are merged: the lane's own stayers (pointer ``ks``), arrivals
+    from the right (slot 2 lane, pointer ``ia``) and from the left (slot 2 lane + 1,
+    ``ib``). Returns (source lane, index there, ks, ia, ib); source -1 when all are used.
+    """
+    xs = pos[lane, ks] if ks < m else NONE
+    a = 2 * lane
+    xa = pos[lane - 1, arrivals[a, ia]] if ia < n_arr[a] else NONE
+    xb = pos[lane + 1, arrivals[a + 1, ib]] if ib < n_arr[a + 1] else NONE
+    if xs > xa and xs > xb:
+        return lane, ks, _next_stayer(target, lane, ks + 1, m, changes), ia, ib
+    if xa > xb:
+        nxt = _next_arrival(arrivals, n_arr, target, a, ia + 1, lane - 1, lane)
+        return lane - 1, arrivals[a, ia], ks, nxt, ib
+    if xb > NONE:
+        nxt = _next_arrival(arrivals, n_arr, target, a + 1, ib + 1, lane + 1, lane)
+        return lane + 1, arrivals[a + 1, ib], ks, ia, nxt
+    return -1, 0, ks, ia, ib
+
+
+@njit(cache=True, inline="always")
+def _merge_start(
+    n: np.ndarray,
+    target: np.ndarray,
+    arrivals: np.ndarray,
+    n_arr: np.ndarray,
+    changes: int,
+    lane: int,
+) -> tuple[int, int, int]:
+    """The pointers (ks, ia, ib) of :func:`_merge_next` at the head of ``lane``."""
+    a = 2 * lane
+    return (
+        _next_stayer(target, lane, 0, n[lane], changes),
+        _next_arrival(arrivals, n_arr, target, a, 0, lane - 1, lane),
+        _next_arrival(arrivals, n_arr, target, a + 1, 0, lane + 1, lane),
+    )
 
 
 @njit(cache=True)
-def place_entries(
+def _merged_tail(
+    pos: np.ndarray,
+    n: np.ndarray,
+    target: np.ndarray,
+    arrivals: np.ndarray,
+    n_arr: np.ndarray,
+    changes: int,
+    lane: int,
+) -> int:
+    """Cell of the last (most upstream) vehicle of ``lane`` after the decisions; FAR if none."""
+    k = n[lane] - 1
+    while changes == 1 and k >= 0 and target[lane, k] != lane:
+        k -= 1
+    last = pos[lane, k] if k >= 0 else FAR
+    for side in range(2):
+        slot = 2 * lane + side
+        src = lane - 1 if side == 0 else lane + 1
+        i = n_arr[slot] - 1
+        while i >= 0 and target[src, arrivals[slot, i]] != lane:
+            i -= 1
+        if i >= 0:
+            last = min(last, pos[src, arrivals[slot, i]])
+    return last
+
+
+@njit(cache=True)
+def apply_lane_changes(
     pos: np.ndarray,
     vel: np.ndarray,
     typ: np.ndarray,
     vid: np.ndarray,
     n: np.ndarray,
+    buf_pos: np.ndarray,
+    buf_vel: np.ndarray,
+    buf_typ: np.ndarray,
+    buf_vid: np.ndarray,
+    target: np.ndarray,
+    arrivals: np.ndarray,
+    n_arr: np.ndarray,
+) -> None:
+    """Carry out decided lane changes in the lists (only :meth:`lane_change_substep`: the
+    kernel's own step merges them in the movement pass)."""
+    lanes = n.shape[0]
+    new_n = np.empty(lanes, np.int64)
+    for lane in range(lanes):
+        ks, ia, ib = _merge_start(n, target, arrivals, n_arr, 1, lane)
+        out = 0
+        while True:
+            src, k, ks, ia, ib = _merge_next(pos, target, arrivals, n_arr, 1, lane, n[lane], ks, ia, ib)
+            if src < 0:
+                break
+            buf_pos[lane, out] = pos[src, k]
+            buf_vel[lane, out] = vel[src, k]
+            buf_typ[lane, out] = typ[src, k]
+            buf_vid[lane, out] = vid[src, k]
+            out += 1
+        new_n[lane] = out
+    for lane in range(lanes):
+        m = new_n[lane]
+        n[lane] = m
+        pos[lane, :m] = buf_pos[lane, :m]
+        vel[lane, :m] = buf_vel[lane, :m]
+        typ[lane, :m] = buf_typ[lane, :m]
+        vid[lane, :m] = buf_vid[lane, :m]
+
+
+# Rows of ``lane_scratch`` (int64, (LANE_ROWS, lanes)).
+BLOCKED = 0  # the exit lane's boundary cell is occupied this step
+SATURATED = 1  # a vehicle waits within SATURATION_CELLS of the end
+MERGED = 2  # vehicles in the lane's movement-time list (newv/mpos rows)
+ENTRY = 3  # 1 if a vehicle enters the lane's mini-system this step; then:
+ENTRY_X = 4
+ENTRY_V = 5
+ENTRY_TYPE = 6
+ENTRY_ID = 7
+LANE_ROWS = 8
+
+
+@njit(cache=True)
+def place_entries(
+    pos: np.ndarray,
+    n: np.ndarray,
+    target: np.ndarray,
+    arrivals: np.ndarray,
+    n_arr: np.ndarray,
+    changes: int,
+    lane_scratch: np.ndarray,
     entry_lanes: int,
     q_in: float,
     backlog: np.ndarray,
@@ -597,8 +715,11 @@ def place_entries(
 
     With probability q_in a vehicle arrives; with ``queue`` it waits in the lane's entry
     queue until there is room. It is placed with v = its vmax, at least vmax empty cells
-    behind the lane's last vehicle and as close to the road as that allows.
+    behind the lane's last vehicle (after the lane-change decisions) and as close to the
+    road as that allows. It is noted in ``lane_scratch`` (rows ENTRY..ENTRY_ID) and joins
+    the lane's tail in the movement pass.
     """
+    lane_scratch[ENTRY, :] = 0
     for lane in range(entry_lanes):
         arrived = uniform(rs) < q_in
         if arrived:
@@ -607,14 +728,18 @@ def place_entries(
         if backlog[lane] == 0 or (queue == 0 and not arrived):
             continue
         t = _draw_type(slow_share, rs)
-        last = pos[lane, n[lane] - 1] if n[lane] > 0 else FAR
+        last = _merged_tail(pos, n, target, arrivals, n_arr, changes, lane)
         x0 = min(-1, last - vmax[t] - 1)
         if x0 < -(vmax_all + 1):
             if queue == 0:
                 backlog[lane] -= 1
                 counters[DROPPED_ENTRANCE] += 1
             continue
-        _insert_at(pos, vel, typ, vid, n, lane, n[lane], x0, vmax[t], t, next_id[0])
+        lane_scratch[ENTRY, lane] = 1
+        lane_scratch[ENTRY_X, lane] = x0
+        lane_scratch[ENTRY_V, lane] = vmax[t]
+        lane_scratch[ENTRY_TYPE, lane] = t
+        lane_scratch[ENTRY_ID, lane] = next_id[0]
         next_id[0] += 1
 
 
@@ -625,11 +750,16 @@ def movement(
     typ: np.ndarray,
     vid: np.ndarray,
     n: np.ndarray,
-    buf_pos: np.ndarray,
-    buf_vel: np.ndarray,
-    buf_typ: np.ndarray,
-    buf_vid: np.ndarray,
+    out_pos: np.ndarray,
+    out_vel: np.ndarray,
+    out_typ: np.ndarray,
+    out_vid: np.ndarray,
+    target: np.ndarray,
+    arrivals: np.ndarray,
+    n_arr: np.ndarray,
+    changes: int,
     newv: np.ndarray,
+    mpos: np.ndarray,
     lane_scratch: np.ndarray,
     obstacle: np.ndarray,
     vlimit: np.ndarray,
@@ -652,10 +782,14 @@ def movement(
 ) -> None:
     """Sub-step 2: R1-R4 for every vehicle, downstream first, lanes from the left.
 
+    Each lane's vehicles are read from ``pos``.. merged with the decided lane changes and
+    the new entry (:func:`_merge_next`), and written, moved, to ``out_pos``..: the caller
+    swaps the two sets each step instead of copying (4 to 5 % of the default study).
     The right boundary cell of each exit lane is occupied with probability q_out; a
     vehicle that can reach it while it is empty leaves. With the overtaking ban, a vehicle
-    may not end the step ahead of the nearest vehicle ahead on the lane to its left while
-    that vehicle moves at >= ``ban_min`` (its new position is known: lanes go left first).
+    may not end the step ahead of any vehicle at or ahead of it on the lane to its left
+    that moves at >= ``ban_min`` (their moves are known: lanes go left first; ``mpos`` and
+    ``newv`` keep each lane's start cells and new speeds in merged order).
     ``recorders`` holds the accumulators (see RECORDERS): detector occupancy, speed sums
     and crossings; the space-time grid (only when ``record``); and, per exit lane, the
     steps with a vehicle waiting within SATURATION_CELLS of the end and the exits in
@@ -677,86 +811,136 @@ def movement(
     lanes = n.shape[0]
     n_det = det_start.shape[0]
     # Right boundary first (before the vehicle update).
-    blocked = lane_scratch[0]
-    saturated = lane_scratch[1]
-    new_n = lane_scratch[2]
-    blocked[:] = 0
-    saturated[:] = 0
     for lane in range(lanes):
+        lane_scratch[BLOCKED, lane] = 0
+        lane_scratch[SATURATED, lane] = 0
         if exit_lane[lane] == 1:
             if q_out[lane] > 0.0 and uniform(rs) < q_out[lane]:
-                blocked[lane] = 1
-            if n[lane] > 0 and pos[lane, 0] >= cells - SATURATION_CELLS:
-                saturated[lane] = 1
+                lane_scratch[BLOCKED, lane] = 1
+            ks, ia, ib = _merge_start(n, target, arrivals, n_arr, changes, lane)
+            src, k, _, _, _ = _merge_next(pos, target, arrivals, n_arr, changes, lane, n[lane], ks, ia, ib)
+            if src >= 0 and pos[src, k] >= cells - SATURATION_CELLS:
+                lane_scratch[SATURATED, lane] = 1
                 sat_steps[lane] += 1
-    new_n = np.empty(lanes, np.int64)
+    s0, s1, s2, s3 = rs[0], rs[1], rs[2], rs[3]
+    # Counted in locals, stored once: an array element in the loop is a store and a
+    # reload per vehicle.
+    updates = 0
+    exited = 0
+    inserted = 0
+    dropped = 0
     for lane in range(lanes - 1, -1, -1):
         m = n[lane]
         left = lane + 1
+        ban_here = ban == 1 and left < lanes
+        m_left = lane_scratch[MERGED, left] if left < lanes else 0
+        free_exit = exit_lane[lane] == 1 and lane_scratch[BLOCKED, lane] == 0
+        saturated = lane_scratch[SATURATED, lane]
+        entry = lane_scratch[ENTRY, lane]
+        ks, ia, ib = _merge_start(n, target, arrivals, n_arr, changes, lane)
+        a = 2 * lane
+        na = n_arr[a]
+        nb = n_arr[a + 1]
+        xs = pos[lane, ks] if ks < m else NONE
+        xa = pos[lane - 1, arrivals[a, ia]] if ia < na else NONE
+        xb = pos[lane + 1, arrivals[a + 1, ib]] if ib < nb else NONE
         j = 0  # pointer into the left lane (entries 0..j-1 at or ahead of x)
+        idx = 0  # position in this lane's merged list
         out = 0
-        for k in range(m):
-            x = pos[lane, k]
-            v_old = vel[lane, k]
-            t = typ[lane, k]
+        x_pred = 0  # the predecessor's cell, old and new speed (idx > 0)
+        v_pred_old = 0
+        v_pred_new = 0
+        while True:
+            if xs > xa and xs > xb:
+                src = lane
+                k = ks
+                ks += 1
+                while changes == 1 and ks < m and target[lane, ks] != lane:
+                    ks += 1
+                xs = pos[lane, ks] if ks < m else NONE
+            elif xa > xb:
+                src = lane - 1
+                k = arrivals[a, ia]
+                ia = _next_arrival(arrivals, n_arr, target, a, ia + 1, lane - 1, lane)
+                xa = pos[lane - 1, arrivals[a, ia]] if ia < na else NONE
+            elif xb > NONE:
+                src = lane + 1
+                k = arrivals[a + 1, ib]
+                ib = _next_arrival(arrivals, n_arr, target, a + 1, ib + 1, lane + 1, lane)
+                xb = pos[lane + 1, arrivals[a + 1, ib]] if ib < nb else NONE
+            else:
+                src = -1
+                k = 0
+            if src >= 0:
+                x = pos[src, k]
+                v_old = vel[src, k]
+                t = typ[src, k]
+                ident = vid[src, k]
+            elif entry == 1:
+                entry = 0
+                x = lane_scratch[ENTRY_X, lane]
+                v_old = lane_scratch[ENTRY_V, lane]
+                t = lane_scratch[ENTRY_TYPE, lane]
+                ident = lane_scratch[ENTRY_ID, lane]
+            else:
+                break
             limit = vlimit[x] if x >= 0 else vlimit[0]
-            u = _accelerate_randomise(v_old, min(vmax[t], limit), R, rs)
-            # predecessor
-            if k > 0:
-                d = pos[lane, k - 1] - x - 1
-                vp_new = newv[lane, k - 1]
-                vp_old = vel[lane, k - 1]
-                has_pred = True
+            u, s0, s1, s2, s3 = _accelerate_randomise_s(
+                v_old, min(vmax[t], limit), R, s0, s1, s2, s3
+            )
+            if idx > 0:
+                d = x_pred - x - 1
+                if update == UPDATE_ORDERED:
+                    v = min(u, d + antic[t, v_pred_new])
+                else:
+                    v = min(u, d + antic[t, v_pred_old])
+                    if v > d + v_pred_new:
+                        v = d + v_pred_new
+                        counters[CLAMPS] += 1
             else:
-                has_pred = False
-                vp_new = 0
-                vp_old = 0
-                d = FAR if exit_lane[lane] == 1 and blocked[lane] == 0 else cells - x - 1
-            if update == UPDATE_ORDERED:
-                v = min(u, d + antic[t, vp_new])
-            else:
-                v = min(u, d + antic[t, vp_old])
-                if has_pred and v > d + vp_new:
-                    v = d + vp_new
-                    counters[CLAMPS] += 1
+                v = min(u, FAR if free_exit else cells - x - 1)
             if x >= 0:
                 v = min(v, obstacle[lane, x + 1] - x - 1)
             else:
                 v = min(v, obstacle[lane, 0] - x - 1)
-            if ban == 1 and left < lanes:
-                while j < n[left] and pos[left, j] >= x:
+            if ban_here:
+                while j < m_left and mpos[left, j] >= x:
                     j += 1
                 # Every left-lane vehicle at or ahead within reach counts, not only the
                 # nearest: a slow one level with me must not hide a banned one ahead of it
                 # (the issue-12 audit's two violations). New positions keep the lane's
                 # order, so the nearest banned one binds.
                 i = j - 1
-                while i >= 0 and pos[left, i] <= x + v:
+                while i >= 0 and mpos[left, i] <= x + v:
                     vl = newv[left, i]
                     if vl >= ban_min:
-                        allowed = pos[left, i] + vl - x
+                        allowed = mpos[left, i] + vl - x
                         if v > allowed:
                             v = allowed
                             counters[BAN_INTERVENTIONS] += 1
                         break
                     i -= 1
-            newv[lane, k] = v
+            newv[lane, idx] = v
+            mpos[lane, idx] = x
+            idx += 1
+            x_pred = x
+            v_pred_old = v_old
+            v_pred_new = v
             x_new = x + v
-            counters[VEHICLE_UPDATES] += 1
             if x_new >= cells:
                 # reached the (empty) boundary cell: leaves the road
-                counters[EXITED_END] += 1
-                sat_exits[lane] += saturated[lane]
+                exited += 1
+                sat_exits[lane] += saturated
                 continue
             if x_new < 0:
                 # still in the mini-system: cleared (queued demand waits; else lost)
                 if queue == 0:
                     backlog[lane] -= 1
-                    counters[DROPPED_ENTRANCE] += 1
+                    dropped += 1
                 continue
             if x < 0:
                 backlog[lane] -= 1
-                counters[INSERTED_ENTRANCE] += 1
+                inserted += 1
             # detectors: crossings of a detector's first cell, and presence in its stretch
             if n_det > 0 and v > 0:
                 dd = next_det[x + det_offset]
@@ -771,21 +955,24 @@ def movement(
                 b = bin_of_cell[x_new]
                 st_count[lane, b] += 1
                 st_speed_sum[lane, b] += v
-            buf_pos[lane, out] = x_new
-            buf_vel[lane, out] = v
-            buf_typ[lane, out] = t
-            buf_vid[lane, out] = vid[lane, k]
+            out_pos[lane, out] = x_new
+            out_vel[lane, out] = v
+            out_typ[lane, out] = t
+            out_vid[lane, out] = ident
             out += 1
-        # lane done; its new list replaces the old one after all lanes (the lane to the
-        # right reads this lane's old positions and new speeds)
-        new_n[lane] = out
-    for lane in range(lanes):
-        m_new = new_n[lane]
-        n[lane] = m_new
-        pos[lane, :m_new] = buf_pos[lane, :m_new]
-        vel[lane, :m_new] = buf_vel[lane, :m_new]
-        typ[lane, :m_new] = buf_typ[lane, :m_new]
-        vid[lane, :m_new] = buf_vid[lane, :m_new]
+        # the lane to the right still reads this lane's entries (its arrivals from here)
+        # from ``pos``..; only the count moves on
+        n[lane] = out
+        lane_scratch[MERGED, lane] = idx
+        updates += idx
+    rs[0] = s0
+    rs[1] = s1
+    rs[2] = s2
+    rs[3] = s3
+    counters[VEHICLE_UPDATES] += updates
+    counters[EXITED_END] += exited
+    counters[INSERTED_ENTRANCE] += inserted
+    counters[DROPPED_ENTRANCE] += dropped
     counters[STEPS] += 1
 
 
@@ -801,7 +988,9 @@ def advance_road(
     buf_vel: np.ndarray,
     buf_typ: np.ndarray,
     buf_vid: np.ndarray,
-    scratch: np.ndarray,
+    target: np.ndarray,
+    newv: np.ndarray,
+    mpos: np.ndarray,
     arrivals: np.ndarray,
     n_arr: np.ndarray,
     lane_scratch: np.ndarray,
@@ -840,16 +1029,22 @@ def advance_road(
 ) -> None:
     """Advance the open road ``steps`` whole steps (boundaries, ramps, two sub-steps).
 
+    The vehicle lists alternate between ``pos``.. and ``buf_pos``.. from step to step;
+    on return the state is in ``pos``.. again.
     ``phase_cycles``: empty, or one slot per PHASES entry that accumulates the cycle
     counter's ticks spent in that phase (two counter reads per phase and step: noise).
     """
     cells = vlimit.shape[0]
     timed = phase_cycles.shape[0] > 0
+    if multilane == 0:
+        n_arr[:] = 0  # no arrivals: every vehicle stays in its lane
+    cur_pos, cur_vel, cur_typ, cur_vid = pos, vel, typ, vid
+    nxt_pos, nxt_vel, nxt_typ, nxt_vid = buf_pos, buf_vel, buf_typ, buf_vid
     for _ in range(steps):
         if timed:
             t0 = _cycle_counter()
         ramps(
-            pos, vel, typ, vid, n, on_ramps, q_on, on_backlog, off_ramps, q_off,
+            cur_pos, cur_vel, cur_typ, cur_vid, n, on_ramps, q_on, on_backlog, off_ramps, q_off,
             lane_ok, obstacle, exit_lane, vmax, slow_share, queue, cells, next_id, rs,
             counters,
         )  # fmt: skip
@@ -859,26 +1054,37 @@ def advance_road(
             t0 = t1
         if multilane == 1:
             lane_changes(
-                pos, vel, typ, vid, n, buf_pos, buf_vel, buf_typ, buf_vid, scratch, arrivals,
-                n_arr, lane_ok, obstacle, exit_lane, keep_lane, antic, cells, overtaker_first,
-                counters,
+                cur_pos, cur_vel, cur_typ, n, target, arrivals, n_arr, lane_ok, obstacle,
+                exit_lane, keep_lane, antic, cells, overtaker_first, counters,
             )  # fmt: skip
         if timed:
             t1 = _cycle_counter()
             phase_cycles[1] += t1 - t0
             t0 = t1
         place_entries(
-            pos, vel, typ, vid, n, entry_lanes, q_in, entry_backlog, vmax, vmax_all,
-            slow_share, queue, next_id, rs, counters,
+            cur_pos, n, target, arrivals, n_arr, multilane, lane_scratch, entry_lanes, q_in,
+            entry_backlog, vmax, vmax_all, slow_share, queue, next_id, rs, counters,
         )  # fmt: skip
         if timed:
             t1 = _cycle_counter()
             phase_cycles[2] += t1 - t0
             t0 = t1
         movement(
-            pos, vel, typ, vid, n, buf_pos, buf_vel, buf_typ, buf_vid, scratch, lane_scratch,
-            obstacle, vlimit, exit_lane, q_out, vmax, antic, R, update, ban, ban_min, queue,
-            entry_backlog, cells, det_offset, record, recorders, rs, counters,
+            cur_pos, cur_vel, cur_typ, cur_vid, n, nxt_pos, nxt_vel, nxt_typ, nxt_vid, target,
+            arrivals, n_arr, multilane, newv, mpos, lane_scratch, obstacle, vlimit, exit_lane,
+            q_out, vmax, antic, R, update, ban, ban_min, queue, entry_backlog, cells,
+            det_offset, record, recorders, rs, counters,
         )  # fmt: skip
         if timed:
             phase_cycles[3] += _cycle_counter() - t0
+        cur_pos, nxt_pos = nxt_pos, cur_pos
+        cur_vel, nxt_vel = nxt_vel, cur_vel
+        cur_typ, nxt_typ = nxt_typ, cur_typ
+        cur_vid, nxt_vid = nxt_vid, cur_vid
+    if steps % 2 == 1:  # the state is in the spare set: one copy per call, not per step
+        for lane in range(n.shape[0]):
+            m = n[lane]
+            pos[lane, :m] = cur_pos[lane, :m]
+            vel[lane, :m] = cur_vel[lane, :m]
+            typ[lane, :m] = cur_typ[lane, :m]
+            vid[lane, :m] = cur_vid[lane, :m]

@@ -24,6 +24,7 @@ if TYPE_CHECKING:
 # The compiled functions, typed loosely: numba's dispatcher cannot check argument lists.
 _advance_road: Callable[..., None] = _kernel.advance_road
 _lane_changes: Callable[..., None] = _kernel.lane_changes
+_apply_lane_changes: Callable[..., None] = _kernel.apply_lane_changes
 
 PHASE_CYCLES = np.zeros(0, np.int64)
 """Where :meth:`Simulation.advance` accumulates the kernel's per-phase cycle counts: empty
@@ -273,10 +274,12 @@ class Simulation:
         self.vid = np.zeros((lanes, cap), np.int64)
         self.n = np.zeros(lanes, np.int64)
         self._buf = [np.zeros((lanes, cap), np.int64) for _ in range(4)]
-        self._scratch = np.zeros((lanes, cap), np.int64)
+        self._target = np.zeros((lanes, cap), np.int64)
+        self._newv = np.zeros((lanes, cap), np.int64)
+        self._mpos = np.zeros((lanes, cap), np.int64)
         self._arrivals = np.zeros((2 * lanes, cap), np.int64)
         self._n_arrivals = np.zeros(2 * lanes, np.int64)
-        self._lane_scratch = np.zeros((3, lanes), np.int64)
+        self._lane_scratch = np.zeros((_kernel.LANE_ROWS, lanes), np.int64)
         self._lane_ok = layout.lane_ok()
         self._obstacle = layout.obstacle_next()
         self._exit = layout.exit_lanes()
@@ -388,8 +391,8 @@ class Simulation:
         q_on_arr = np.zeros(self.layout.on_ramps.shape[0]) if q_on is None else q_on
         q_off_arr = np.zeros(self.layout.off_ramps.shape[0]) if q_off is None else q_off
         _advance_road(
-            steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._scratch,
-            self._arrivals, self._n_arrivals, self._lane_scratch, self._lane_ok, self._obstacle,
+            steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._target,
+            self._newv, self._mpos, self._arrivals, self._n_arrivals, self._lane_scratch, self._lane_ok, self._obstacle,
             self.layout.vlimit,
             self._exit, self._keep_lane, self.layout.entry_lanes, self.layout.on_ramps,
             self.layout.off_ramps,
@@ -406,9 +409,13 @@ class Simulation:
         """Only sub-step 1 (lane changes) on the current state: for tests and inspection."""
         _, _, _, _, overtaker_first = self._flags()
         _lane_changes(
-            self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._scratch,
-            self._arrivals, self._n_arrivals, self._lane_ok, self._obstacle, self._exit,
-            self._keep_lane, self._antic, self.layout.cells, overtaker_first, self.counters,
+            self.pos, self.vel, self.typ, self.n, self._target, self._arrivals,
+            self._n_arrivals, self._lane_ok, self._obstacle, self._exit, self._keep_lane,
+            self._antic, self.layout.cells, overtaker_first, self.counters,
+        )  # fmt: skip
+        _apply_lane_changes(
+            self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._target,
+            self._arrivals, self._n_arrivals,
         )  # fmt: skip
 
     def counter(self, name: str) -> int:
