@@ -85,6 +85,7 @@ class _Probe:
         recorders.update(
             det_of_cell=np.full(cells, -1, np.int64),
             det_start=empty,
+            next_det=np.zeros_like(recorders["next_det"]),
             det_occupancy=empty,
             det_speed_sum=empty,
             det_crossings=empty,

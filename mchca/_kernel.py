@@ -22,6 +22,8 @@ from numba.extending import intrinsic
 
 FAR = 1 << 40
 """A gap that never binds (cells)."""
+FAR_CELL = (1 << 31) - 1
+"""FAR in the int32 obstacle table: beyond any road, so it never binds either."""
 
 # -- counter slots (int64 array ``counters``) -----------------------------------------------
 ARRIVED_ENTRANCE = 0  # demand trials that produced a vehicle at the entrance
@@ -942,11 +944,10 @@ def movement(
                 backlog[lane] -= 1
                 inserted += 1
             # detectors: crossings of a detector's first cell, and presence in its stretch
-            if n_det > 0 and v > 0:
-                dd = next_det[x + det_offset]
-                while dd < n_det and det_start[dd] <= x_new:
-                    det_crossings[dd] += 1
-                    dd += 1
+            # (next_det counts the detector starts up to a cell: the starts in (x, x_new]
+            # are those between the two counts, two loads from one cache line)
+            for dd in range(next_det[x + det_offset], next_det[x_new + det_offset]):
+                det_crossings[dd] += 1
             dd = det_of_cell[x_new]
             if dd >= 0:
                 det_occupancy[dd] += 1

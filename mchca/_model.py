@@ -280,11 +280,15 @@ class Simulation:
         self._arrivals = np.zeros((2 * lanes, cap), np.int64)
         self._n_arrivals = np.zeros(2 * lanes, np.int64)
         self._lane_scratch = np.zeros((_kernel.LANE_ROWS, lanes), np.int64)
-        self._lane_ok = layout.lane_ok()
-        self._obstacle = layout.obstacle_next()
+        # Narrow types for the per-cell tables the kernel reads per vehicle: the default
+        # road's 14 plaza lanes make them (lanes x cells); uint8/int32 keep them in cache.
+        self._lane_ok = layout.lane_ok().astype(np.uint8)
+        self._obstacle = np.minimum(layout.obstacle_next(), _kernel.FAR_CELL).astype(np.int32)
         self._exit = layout.exit_lanes()
         self._keep_lane = (
-            np.zeros(layout.cells, np.int64) if layout.keep_lane is None else layout.keep_lane
+            np.zeros(layout.cells, np.uint8)
+            if layout.keep_lane is None
+            else layout.keep_lane.astype(np.uint8)
         )
         q = np.zeros(lanes, np.float64)
         q[:] = q_out

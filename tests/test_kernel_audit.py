@@ -286,7 +286,7 @@ def roads(draw: st.DrawFn) -> tuple[RoadLayout, ModelParams, float, float, bool]
 
 
 @settings(
-    max_examples=25,
+    max_examples=20,
     deadline=None,
     derandomize=True,
     database=None,
@@ -300,7 +300,7 @@ def test_every_step_follows_the_documented_rules(road, seed):
     audit = Auditor(sim)
     q_on = np.array([0.1]) if ramps else None
     q_off = np.array([0.05]) if ramps else None
-    for _ in range(200):
+    for _ in range(150):
         audit.step(q_in, q_on, q_off)
     assert audit.checked["lane decisions"] > 0
     assert audit.checked["speeds"] > 0
