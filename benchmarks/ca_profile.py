@@ -3,7 +3,7 @@
 How it is measured (one core, compilation cached outside the timing):
 
 * The kernel's ``advance_road`` reads the CPU's cycle counter around each phase of every
-  step when ``mchca._model.PHASE_CYCLES`` holds one slot per ``_kernel.PHASES`` entry
+  step when ``_model.PHASE_CYCLES`` holds one slot per ``_kernel.PHASES`` entry
   (two reads per phase and step, about 25 cycles each: far below 1 % of a step's work).
   The cycle counter's rate is measured against ``time.perf_counter``.
 * Detector and space-time accumulation happens inside the movement pass, per vehicle, so
@@ -24,22 +24,23 @@ from __future__ import annotations
 import argparse
 import inspect
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-import mchca._model
-import mchca._study
-from mchca import _kernel, load_topology, run_study
+from mchca import _kernel, _model, _study, load_topology, run_study
 from mchca._toll import calibrate_q_out
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 _RECORD = list(inspect.signature(_kernel.advance_road.py_func).parameters).index("record")
 
 
-def _tiny_sim() -> mchca._model.Simulation:
-    layout = mchca._model.RoadLayout.uniform(2000, 3)
-    params = mchca._model.ModelParams(vmax=(5, 3), alpha=(0.75, 0.75), R=0.2, slow_share=0.2)
-    return mchca._model.Simulation(layout, params, 1)
+def _tiny_sim() -> _model.Simulation:
+    layout = _model.RoadLayout.uniform(2000, 3)
+    params = _model.ModelParams(vmax=(5, 3), alpha=(0.75, 0.75), R=0.2, slow_share=0.2)
+    return _model.Simulation(layout, params, 1)
 
 
 def cycles_per_ns() -> float:
@@ -47,18 +48,18 @@ def cycles_per_ns() -> float:
     sim = _tiny_sim()
     sim.advance(500, q_in=0.2)  # compile and fill the road
     probe = np.zeros(len(_kernel.PHASES), np.int64)
-    mchca._model.PHASE_CYCLES = probe
+    _model.PHASE_CYCLES = probe
     start = time.perf_counter()
     sim.advance(20_000, q_in=0.2)
     wall = time.perf_counter() - start
-    mchca._model.PHASE_CYCLES = np.zeros(0, np.int64)
+    _model.PHASE_CYCLES = np.zeros(0, np.int64)
     return float(probe.sum()) / (wall * 1e9)
 
 
 class _Probe:
     """Wraps the model's kernel entry: per-phase cycles and vehicle-updates, by bucket."""
 
-    def __init__(self, kernel: Any, *, accumulate: bool) -> None:
+    def __init__(self, kernel: Callable[..., None], *, accumulate: bool) -> None:
         self.kernel = kernel
         self.accumulate = accumulate
         self.bucket = "study"
@@ -66,12 +67,12 @@ class _Probe:
         self.updates = {"study": 0, "toll": 0}
         self.kernel_wall = {"study": 0.0, "toll": 0.0}
 
-    def __call__(self, *args: Any) -> None:
+    def __call__(self, *args: Any) -> None:  # noqa: ANN401 - the kernel's own arguments
         counters = args[-2]
         before = int(counters[_kernel.VEHICLE_UPDATES])
         if not self.accumulate:
             args = self._without_accumulation(args)
-        mchca._model.PHASE_CYCLES = self.cycles[self.bucket]
+        _model.PHASE_CYCLES = self.cycles[self.bucket]
         start = time.perf_counter()
         self.kernel(*args)
         self.kernel_wall[self.bucket] += time.perf_counter() - start
@@ -100,10 +101,10 @@ def profile_once(*, accumulate: bool) -> tuple[_Probe, float, dict[str, Any]]:
     """One default study (toll calibration included) through a probe; its wall seconds."""
     topology = load_topology()
     probe = _Probe(_kernel.advance_road, accumulate=accumulate)
-    original_kernel = mchca._model._advance_road
-    original_calibrate = mchca._study.calibrate_q_out
+    original_kernel = _model._advance_road  # noqa: SLF001 - the profiler wraps the entry
+    original_calibrate = _study.calibrate_q_out
 
-    def calibrate(*args: Any) -> float:
+    def calibrate(*args: Any) -> float:  # noqa: ANN401 - calibrate_q_out's arguments
         probe.bucket = "toll"
         try:
             return original_calibrate(*args)
@@ -111,16 +112,16 @@ def profile_once(*, accumulate: bool) -> tuple[_Probe, float, dict[str, Any]]:
             probe.bucket = "study"
 
     calibrate_q_out.cache_clear()
-    mchca._model._advance_road = probe
-    mchca._study.calibrate_q_out = calibrate  # type: ignore[assignment]
+    _model._advance_road = probe  # noqa: SLF001
+    _study.calibrate_q_out = calibrate  # type: ignore[assignment]
     try:
         start = time.perf_counter()
         result = run_study(topology, seed=1)
         wall = time.perf_counter() - start
     finally:
-        mchca._model._advance_road = original_kernel
-        mchca._study.calibrate_q_out = original_calibrate
-        mchca._model.PHASE_CYCLES = np.zeros(0, np.int64)
+        _model._advance_road = original_kernel  # noqa: SLF001
+        _study.calibrate_q_out = original_calibrate
+        _model.PHASE_CYCLES = np.zeros(0, np.int64)
     return probe, wall, result.metadata
 
 

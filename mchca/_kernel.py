@@ -12,13 +12,16 @@ This module does no I/O. Its arrays are built and owned by :mod:`mchca._model`.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
-from llvmlite import ir
+from llvmlite import ir  # type: ignore[import-untyped]  # llvmlite ships no stubs
 from numba import njit, types, uint64
 from numba.core import cgutils
 from numba.extending import intrinsic
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 FAR = 1 << 40
 """A gap that never binds (cells)."""
@@ -78,16 +81,22 @@ def seed_stream(rng: np.random.Generator) -> np.ndarray:
 
 
 @intrinsic
-def _cycle_counter(typingctx: Any) -> Any:  # noqa: ARG001 - numba's intrinsic signature
+def _cycle_counter_intrinsic(typingctx: Any) -> Any:  # noqa: ARG001 - numba's intrinsic signature
     """The CPU's cycle counter (rdtsc on x86): about 25 cycles a read, for phase timing."""
     sig = types.int64()
 
     def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:  # noqa: ARG001
         fnty = ir.FunctionType(ir.IntType(64), [])
-        fn = cgutils.get_or_insert_function(builder.module, fnty, "llvm.readcyclecounter")
+        fn = cgutils.get_or_insert_function(  # type: ignore[no-untyped-call]
+            builder.module, fnty, "llvm.readcyclecounter"
+        )
         return builder.call(fn, [])
 
     return sig, codegen
+
+
+_cycle_counter = cast("Callable[[], int]", _cycle_counter_intrinsic)
+"""The intrinsic as compiled code calls it (no arguments)."""
 
 
 @njit(cache=True, inline="always")
@@ -554,8 +563,10 @@ def _next_arrival(
 
 @njit(cache=True, inline="always")
 def _next_stayer(target: np.ndarray, lane: int, start: int, m: int, changes: int) -> int:
-    """Index of the next entry of ``lane`` from ``start`` that stays in it (all if no
-    lane changes were decided this step)."""
+    """Index of the next entry of ``lane`` from ``start`` that stays in it.
+
+    With ``changes`` 0 (no lane changes decided this step) every entry stays.
+    """
     k = start
     while changes == 1 and k < m and target[lane, k] != lane:
         k += 1
@@ -655,15 +666,20 @@ def apply_lane_changes(
     arrivals: np.ndarray,
     n_arr: np.ndarray,
 ) -> None:
-    """Carry out decided lane changes in the lists (only :meth:`lane_change_substep`: the
-    kernel's own step merges them in the movement pass)."""
+    """Carry out the decided lane changes in the lists.
+
+    Only for :meth:`Simulation.lane_change_substep`: a kernel step merges them in the
+    movement pass instead.
+    """
     lanes = n.shape[0]
     new_n = np.empty(lanes, np.int64)
     for lane in range(lanes):
         ks, ia, ib = _merge_start(n, target, arrivals, n_arr, 1, lane)
         out = 0
         while True:
-            src, k, ks, ia, ib = _merge_next(pos, target, arrivals, n_arr, 1, lane, n[lane], ks, ia, ib)
+            src, k, ks, ia, ib = _merge_next(
+                pos, target, arrivals, n_arr, 1, lane, n[lane], ks, ia, ib
+            )
             if src < 0:
                 break
             buf_pos[lane, out] = pos[src, k]
@@ -799,7 +815,7 @@ def movement(
     """
     (
         det_of_cell,
-        det_start,
+        _det_start,  # crossings come from next_det alone
         next_det,
         det_occupancy,
         det_speed_sum,
@@ -811,7 +827,6 @@ def movement(
         sat_exits,
     ) = recorders
     lanes = n.shape[0]
-    n_det = det_start.shape[0]
     # Right boundary first (before the vehicle update).
     for lane in range(lanes):
         lane_scratch[BLOCKED, lane] = 0
@@ -820,7 +835,9 @@ def movement(
             if q_out[lane] > 0.0 and uniform(rs) < q_out[lane]:
                 lane_scratch[BLOCKED, lane] = 1
             ks, ia, ib = _merge_start(n, target, arrivals, n_arr, changes, lane)
-            src, k, _, _, _ = _merge_next(pos, target, arrivals, n_arr, changes, lane, n[lane], ks, ia, ib)
+            src, k, _, _, _ = _merge_next(
+                pos, target, arrivals, n_arr, changes, lane, n[lane], ks, ia, ib
+            )
             if src >= 0 and pos[src, k] >= cells - SATURATION_CELLS:
                 lane_scratch[SATURATED, lane] = 1
                 sat_steps[lane] += 1

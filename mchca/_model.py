@@ -396,8 +396,8 @@ class Simulation:
         q_off_arr = np.zeros(self.layout.off_ramps.shape[0]) if q_off is None else q_off
         _advance_road(
             steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._target,
-            self._newv, self._mpos, self._arrivals, self._n_arrivals, self._lane_scratch, self._lane_ok, self._obstacle,
-            self.layout.vlimit,
+            self._newv, self._mpos, self._arrivals, self._n_arrivals, self._lane_scratch,
+            self._lane_ok, self._obstacle, self.layout.vlimit,
             self._exit, self._keep_lane, self.layout.entry_lanes, self.layout.on_ramps,
             self.layout.off_ramps,
             float(q_in), np.asarray(q_on_arr, np.float64), np.asarray(q_off_arr, np.float64),

@@ -49,6 +49,31 @@ class Snapshot:
         return cls(**{k: veh[k][order] for k in ("id", "lane", "x", "v", "type")})
 
 
+class _Lanes:
+    """A snapshot's vehicles per lane, upstream first, for neighbour look-ups."""
+
+    def __init__(self, s: Snapshot, lanes: int) -> None:
+        self.s = s
+        self.by_lane = []
+        for lane in range(lanes):
+            here = np.flatnonzero(s.lane == lane)
+            self.by_lane.append(here[np.argsort(s.x[here])])
+        self.xs = [s.x[idx] for idx in self.by_lane]
+
+    def ahead(self, lane: int, x: int, *, strict: bool) -> tuple[int, int] | None:
+        """(cell, speed) of the nearest vehicle ahead of x (at or ahead unless strict)."""
+        k = np.searchsorted(self.xs[lane], x, side="right" if strict else "left")
+        if k == self.xs[lane].size:
+            return None
+        i = self.by_lane[lane][k]
+        return int(self.s.x[i]), int(self.s.v[i])
+
+    def behind(self, lane: int, x: int) -> int | None:
+        """Snapshot index of the nearest vehicle behind x."""
+        k = np.searchsorted(self.xs[lane], x, side="left") - 1
+        return None if k < 0 else int(self.by_lane[lane][k])
+
+
 class Auditor:
     """The documented rules, applied to one step's before/after snapshots."""
 
@@ -60,9 +85,7 @@ class Auditor:
         self.lane_ok = layout.lane_ok()
         self.obstacle = layout.obstacle_next()
         self.exit_lane = layout.exit_lanes()
-        self.keep = (
-            np.zeros(self.cells, np.int64) if layout.keep_lane is None else layout.keep_lane
-        )
+        self.keep = np.zeros(self.cells, np.int64) if layout.keep_lane is None else layout.keep_lane
         self.vlimit = layout.vlimit
         p = sim.params
         self.antic = p.anticipation_table()
@@ -85,50 +108,39 @@ class Auditor:
 
     def expected_lanes(self, s: Snapshot) -> np.ndarray:
         """Every vehicle's lane after sub-step 1 on snapshot ``s`` (docs/model.md)."""
-        by_lane = []
-        for lane in range(self.lanes):
-            here = np.flatnonzero(s.lane == lane)
-            by_lane.append(here[np.argsort(s.x[here])])  # upstream first
-        xs = [s.x[idx] for idx in by_lane]
-
-        def ahead(lane: int, x: int, strict: bool) -> tuple[int, int] | None:
-            k = np.searchsorted(xs[lane], x, side="right" if strict else "left")
-            if k == xs[lane].size:
-                return None
-            i = by_lane[lane][k]
-            return int(s.x[i]), int(s.v[i])
-
-        def behind(lane: int, x: int) -> int | None:
-            k = np.searchsorted(xs[lane], x, side="left") - 1
-            return None if k < 0 else int(by_lane[lane][k])
-
-        def may_enter(i: int, other: int, needed: int) -> bool:
-            x, v, t = int(s.x[i]), int(s.v[i]), int(s.type[i])
-            if other < 0 or other >= self.lanes or self.lane_ok[other, x] == 0:
-                return False
-            occupant = ahead(other, x, strict=False)
-            if occupant is not None and occupant[0] == x:
-                return False
-            if v > 0 and self._ds(other, x, t, ahead(other, x, strict=True)) < needed:
-                return False
-            f = behind(other, x)
-            return f is None or (
-                x - int(s.x[f]) - 1 + int(self.antic[s.type[f], v]) >= int(s.v[f])
-            )
-
+        road = _Lanes(s, self.lanes)
         target = s.lane.copy()
         for i in range(s.id.size):
             lane, x, v, t = int(s.lane[i]), int(s.x[i]), int(s.v[i]), int(s.type[i])
-            ds_own = self._ds(lane, x, t, ahead(lane, x, strict=True))
-            if v > ds_own and may_enter(i, lane + 1, v):
+            ds_own = self._ds(lane, x, t, road.ahead(lane, x, strict=True))
+            if v > ds_own and self._may_enter(road, i, lane + 1, v):
                 target[i] = lane + 1
             elif (
                 self.keep[x] == 0
                 and (v == 0 or ds_own >= 3 * v or v > ds_own)
-                and may_enter(i, lane - 1, 3 * v)
+                and self._may_enter(road, i, lane - 1, 3 * v)
             ):
                 target[i] = lane - 1
-        # one cell wanted from both sides: one of the two stays
+        self._resolve_conflicts(s, target)
+        self.checked["lane decisions"] += s.id.size
+        return target
+
+    def _may_enter(self, road: _Lanes, i: int, other: int, needed: int) -> bool:
+        """Target cell empty on an existing lane, gap ahead >= needed, follower unbraked."""
+        s = road.s
+        x, v, t = int(s.x[i]), int(s.v[i]), int(s.type[i])
+        if other < 0 or other >= self.lanes or self.lane_ok[other, x] == 0:
+            return False
+        occupant = road.ahead(other, x, strict=False)
+        if occupant is not None and occupant[0] == x:
+            return False
+        if v > 0 and self._ds(other, x, t, road.ahead(other, x, strict=True)) < needed:
+            return False
+        f = road.behind(other, x)
+        return f is None or (x - int(s.x[f]) - 1 + int(self.antic[s.type[f], v]) >= int(s.v[f]))
+
+    def _resolve_conflicts(self, s: Snapshot, target: np.ndarray) -> None:
+        """One cell wanted from both sides: one of the two stays (lane_change_conflict)."""
         wanted: dict[tuple[int, int], int] = {}
         for i in np.flatnonzero(target != s.lane):
             key = (int(target[i]), int(s.x[i]))
@@ -139,8 +151,6 @@ class Auditor:
                 stays = mover_right if self.overtaker_first else mover_left
                 target[stays] = s.lane[stays]
             wanted[key] = int(i)
-        self.checked["lane decisions"] += s.id.size
-        return target
 
     # -- the whole step ------------------------------------------------------------------
     def step(self, q_in: float, q_on: np.ndarray | None, q_off: np.ndarray | None) -> None:
@@ -152,7 +162,7 @@ class Auditor:
         after = Snapshot.of(sim)
         ramp_acted = sim.counter("EXITED_RAMPS") + sim.counter("INSERTED_RAMPS") > ramps0
         self.check_cells(after)
-        common, ib, ia = np.intersect1d(before.id, after.id, return_indices=True)
+        _, ib, ia = np.intersect1d(before.id, after.id, return_indices=True)
         x0, v_new = before.x[ib], after.v[ia]
         lane = after.lane[ia]
         assert np.array_equal(after.x[ia] - x0, v_new), "a speed is not the cells moved"
@@ -207,34 +217,15 @@ class Auditor:
         for i in range(before.id.size):
             if new_v[i] < 0:
                 continue
-            lane, x, v, t = int(moving_lane[i]), int(before.x[i]), int(before.v[i]), int(before.type[i])
+            lane, x, v, t = (
+                int(moving_lane[i]),
+                int(before.x[i]),
+                int(before.v[i]),
+                int(before.type[i]),
+            )
             u = min(v + 1, int(self.vmax[t]), int(self.vlimit[x]))
             options = {u, max(u - 1, 0)}
-            same = np.flatnonzero((m_lane == lane) & (m_x > x))
-            cap = int(self.obstacle[lane, x + 1] - x - 1)
-            exact = True  # False where the step left a bound unknown: then only v <= cap
-            if same.size:
-                p = same[np.argmin(m_x[same])]
-                d = int(m_x[p]) - x - 1
-                if self.parallel:
-                    cap = min(cap, d + int(self.antic[t, m_v_old[p]]))
-                if m_v_new[p] < 0:  # the predecessor left through the end
-                    exact = False
-                elif self.parallel:
-                    cap = min(cap, d + int(m_v_new[p]))
-                else:
-                    cap = min(cap, d + int(self.antic[t, m_v_new[p]]))
-            elif self.exit_lane[lane] == 0:
-                cap = min(cap, self.cells - x - 1)
-            else:
-                exact = False  # a free or a blocked boundary cell: either is possible
-                cap = min(cap, self.cells - x - 1 + int(self.sim.q_out[lane] == 0.0) * FAR)
-            if self.ban and lane + 1 < self.lanes:
-                left = np.flatnonzero(
-                    (m_lane == lane + 1) & (m_x >= x) & (m_v_new >= self.ban_min)
-                )
-                if left.size:
-                    cap = min(cap, int((m_x[left] + m_v_new[left]).min()) - x)
+            cap, exact = self._speed_cap(lane, x, t, m_lane, m_x, m_v_old, m_v_new)
             allowed = sorted({min(o, cap) for o in options})
             if exact:
                 assert int(new_v[i]) in allowed, (
@@ -244,6 +235,42 @@ class Auditor:
             else:
                 assert int(new_v[i]) <= max(allowed), f"vehicle {before.id[i]} too fast"
             self.checked["speeds"] += 1
+
+    def _speed_cap(
+        self,
+        lane: int,
+        x: int,
+        t: int,
+        m_lane: np.ndarray,
+        m_x: np.ndarray,
+        m_v_old: np.ndarray,
+        m_v_new: np.ndarray,
+    ) -> tuple[int, bool]:
+        """R3's cap with lane ends and the ban; False where the step left it unknown."""
+        same = np.flatnonzero((m_lane == lane) & (m_x > x))
+        cap = int(self.obstacle[lane, x + 1] - x - 1)
+        exact = True  # False where the step left a bound unknown: then only v <= cap
+        if same.size:
+            p = same[np.argmin(m_x[same])]
+            d = int(m_x[p]) - x - 1
+            if self.parallel:
+                cap = min(cap, d + int(self.antic[t, m_v_old[p]]))
+            if m_v_new[p] < 0:  # the predecessor left through the end
+                exact = False
+            elif self.parallel:
+                cap = min(cap, d + int(m_v_new[p]))
+            else:
+                cap = min(cap, d + int(self.antic[t, m_v_new[p]]))
+        elif self.exit_lane[lane] == 0:
+            cap = min(cap, self.cells - x - 1)
+        else:
+            exact = False  # a free or a blocked boundary cell: either is possible
+            cap = min(cap, self.cells - x - 1 + int(self.sim.q_out[lane] == 0.0) * FAR)
+        if self.ban and lane + 1 < self.lanes:
+            left = np.flatnonzero((m_lane == lane + 1) & (m_x >= x) & (m_v_new >= self.ban_min))
+            if left.size:
+                cap = min(cap, int((m_x[left] + m_v_new[left]).min()) - x)
+        return cap, exact
 
 
 @st.composite
