@@ -3,6 +3,7 @@ vehicle-updates per second of ``mchca run``. Prints figures only."""
 
 from __future__ import annotations
 
+import os
 import time
 
 from mchca import load_topology, run_study
@@ -22,7 +23,9 @@ def main() -> None:
     wall = time.perf_counter() - start
     cpu = time.process_time() - cpu_start
     meta = result.metadata
+    load = os.getloadavg()[0]
     print(f"default study: {meta['sim_seconds']:.0f} simulated s ({meta['warmup_steps']} warm-up)")
+    print(f"machine load (1-min average) at the end: {load:.2f}")
     print(f"wall: {wall:.1f} s, CPU: {cpu:.1f} s (toll calibration included, compilation not)")
     print(f"vehicle-updates: {meta['vehicle_updates']:.3e}")
     print(

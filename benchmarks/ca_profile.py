@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import inspect
+import os
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -158,6 +159,7 @@ def report(per_ns: float) -> None:
     )
     print(f"  driver (Python, outputs)     {driver_s * 1e9 / updates:6.2f}")
     print(f"  total                        {wall * 1e9 / updates:6.2f}")
+    print(f"machine load (1-min average): {os.getloadavg()[0]:.2f}")
 
 
 def main() -> None:

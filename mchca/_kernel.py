@@ -70,6 +70,11 @@ PHASES = ("ramps", "lane_changes", "entries", "movement")
 """Phases of one open-road step, in order: the slots of ``phase_cycles`` in
 :func:`advance_road` (benchmarks/ca_profile.py reads them)."""
 
+RECORD_SPACETIME = 1
+RECORD_DETECTORS = 2
+"""Bits of the ``record`` argument of :func:`movement`: which accumulators to fill. The
+warm-up, whose sums are discarded, fills neither (5 % of the default study's time)."""
+
 SATURATION_CELLS = 5
 """An exit lane counts as saturated while its leader is within this many cells of the end."""
 
@@ -809,7 +814,8 @@ def movement(
     that moves at >= ``ban_min`` (their moves are known: lanes go left first; ``mpos`` and
     ``newv`` keep each lane's start cells and new speeds in merged order).
     ``recorders`` holds the accumulators (see RECORDERS): detector occupancy, speed sums
-    and crossings; the space-time grid (only when ``record``); and, per exit lane, the
+    and crossings (when ``record`` has RECORD_DETECTORS); the space-time grid (with
+    RECORD_SPACETIME); and, per exit lane, always, the
     steps with a vehicle waiting within SATURATION_CELLS of the end and the exits in
     those steps (the saturated outflow).
     """
@@ -960,16 +966,17 @@ def movement(
             if x < 0:
                 backlog[lane] -= 1
                 inserted += 1
-            # detectors: crossings of a detector's first cell, and presence in its stretch
-            # (next_det counts the detector starts up to a cell: the starts in (x, x_new]
-            # are those between the two counts, two loads from one cache line)
-            for dd in range(next_det[x + det_offset], next_det[x_new + det_offset]):
-                det_crossings[dd] += 1
-            dd = det_of_cell[x_new]
-            if dd >= 0:
-                det_occupancy[dd] += 1
-                det_speed_sum[dd] += v
-            if record == 1:
+            if record & RECORD_DETECTORS:
+                # crossings of a detector's first cell, and presence in its stretch
+                # (next_det counts the detector starts up to a cell: the starts in
+                # (x, x_new] are those between the two counts, two loads from one line)
+                for dd in range(next_det[x + det_offset], next_det[x_new + det_offset]):
+                    det_crossings[dd] += 1
+                dd = det_of_cell[x_new]
+                if dd >= 0:
+                    det_occupancy[dd] += 1
+                    det_speed_sum[dd] += v
+            if record & RECORD_SPACETIME:
                 b = bin_of_cell[x_new]
                 st_count[lane, b] += 1
                 st_speed_sum[lane, b] += v

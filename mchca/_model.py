@@ -383,12 +383,14 @@ class Simulation:
         q_on: np.ndarray | None = None,
         q_off: np.ndarray | None = None,
         record: bool = False,
+        detectors: bool = True,
         lane_changes: bool = True,
     ) -> None:
         """Advance ``steps`` steps.
 
         ``q_in`` is the entrance probability per entry lane and ``q_on``/``q_off`` the
-        ramp probabilities per ramp (veh/step); ``record`` accumulates the space-time grid;
+        ramp probabilities per ramp (veh/step); ``record`` accumulates the space-time grid,
+        ``detectors`` the detector sums (off where they would be discarded: the warm-up);
         ``lane_changes=False`` skips sub-step 1 (see :meth:`lane_change_substep`).
         """
         update, queue, ban, ban_min, overtaker_first = self._flags()
@@ -405,7 +407,10 @@ class Simulation:
             self.params.vmax_all, self._antic, self.params.R, self.params.slow_share, update,
             queue, ban, ban_min, overtaker_first,
             1 if self.layout.lanes > 1 and lane_changes else 0,
-            self._det_offset, 1 if record else 0, self._recorders, self._next_id, self._stream,
+            self._det_offset,
+            (_kernel.RECORD_SPACETIME if record else 0)
+            | (_kernel.RECORD_DETECTORS if detectors else 0),
+            self._recorders, self._next_id, self._stream,
             self.counters, PHASE_CYCLES,
         )  # fmt: skip
 

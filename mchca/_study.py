@@ -95,7 +95,7 @@ def _warm_up(sim: Simulation, topology: Topology, bar: tqdm[Any]) -> None:
     done = 0
     while done < topology.warmup_steps:
         chunk = min(PROGRESS_CHUNK_STEPS, topology.warmup_steps - done)
-        sim.advance(chunk, q_in=q_in, q_on=q_on, q_off=q_off)
+        sim.advance(chunk, q_in=q_in, q_on=q_on, q_off=q_off, detectors=False)
         done += chunk
         bar.update(chunk)
     sim.reset_accumulators()

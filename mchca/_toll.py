@@ -45,10 +45,10 @@ def saturated_outflow_per_lane(
     layout = RoadLayout.uniform(CALIBRATION_CELLS, 1, vlimit)
     queued = dataclasses.replace(params, blocked_inflow="queue", overtaking_ban=False)
     sim = Simulation(layout, queued, np.random.default_rng(seed), q_out=q_out)
-    sim.advance(CALIBRATION_WARMUP, q_in=1.0)
+    sim.advance(CALIBRATION_WARMUP, q_in=1.0, detectors=False)
     sim.sat_steps[:] = 0
     sim.sat_exits[:] = 0
-    sim.advance(steps, q_in=1.0)
+    sim.advance(steps, q_in=1.0, detectors=False)
     return sim.saturated_outflow_veh_h()
 
 
