@@ -16,6 +16,10 @@ How it is measured (one core, compilation cached outside the timing):
 * "driver" is the study's wall time outside the kernel (Python loop, detector rows,
   output building).
 
+All figures are wall time: on a loaded machine they include time the process waited for
+a core, and the accumulation difference of two runs carries their run-to-run noise
+(several ns per update at a 1-min load of 6-7 on two cores). The warm-up fills no
+accumulator (its sums are discarded), so accumulation is paid in the schedule only.
 Prints figures only; ``--repeat N`` repeats the whole measurement (default 1).
 """
 
