@@ -24,6 +24,12 @@ if TYPE_CHECKING:
 # The compiled functions, typed loosely: numba's dispatcher cannot check argument lists.
 _advance_road: Callable[..., None] = _kernel.advance_road
 _lane_changes: Callable[..., None] = _kernel.lane_changes
+_apply_lane_changes: Callable[..., None] = _kernel.apply_lane_changes
+
+PHASE_CYCLES = np.zeros(0, np.int64)
+"""Where :meth:`Simulation.advance` accumulates the kernel's per-phase cycle counts: empty
+(no timing) unless a profiler (benchmarks/ca_profile.py) puts one slot per
+``_kernel.PHASES`` entry here."""
 
 NO_LIMIT = 1 << 20
 """Speed limit (cells/step) of a section without one."""
@@ -268,15 +274,21 @@ class Simulation:
         self.vid = np.zeros((lanes, cap), np.int64)
         self.n = np.zeros(lanes, np.int64)
         self._buf = [np.zeros((lanes, cap), np.int64) for _ in range(4)]
-        self._scratch = np.zeros((lanes, cap), np.int64)
+        self._target = np.zeros((lanes, cap), np.int64)
+        self._newv = np.zeros((lanes, cap), np.int64)
+        self._mpos = np.zeros((lanes, cap), np.int64)
         self._arrivals = np.zeros((2 * lanes, cap), np.int64)
         self._n_arrivals = np.zeros(2 * lanes, np.int64)
-        self._lane_scratch = np.zeros((3, lanes), np.int64)
-        self._lane_ok = layout.lane_ok()
-        self._obstacle = layout.obstacle_next()
+        self._lane_scratch = np.zeros((_kernel.LANE_ROWS, lanes), np.int64)
+        # Narrow types for the per-cell tables the kernel reads per vehicle: the default
+        # road's 14 plaza lanes make them (lanes x cells); uint8/int32 keep them in cache.
+        self._lane_ok = layout.lane_ok().astype(np.uint8)
+        self._obstacle = np.minimum(layout.obstacle_next(), _kernel.FAR_CELL).astype(np.int32)
         self._exit = layout.exit_lanes()
         self._keep_lane = (
-            np.zeros(layout.cells, np.int64) if layout.keep_lane is None else layout.keep_lane
+            np.zeros(layout.cells, np.uint8)
+            if layout.keep_lane is None
+            else layout.keep_lane.astype(np.uint8)
         )
         q = np.zeros(lanes, np.float64)
         q[:] = q_out
@@ -371,21 +383,23 @@ class Simulation:
         q_on: np.ndarray | None = None,
         q_off: np.ndarray | None = None,
         record: bool = False,
+        detectors: bool = True,
         lane_changes: bool = True,
     ) -> None:
         """Advance ``steps`` steps.
 
         ``q_in`` is the entrance probability per entry lane and ``q_on``/``q_off`` the
-        ramp probabilities per ramp (veh/step); ``record`` accumulates the space-time grid;
+        ramp probabilities per ramp (veh/step); ``record`` accumulates the space-time grid,
+        ``detectors`` the detector sums (off where they would be discarded: the warm-up);
         ``lane_changes=False`` skips sub-step 1 (see :meth:`lane_change_substep`).
         """
         update, queue, ban, ban_min, overtaker_first = self._flags()
         q_on_arr = np.zeros(self.layout.on_ramps.shape[0]) if q_on is None else q_on
         q_off_arr = np.zeros(self.layout.off_ramps.shape[0]) if q_off is None else q_off
         _advance_road(
-            steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._scratch,
-            self._arrivals, self._n_arrivals, self._lane_scratch, self._lane_ok, self._obstacle,
-            self.layout.vlimit,
+            steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._target,
+            self._newv, self._mpos, self._arrivals, self._n_arrivals, self._lane_scratch,
+            self._lane_ok, self._obstacle, self.layout.vlimit,
             self._exit, self._keep_lane, self.layout.entry_lanes, self.layout.on_ramps,
             self.layout.off_ramps,
             float(q_in), np.asarray(q_on_arr, np.float64), np.asarray(q_off_arr, np.float64),
@@ -393,17 +407,24 @@ class Simulation:
             self.params.vmax_all, self._antic, self.params.R, self.params.slow_share, update,
             queue, ban, ban_min, overtaker_first,
             1 if self.layout.lanes > 1 and lane_changes else 0,
-            self._det_offset, 1 if record else 0, self._recorders, self._next_id, self._stream,
-            self.counters,
+            self._det_offset,
+            (_kernel.RECORD_SPACETIME if record else 0)
+            | (_kernel.RECORD_DETECTORS if detectors else 0),
+            self._recorders, self._next_id, self._stream,
+            self.counters, PHASE_CYCLES,
         )  # fmt: skip
 
     def lane_change_substep(self) -> None:
         """Only sub-step 1 (lane changes) on the current state: for tests and inspection."""
         _, _, _, _, overtaker_first = self._flags()
         _lane_changes(
-            self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._scratch,
-            self._arrivals, self._n_arrivals, self._lane_ok, self._obstacle, self._exit,
-            self._keep_lane, self._antic, self.layout.cells, overtaker_first, self.counters,
+            self.pos, self.vel, self.typ, self.n, self._target, self._arrivals,
+            self._n_arrivals, self._lane_ok, self._obstacle, self._exit, self._keep_lane,
+            self._antic, self.layout.cells, overtaker_first, self.counters,
+        )  # fmt: skip
+        _apply_lane_changes(
+            self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._target,
+            self._arrivals, self._n_arrivals,
         )  # fmt: skip
 
     def counter(self, name: str) -> int:
