@@ -117,13 +117,15 @@ def _digests(record):
     return csv.hexdigest(), grid.hexdigest()
 
 
-# Digests of the CA's outputs as the code wrote them before the run record existed
-# (commit 8eb6f3c): the record changed where outputs are written, not what the CA computes.
-# A kernel change that alters outputs on purpose must update these and say why.
+# Digests of the CA's outputs. The run record (issue 11) left them as commit 8eb6f3c wrote
+# them: it changed where outputs are written, not what the CA computes. A kernel change that
+# alters outputs on purpose must update these and say why.
 STORED_DIGESTS = {
+    # Changed once on purpose, by the overtaking-ban fix (issue 12): a slow left-lane
+    # vehicle no longer hides a banned one ahead of it. Before it: 9ebad382..., bc65967d...
     ("mexico_cuernavaca.toml", 1): (
-        "9ebad382e7c77b2e2ec98aba653bb0b6c9d4bccdb825550b9a4111b113aa24d2",
-        "bc65967db7cd34fd9c41309191113efadb2513cfe824e7aced0ecd93552ef726",
+        "867e4d4f86aacf6c7587ad6314a72df691813eed792d9863bc0fc324d3fe3fd3",
+        "f87b080d1964d3579e23fe22f940ae5935e4118b3e2aeccd06f610c91ae7021c",
     ),
     ("example_toll.toml", 3): (
         "99147adcf307a782f9cba4400c5b3676a006247b3f8ab5b256cb73693d0bd2b0",
