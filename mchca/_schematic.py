@@ -151,10 +151,11 @@ def _draw_detectors(topology: Topology, ax: Axes, view: _View) -> None:
 
 
 def _draw_toll(topology: Topology, ax: Axes, view: _View) -> None:
-    if topology.toll is None or not view.inside(topology.road.length_m):
+    plaza = topology.toll_plaza
+    if plaza is None or not view.inside(topology.road.length_m):
         return
     end_km = topology.road.length_m / 1e3
-    height = min(topology.sections[-1].lanes, view.lanes) * LANE_HEIGHT
+    height = min(plaza.lanes, view.lanes) * LANE_HEIGHT
     ax.add_patch(Rectangle((end_km, 0), 0.006 * view.span_km, height, facecolor=_TOLL_COLOUR))
     ax.text(
         end_km + 0.008 * view.span_km,

@@ -499,11 +499,11 @@ def _check_ramps(topo: Topology, kind: str, ramps: tuple[Ramp, ...]) -> None:
 def _check_toll(topo: Topology) -> None:
     if topo.toll is None:
         return
-    last = topo.sections[-1]
-    if topo.toll.booths != last.lanes:
+    plaza = topo.toll_plaza
+    if plaza is not None and topo.toll.booths != plaza.lanes:
         msg = (
             f"toll.booths: the toll has {topo.toll.booths} booth lanes but the last section "
-            f"(the plaza) has {last.lanes} lanes; make the last section {topo.toll.booths} "
+            f"(the plaza) has {plaza.lanes} lanes; make the last section {topo.toll.booths} "
             "lanes wide"
         )
         raise ValueError(msg)
@@ -638,7 +638,7 @@ def sumo_gate_rate(capacity_veh_h: float, booths: int) -> Fraction | None:
 def _sumo_ramp_faults(topo: Topology) -> list[tuple[str, str]]:
     faults: list[tuple[str, str]] = []
     stretches: list[tuple[float, float, str]] = []
-    plaza_m = topo.sections[-1].start_m
+    plaza = topo.toll_plaza
     for kind, ramps in (("on_ramps", topo.on_ramps), ("off_ramps", topo.off_ramps)):
         for i, ramp in enumerate(ramps):
             entry = f"{kind}[{i}]"
@@ -656,10 +656,10 @@ def _sumo_ramp_faults(topo: Topology) -> list[tuple[str, str]]:
                     "twin needs some road after it: move it upstream"
                 )
                 faults.append((f"{entry}.position_m", msg))
-            elif topo.toll is not None and end > plaza_m + _EPS_M:
+            elif plaza is not None and end > plaza.start_m + _EPS_M:
                 msg = (
                     f"the ramp reaches into the toll plaza (the last section, from "
-                    f"{plaza_m:g} m); the SUMO twin needs it to end before the plaza"
+                    f"{plaza.start_m:g} m); the SUMO twin needs it to end before the plaza"
                 )
                 faults.append((f"{entry}.position_m", msg))
     stretches.sort()
