@@ -151,8 +151,8 @@ def _draw_detectors(topology: Topology, ax: Axes, view: _View) -> None:
 
 
 def _draw_toll(topology: Topology, ax: Axes, view: _View) -> None:
-    plaza = topology.toll_plaza
-    if plaza is None or not view.inside(topology.road.length_m):
+    toll, plaza = topology.toll, topology.toll_plaza
+    if toll is None or plaza is None or not view.inside(topology.road.length_m):
         return
     end_km = topology.road.length_m / 1e3
     height = min(plaza.lanes, view.lanes) * LANE_HEIGHT
@@ -160,7 +160,7 @@ def _draw_toll(topology: Topology, ax: Axes, view: _View) -> None:
     ax.text(
         end_km + 0.008 * view.span_km,
         height * 0.5,
-        f"toll\n{topology.toll.booths} booths\n{topology.toll.capacity_veh_h:g} veh/h",
+        f"toll\n{toll.booths} booths\n{toll.capacity_veh_h:g} veh/h",
         ha="left",
         va="center",
         fontsize=7,
