@@ -10,6 +10,11 @@ from __future__ import annotations
 
 from comparison._align import Aligned, Source, align, load_source
 from comparison._analysis import Analysis, analyse, comparison_table
+from comparison._capacity import (
+    capacities_section,
+    measure_capacities,
+    write_capacities,
+)
 from comparison._claims import CLAIMS, claims_table
 from comparison._jams import FrontFit, JamCriteria, detector_jams, fit_front
 from comparison._metrics import PairResult, best_lag, compare_pair, geh, hourly_flows, rmse, theil_u
@@ -30,6 +35,7 @@ __all__ = [
     "analyse",
     "apply_variant",
     "best_lag",
+    "capacities_section",
     "claims_table",
     "compare_pair",
     "comparison_table",
@@ -38,11 +44,13 @@ __all__ = [
     "geh",
     "hourly_flows",
     "load_source",
+    "measure_capacities",
     "pair_topology",
     "pair_warmup_steps",
     "report_from_sources",
     "rmse",
     "run_pair",
     "theil_u",
+    "write_capacities",
     "write_report",
 ]

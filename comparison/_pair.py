@@ -85,12 +85,13 @@ def pair_topology(
 def _sumo_worker(connection: Connection, job: dict[str, Any]) -> None:
     """Body of the second process: run SUMO and send back ("ok", path) or ("error", text)."""
     try:
-        from sumo_net import run_sumo_study  # noqa: PLC0415 - only the worker needs SUMO
+        from sumo_net import run_sumo_twin  # noqa: PLC0415 - only the worker needs SUMO
 
         topology = topology_from_dict(job["topology"], "<pair topology>")
-        path = run_sumo_study(
+        path = run_sumo_twin(
             topology,
             Path(job["out_dir"]),
+            match=job["match"],
             seed=job["seed"],
             car_following=job["car_following"],
             progress=False,
@@ -156,8 +157,12 @@ def run_pair(
     car_following: str,
     variant: str | None,
     progress: bool,
+    match: str = "capacity",
 ) -> Path:
     """Run the CA and SUMO on one topology (SUMO in its own process) and compare them.
+
+    ``match``: ``capacity`` calibrates SUMO's discharge to the CA's first (cached), ``none``
+    runs the literal twin; both measure the capacities for the report.
 
     Writes ``out_dir/{ca,sumo}/``, ``comparison.csv``, ``summary.json``, ``report.html``
     and ``report.md``; returns the path of ``report.html``.
@@ -169,7 +174,7 @@ def run_pair(
         "variant": variant,
         "pair_warmup_steps": note["warmup_steps"],
     }
-    sumo_options = {**options, "car_following": car_following}
+    sumo_options = {**options, "car_following": car_following, "match": match}
     started = time.perf_counter()
     with staged_output_dir(out_dir) as staging:
         sumo = _SumoProcess(
@@ -179,6 +184,7 @@ def run_pair(
                 "seed": seed,
                 "car_following": car_following,
                 "options": sumo_options,
+                "match": match,
             }
         )
         try:

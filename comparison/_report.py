@@ -21,6 +21,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from comparison._analysis import Analysis, comparison_table, summary
+from comparison._capacity import capacities_section
 from comparison._claims import FAILS, HOLDS, TOLERANCE_MIN
 from mchca._output import write_json
 from mchca._plot import (
@@ -578,7 +579,11 @@ def write_report(
     if extra_summary:
         data.update(extra_summary)
     write_json(directory / SUMMARY_JSON, data)
-    (directory / REPORT_MD).write_text(render_markdown(title, intro, figures, tables), "utf-8")
+    capacities = capacities_section(analysis, directory / FIGURES_DIR)
+    (directory / REPORT_MD).write_text(
+        render_markdown(title, intro, figures, tables) + capacities.markdown, "utf-8"
+    )
     path = directory / REPORT_HTML
-    path.write_text(render_html(title, intro, figures, tables), "utf-8")
+    page = render_html(title, intro, figures, tables)
+    path.write_text(page.replace("</body>", capacities.html + "</body>"), "utf-8")
     return path

@@ -11,6 +11,7 @@ The public API; the implementation lives in private modules. A study in a notebo
 
 from __future__ import annotations
 
+from mchca._capacity import Bottleneck, ca_discharge, cutout_topology, find_bottlenecks
 from mchca._errors import MchcaError, OptionError, TopologyError
 from mchca._fd import fundamental_diagram, ring_flow
 from mchca._model import ModelParams, RoadLayout, Simulation
@@ -20,6 +21,7 @@ from mchca._topology import Topology, load_topology, topology_from_dict
 
 __all__ = [
     "DETECTOR_COLUMNS",
+    "Bottleneck",
     "MchcaError",
     "ModelParams",
     "OptionError",
@@ -29,6 +31,9 @@ __all__ = [
     "StudyResult",
     "Topology",
     "TopologyError",
+    "ca_discharge",
+    "cutout_topology",
+    "find_bottlenecks",
     "fundamental_diagram",
     "load_topology",
     "read_detectors_csv",

@@ -80,6 +80,16 @@ def _add_car_following(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_match(parser: argparse.ArgumentParser, default: str) -> None:
+    parser.add_argument(
+        "--match",
+        choices=("capacity", "none"),
+        default=default,
+        help="capacity: calibrate SUMO's lane-drop/merge discharge to the CA's first "
+        f"(cached); none: the literal twin (default: {default})",
+    )
+
+
 def _load(args: argparse.Namespace, overrides: dict[str, str]) -> Topology:
     from mchca._topology import load_topology  # noqa: PLC0415 - keeps --help fast
 
@@ -149,7 +159,7 @@ def _cmd_plot(args: argparse.Namespace) -> None:
 
 
 def _cmd_sumo(args: argparse.Namespace) -> None:
-    from sumo_net import run_sumo_study  # noqa: PLC0415
+    from sumo_net import run_sumo_twin  # noqa: PLC0415
 
     overrides = _parse_sets(args.sets)
     topology = _load(args, overrides)
@@ -157,10 +167,13 @@ def _cmd_sumo(args: argparse.Namespace) -> None:
         "topology": str(args.topology or "<default>"),
         "set": overrides,
         "car_following": args.car_following,
+        "match": args.match,
     }
-    out = run_sumo_study(
+    out = run_sumo_twin(
         topology,
         args.out,
+        match=args.match,
+        measure=False,
         seed=args.seed,
         car_following=args.car_following,
         progress=not args.quiet,
@@ -181,8 +194,17 @@ def _cmd_pair(args: argparse.Namespace) -> None:
         car_following=args.car_following,
         variant=args.variant,
         progress=not args.quiet,
+        match=args.match,
     )
     sys.stdout.write(f"report: {report}\n")
+
+
+def _cmd_capacity(args: argparse.Namespace) -> None:
+    from comparison import measure_capacities, write_capacities  # noqa: PLC0415
+
+    topology = _load(args, {})
+    out = write_capacities(measure_capacities(topology), args.out)
+    sys.stdout.write(f"wrote {out}/capacity.csv, fd.csv and fd.png\n")
 
 
 def _cmd_report(args: argparse.Namespace) -> None:
@@ -294,6 +316,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_study_options(sumo, "results/sumo")
     _add_car_following(sumo)
+    _add_match(sumo, "none")
     sumo.set_defaults(func=_cmd_sumo)
 
     pair = sub.add_parser(
@@ -307,12 +330,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_study_options(pair, "results/pair")
     _add_car_following(pair)
+    _add_match(pair, "capacity")
     pair.add_argument(
         "--variant",
         default=None,
         help="a ready what-if of the topology: no_toll or extra_lane",
     )
     pair.set_defaults(func=_cmd_pair)
+
+    capacity = sub.add_parser(
+        "capacity",
+        help="measure every bottleneck's capacity and the fundamental diagram in both models",
+        formatter_class=_formatter,
+        description="Queue discharge at every lane drop, merge, speed limit and toll, on short "
+        "cut-outs; writes capacity.csv, fd.csv and fd.png into --out.",
+        epilog=_examples("mchca capacity", "mchca capacity --topology study.toml --out cap"),
+    )
+    capacity.add_argument("--topology", metavar="FILE", type=Path, help="topology TOML file")
+    capacity.add_argument("--out", type=Path, default=Path("results/capacity"))
+    capacity.set_defaults(func=_cmd_capacity)
 
     report = sub.add_parser(
         "report",

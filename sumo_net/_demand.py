@@ -77,10 +77,38 @@ def check_car_following(car_following: str) -> str:
         raise OptionError(msg) from None
 
 
-def vehicle_types(topology: Topology, car_following: str) -> dict[str, dict[str, Any]]:
+@dataclass(frozen=True)
+class TwinTuning:
+    """Parameters that replace the literal twin's, e.g. from the capacity calibration.
+
+    ``step_length_s`` is SUMO's step (s); ``tau_s`` the reaction time (s); ``vtype`` any
+    further vehicle-type attributes (name, value), e.g. ``("lcAssertive", 1.5)``.
+    """
+
+    step_length_s: float = 1.0
+    tau_s: float = TAU_S
+    vtype: tuple[tuple[str, float], ...] = ()
+
+    def as_dict(self) -> dict[str, Any]:
+        """The tuning as plain values (for ``run.json`` and the cache)."""
+        return {
+            "step_length_s": self.step_length_s,
+            "tau_s": self.tau_s,
+            "vtype": dict(self.vtype),
+        }
+
+
+LITERAL_TWIN = TwinTuning()
+"""The untuned twin: 1 s step, tau = one step, SUMO's own lane-change defaults."""
+
+
+def vehicle_types(
+    topology: Topology, car_following: str, tuning: TwinTuning = LITERAL_TWIN
+) -> dict[str, dict[str, Any]]:
     """Return the two SUMO vehicle types as attribute mappings (m, s, m/s, m/s^2).
 
-    Written into the route file and into ``run.json``.
+    Written into the route file and into ``run.json``; ``tuning`` replaces tau and adds
+    its vehicle-type attributes.
     """
     model = check_car_following(car_following)
     sigma = dawdle_sigma(topology.model.R, car_following)
@@ -101,11 +129,12 @@ def vehicle_types(topology: Topology, car_following: str) -> dict[str, dict[str,
             "accel": ACCEL_M_S2,
             "decel": DECEL_M_S2,
             "emergencyDecel": EMERGENCY_DECEL_M_S2,
-            "tau": TAU_S,
+            "tau": tuning.tau_s,
             "probability": share,
         }
         if sigma is not None:
             attrs["sigma"] = sigma
+        attrs.update(dict(tuning.vtype))
         out[name] = attrs
     return out
 
@@ -171,7 +200,11 @@ def _routes(root: ET.Element, topology: Topology, layout: Layout) -> None:
 
 
 def _flows(root: ET.Element, topology: Topology, layout: Layout) -> None:
-    """Add one Bernoulli flow per entry lane and per on-ramp for every period."""
+    """Add one Bernoulli flow per entry lane and per on-ramp for every period.
+
+    SUMO's ``probability`` is per second: with a shorter step it draws every step with
+    probability x step length itself (measured: same veh/h at 0.5 s), so it is not scaled.
+    """
     lanes = topology.entry_lanes
     for period in demand_periods(topology):
         common = {
@@ -213,11 +246,18 @@ def _flows(root: ET.Element, topology: Topology, layout: Layout) -> None:
             ET.SubElement(root, "flow", attrs | common)
 
 
-def write_routes(topology: Topology, layout: Layout, path: Path, *, car_following: str) -> Path:
+def write_routes(
+    topology: Topology,
+    layout: Layout,
+    path: Path,
+    *,
+    car_following: str,
+    tuning: TwinTuning = LITERAL_TWIN,
+) -> Path:
     """Write the vehicle types, routes and flows (``.rou.xml``) and return its path."""
     root = ET.Element("routes")
     dist = ET.SubElement(root, "vTypeDistribution", {"id": "mix"})
-    for name, attrs in vehicle_types(topology, car_following).items():
+    for name, attrs in vehicle_types(topology, car_following, tuning).items():
         if attrs["probability"] <= 0:
             continue
         values = {k: _fmt(v) if isinstance(v, float) else str(v) for k, v in attrs.items()}

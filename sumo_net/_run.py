@@ -26,6 +26,8 @@ from mchca._errors import OptionError
 from mchca._output import package_versions, staged_output_dir, write_detectors_csv, write_json
 from sumo_net._binaries import ensure_sumo_home, sumo_binary
 from sumo_net._demand import (
+    LITERAL_TWIN,
+    TwinTuning,
     check_car_following,
     dawdle_sigma,
     sumo_warmup_s,
@@ -80,11 +82,13 @@ class SumoFiles:
     end_s: int
 
 
-def sumo_options(topology: Topology, seed: int) -> list[tuple[str, str]]:
+def sumo_options(
+    topology: Topology, seed: int, step_length_s: float = _units.STEP_S
+) -> list[tuple[str, str]]:
     """SUMO options that carry the CA's rules (written into the .sumocfg)."""
     overtake_right = "false" if topology.model.overtaking_ban else "true"
     options = [
-        ("step-length", _fmt(_units.STEP_S)),
+        ("step-length", _fmt(step_length_s)),
         ("seed", str(seed)),
         ("time-to-teleport", "-1"),
         ("time-to-teleport.highways", "-1"),
@@ -105,7 +109,12 @@ def _fmt(value: float) -> str:
 
 
 def write_sumo_files(
-    topology: Topology, directory: str | Path, *, seed: int = 1, car_following: str = "krauss"
+    topology: Topology,
+    directory: str | Path,
+    *,
+    seed: int = 1,
+    car_following: str = "krauss",
+    tuning: TwinTuning = LITERAL_TWIN,
 ) -> SumoFiles:
     """Write network, demand, detectors and a ``road.sumocfg`` into ``directory``.
 
@@ -120,7 +129,9 @@ def write_sumo_files(
     begin = 0
     schedule_start = sumo_warmup_s(topology)
     end = schedule_start + _units.min_to_steps(topology.demand.duration_min)
-    routes = write_routes(topology, layout, target / "road.rou.xml", car_following=car_following)
+    routes = write_routes(
+        topology, layout, target / "road.rou.xml", car_following=car_following, tuning=tuning
+    )
     plans = detector_plans(topology, layout)
     gate = gate_plan(layout, topology.detection.interval_s)
     additional = write_additional(
@@ -135,7 +146,7 @@ def write_sumo_files(
     ET.SubElement(timing, "begin", {"value": str(begin)})
     ET.SubElement(timing, "end", {"value": str(end)})
     processing = ET.SubElement(root, "processing")
-    for key, value in sumo_options(topology, seed):
+    for key, value in sumo_options(topology, seed, tuning.step_length_s):
         ET.SubElement(processing, key, {"value": value})
     config = target / "road.sumocfg"
     ET.indent(root)
@@ -159,13 +170,18 @@ class _Counters:
     backlog_by_interval: list[dict[str, float]] = field(default_factory=list)
     leaving_by_ramp: set[str] = field(default_factory=set)
 
-    def count_step(self, sim: ModuleType, off_ramps: set[str], *, warming_up: bool) -> None:
+    def count_step(
+        self, sim: ModuleType, off_ramps: set[str], *, warming_up: bool, whole_second: bool = True
+    ) -> None:
         """Count one step: vehicles present, departures by origin, off-ramp arrivals.
 
         One aggregate call per step plus one per departing vehicle (its route's last
-        edge), never a call per vehicle per step.
+        edge), never a call per vehicle per step. Vehicles present are counted once per
+        simulated second (``whole_second``), so ``vehicle_updates`` stays vehicle-seconds
+        with a step shorter than 1 s.
         """
-        self.vehicle_updates += sim.vehicle.getIDCount()
+        if whole_second:
+            self.vehicle_updates += sim.vehicle.getIDCount()
         for vehicle in sim.simulation.getDepartedIDList():
             if vehicle.startswith("entrance_"):
                 self.inserted_entrance += 1
@@ -200,8 +216,13 @@ def _sumo_command(files: SumoFiles, fcd: Path) -> list[str]:
     ]
 
 
-def _simulate(files: SumoFiles, fcd: Path, interval_s: int, progress: bool) -> _Counters:
-    """Step SUMO through libsumo from begin to end, counting vehicles in the network."""
+def _simulate(
+    files: SumoFiles, fcd: Path, interval_s: int, progress: bool, substeps: int = 1
+) -> _Counters:
+    """Step SUMO through libsumo from begin to end, counting vehicles in the network.
+
+    ``substeps``: SUMO steps per simulated second (1 / step length).
+    """
     ensure_sumo_home()
     import libsumo  # noqa: PLC0415 - loaded only for a run
 
@@ -224,8 +245,14 @@ def _simulate(files: SumoFiles, fcd: Path, interval_s: int, progress: bool) -> _
     )
     try:
         for t in range(files.begin_s + 1, files.end_s + 1):
-            libsumo.simulationStep()
-            counters.count_step(libsumo, off_ramps, warming_up=t <= files.schedule_start_s)
+            for sub in range(substeps):
+                libsumo.simulationStep()
+                counters.count_step(
+                    libsumo,
+                    off_ramps,
+                    warming_up=t <= files.schedule_start_s,
+                    whole_second=sub == substeps - 1,
+                )
             since = t - files.schedule_start_s
             if since >= 0 and since % interval_s == 0:
                 pending = len(libsumo.simulation.getPendingVehicles())
@@ -320,6 +347,7 @@ def _run_json(
     stats: dict[str, dict[str, float]],
     gate: GateMeasurement | None,
     wall_s: float,
+    tuning: TwinTuning = LITERAL_TWIN,
 ) -> dict[str, Any]:
     vehicles = stats.get("vehicles", {})
     inserted = int(vehicles.get("inserted", 0))
@@ -380,7 +408,8 @@ def _run_json(
         "toll": toll,
         "warmup_steps": topology.warmup_steps,
         "sumo_warmup_s": files.schedule_start_s - files.begin_s,
-        "vehicle_types": vehicle_types(topology, car_following),
+        "vehicle_types": vehicle_types(topology, car_following, tuning),
+        "step_length_s": tuning.step_length_s,
         "dawdling": {
             "R": topology.model.R,
             "sigma": sigma,
@@ -403,8 +432,13 @@ def run_sumo_study(
     car_following: str = "krauss",
     progress: bool = False,
     options: Mapping[str, Any] | None = None,
+    tuning: TwinTuning = LITERAL_TWIN,
+    calibration: Mapping[str, Any] | None = None,
 ) -> Path:
     """Build and run the SUMO twin of ``topology``; write its outputs into ``out_dir``.
+
+    ``tuning`` replaces the literal twin's step and vehicle-type parameters (e.g. from
+    :func:`sumo_net.match_capacity`); ``calibration`` is recorded in ``run.json``.
 
     ``DIR/detectors.csv`` (the CA's columns), ``DIR/run.json``, ``DIR/spacetime.npz`` and
     the SUMO files in ``DIR/sumo/`` (``sumo-gui -c DIR/sumo/road.sumocfg`` replays it);
@@ -420,9 +454,12 @@ def run_sumo_study(
     road_layout(topology)  # fail on an unsupported topology before touching the disk
     interval_s = _units.s_to_steps(topology.detection.interval_s)
     with staged_output_dir(out_dir) as stage, tempfile.TemporaryDirectory() as scratch:
-        files = write_sumo_files(topology, stage / "sumo", seed=seed, car_following=car_following)
+        files = write_sumo_files(
+            topology, stage / "sumo", seed=seed, car_following=car_following, tuning=tuning
+        )
         fcd = Path(scratch) / "fcd.csv"
-        counters = _simulate(files, fcd, interval_s, progress)
+        substeps = round(_units.STEP_S / tuning.step_length_s)
+        counters = _simulate(files, fcd, interval_s, progress, substeps)
         output = files.directory / OUTPUT_DIR
         table = detector_table(files.plans, output, schedule_start_s=files.schedule_start_s)
         write_detectors_csv(table, stage / "detectors.csv")
@@ -451,6 +488,8 @@ def run_sumo_study(
             stats=stats,
             gate=gate,
             wall_s=time.perf_counter() - started,
+            tuning=tuning,
         )
+        info["calibration"] = _json_safe(dict(calibration or {"match": "none"}))
         write_json(stage / "run.json", info)
     return Path(out_dir)
