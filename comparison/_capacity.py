@@ -24,7 +24,7 @@ mpl.use("Agg")
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from mchca._capacity import ca_capacities, ca_fundamental_diagram
+from mchca._capacity import ca_capacities, find_bottlenecks
 from mchca._output import package_versions, staged_output_dir, write_json
 
 if TYPE_CHECKING:
@@ -67,35 +67,73 @@ def measure_capacities(topology: Topology, *, car_following: str = "krauss") -> 
     """Measure every bottleneck and both fundamental diagrams, before and after matching.
 
     Models: ``ca``, ``sumo`` (the literal twin) and ``sumo_matched`` (the tuning of
-    ``--match capacity``, calibrated or from the cache).
+    ``--match capacity``, calibrated or from the cache). The matched bottlenecks and the
+    fundamental diagrams come from the (cached) match records of both modes; the other
+    bottlenecks are measured here.
     """
     from sumo_net._calibrate import CALIBRATION_SEED, capacity_match  # noqa: PLC0415 - SUMO
-    from sumo_net._capacity import sumo_capacities, sumo_fundamental_diagram  # noqa: PLC0415
+    from sumo_net._capacity import sumo_capacities  # noqa: PLC0415
     from sumo_net._demand import LITERAL_TWIN  # noqa: PLC0415
 
     matched = capacity_match(topology, "capacity", car_following=car_following)
-    rows = ca_capacities(topology, CALIBRATION_SEED)
-    rows += sumo_capacities(topology, seed=CALIBRATION_SEED, car_following=car_following)
-    if matched.tuning != LITERAL_TWIN:
-        rows += sumo_capacities(
+    literal = capacity_match(topology, "none", car_following=car_following)
+    tuned = matched.tuning != LITERAL_TWIN
+    bottlenecks = find_bottlenecks(topology)
+    known = {(e["bottleneck"], e["position_m"]) for e in literal.record["bottlenecks"]}
+    rest = [b for b in bottlenecks if (b.name, b.position_m) not in known]
+    runs = {
+        "ca": ca_capacities(topology, CALIBRATION_SEED, rest),
+        "sumo": sumo_capacities(
+            topology, seed=CALIBRATION_SEED, car_following=car_following, bottlenecks=rest
+        ),
+    }
+    if tuned:
+        runs["sumo_matched"] = sumo_capacities(
             topology,
             tuning=matched.tuning,
             seed=CALIBRATION_SEED,
             car_following=car_following,
             model="sumo_matched",
+            bottlenecks=rest,
         )
-    fd_rows = [{"model": "ca", **p} for p in ca_fundamental_diagram(topology, CALIBRATION_SEED)]
-    fd_rows += [
-        {"model": "sumo", **p}
-        for p in sumo_fundamental_diagram(
-            topology, seed=CALIBRATION_SEED, car_following=car_following
-        )
-    ]
-    if matched.tuning != LITERAL_TWIN:
+    recorded = {
+        "ca": _recorded_rows(literal.record, "ca", "target"),
+        "sumo": _recorded_rows(literal.record, "sumo", "achieved"),
+        "sumo_matched": _recorded_rows(matched.record, "sumo_matched", "achieved"),
+    }
+    rows: list[dict[str, Any]] = []
+    for model, measured in runs.items():
+        by_place = {(r["bottleneck"], r["position_m"]): r for r in measured + recorded[model]}
+        rows += [by_place[(b.name, b.position_m)] for b in bottlenecks]
+    fd_rows = [{"model": "ca", **p} for p in matched.record["fd"]["ca"]]
+    fd_rows += [{"model": "sumo", **p} for p in literal.record["fd"]["sumo"]]
+    if tuned:
         fd_rows += [{"model": "sumo_matched", **p} for p in matched.record["fd"]["sumo"]]
     capacity = pd.DataFrame.from_records(rows, columns=_columns(rows, CAPACITY_COLUMNS))
     fd = pd.DataFrame.from_records(fd_rows, columns=_columns(fd_rows, FD_COLUMNS))
     return CapacityResult(capacity, fd, matched.record)
+
+
+def _recorded_rows(record: Mapping[str, Any], model: str, which: str) -> list[dict[str, Any]]:
+    """Capacity-table rows of the bottlenecks a match record measured (target or achieved)."""
+    rows = []
+    for entry in record.get("bottlenecks") or []:
+        veh_h = float(entry[f"{which}_veh_h"])
+        row = {
+            "bottleneck": entry["bottleneck"],
+            "kind": entry["kind"],
+            "position_m": entry["position_m"],
+            "lanes_before": entry["lanes_before"],
+            "lanes_after": entry["lanes_after"],
+            "model": model,
+            "discharge_veh_h": veh_h,
+            "discharge_veh_h_lane": veh_h / int(entry["lanes_after"]),
+            "stderr_veh_h": float(entry[f"{which}_stderr_veh_h"]),
+        }
+        if which == "achieved":
+            row.update(collisions=entry["collisions"], teleports=entry["teleports"])
+        rows.append(row)
+    return rows
 
 
 def _columns(rows: Sequence[Mapping[str, Any]], first: Sequence[str]) -> list[str]:

@@ -38,9 +38,9 @@ CUTOUT_UPSTREAM_M = 1500.0
 """Road kept before a bottleneck (m): room for the queue that feeds it."""
 CUTOUT_DOWNSTREAM_M = 1000.0
 """Road kept after a bottleneck (m), to a free exit."""
-WARMUP_S = 300
+WARMUP_S = 240
 """Saturated demand before measuring (s): the queue forms and the discharge settles."""
-MEASURE_MIN = 15.0
+MEASURE_MIN = 10.0
 """Measured time per bottleneck (min)."""
 BATCH_S = 60.0
 """Batch (= detector interval) of the batch-means standard error (s)."""
@@ -51,18 +51,18 @@ QUEUE_DETECTOR = "queue"
 SATURATED_VEH_H_LANE = _units.veh_per_step_to_veh_h(1.0)
 """Demand per entry lane (and per on-ramp) of a cut-out: one vehicle per step (veh/h)."""
 
-FD_ROAD_M = 2000.0
+FD_ROAD_M = 1500.0
 """Length of the plain road of the fundamental diagram (m)."""
-FD_DETECTOR_M = 1200.0
+FD_DETECTOR_M = 900.0
 """Where the fundamental diagram's detector sits on that road (m)."""
-FD_PLAZA_M = 300.0
+FD_PLAZA_M = 200.0
 """Length of the restricted end stretch (the congested branch's 'toll') (m)."""
-FD_FREE_SHARES = (0.25, 0.5, 0.75, 1.0)
+FD_FREE_SHARES = (0.3, 0.6, 1.0)
 """Free branch: entrance demand as shares of one vehicle per step per lane."""
-FD_CONGESTED_VEH_H_LANE = (600.0, 1200.0, 1700.0)
+FD_CONGESTED_VEH_H_LANE = (800.0, 1600.0)
 """Congested branch: outflow per lane of the restricted exit (veh/h/lane)."""
-FD_WARMUP_S = 180
-FD_MEASURE_MIN = 6.0
+FD_WARMUP_S = 120
+FD_MEASURE_MIN = 4.0
 """Measured time of each fundamental-diagram point (min); the congested ones use its
 second half, when the queue from the restricted exit has passed the detector."""
 
@@ -385,15 +385,20 @@ def capacity_rows(
                 "discharge_veh_h": discharge.veh_h,
                 "discharge_veh_h_lane": discharge.veh_h / bottleneck.lanes_after,
                 "stderr_veh_h": discharge.stderr_veh_h,
-                "batches": discharge.batches,
             }
         )
     return rows
 
 
-def ca_capacities(topology: Topology, seed: int = 1) -> list[dict[str, Any]]:
-    """The CA's discharge rate at every bottleneck of ``topology`` (capacity-table rows)."""
-    bottlenecks = find_bottlenecks(topology)
+def ca_capacities(
+    topology: Topology, seed: int = 1, bottlenecks: Sequence[Bottleneck] | None = None
+) -> list[dict[str, Any]]:
+    """The CA's discharge rate at ``bottlenecks`` (default: all of ``topology``'s).
+
+    Capacity-table rows, one per bottleneck.
+    """
+    if bottlenecks is None:
+        bottlenecks = find_bottlenecks(topology)
     discharges = [ca_discharge(cutout_topology(topology, b), seed) for b in bottlenecks]
     return capacity_rows(bottlenecks, "ca", discharges)
 

@@ -27,6 +27,9 @@ from sumo_net._demand import LITERAL_TWIN, TwinTuning
 from sumo_net._run import run_sumo_study
 
 if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from mchca._capacity import Bottleneck
     from mchca._topology import Topology
 
 
@@ -82,9 +85,14 @@ def sumo_capacities(
     seed: int = 1,
     car_following: str = "krauss",
     model: str = "sumo",
+    bottlenecks: Sequence[Bottleneck] | None = None,
 ) -> list[dict[str, Any]]:
-    """SUMO's discharge rate at every bottleneck of ``topology`` (capacity-table rows)."""
-    bottlenecks = find_bottlenecks(topology)
+    """SUMO's discharge rate at ``bottlenecks`` (default: all of ``topology``'s).
+
+    Capacity-table rows, one per bottleneck, with the runs' collisions and teleports.
+    """
+    if bottlenecks is None:
+        bottlenecks = find_bottlenecks(topology)
     measured = [
         sumo_discharge(
             cutout_topology(topology, b), tuning=tuning, seed=seed, car_following=car_following

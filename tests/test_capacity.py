@@ -1,0 +1,118 @@
+"""Bottlenecks of a topology and the CA's queue discharge on cut-outs (mchca._capacity)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from mchca import _units, load_topology
+from mchca._capacity import (
+    CUTOUT_DOWNSTREAM_M,
+    CUTOUT_UPSTREAM_M,
+    DISCHARGE_DETECTOR,
+    MEASURE_MIN,
+    QUEUE_DETECTOR,
+    SATURATED_VEH_H_LANE,
+    ca_discharge,
+    cutout_topology,
+    discharge_from_detectors,
+    fd_topologies,
+    find_bottlenecks,
+)
+from mchca._study import run_study
+
+LANE_DROP = Path(__file__).parent / "data" / "lane_drop.toml"
+
+
+def test_default_topology_bottlenecks_are_found_in_order() -> None:
+    topology = load_topology()
+    found = find_bottlenecks(topology)
+    kinds = [b.kind for b in found]
+    assert kinds.count("lane_drop") == 1
+    assert kinds.count("merge") == len(topology.on_ramps)
+    assert kinds.count("toll") == 1
+    assert "speed_limit" in kinds  # the La Pera curve; the plaza's limit is the toll's
+    positions = [b.position_m for b in found]
+    assert positions == sorted(positions)
+    drop = next(b for b in found if b.kind == "lane_drop")
+    assert (drop.position_m, drop.lanes_before, drop.lanes_after) == (26000.0, 3, 2)
+    toll = found[-1]
+    assert toll.kind == "toll"
+    assert toll.position_m == topology.road.length_m
+    assert toll.lanes_after == topology.toll.booths  # type: ignore[union-attr]
+    curve = next(b for b in found if b.kind == "speed_limit")
+    assert curve.speed_limit_km_h == 60.0
+
+
+def test_lane_drop_cutout_keeps_the_drop_and_saturates_the_entrance() -> None:
+    topology = load_topology(LANE_DROP)
+    (drop,) = find_bottlenecks(topology)
+    cut = cutout_topology(topology, drop)
+    assert cut.road.length_m == CUTOUT_UPSTREAM_M + min(
+        CUTOUT_DOWNSTREAM_M, topology.road.length_m - drop.position_m
+    )
+    assert [s.lanes for s in cut.sections] == [3, 2]
+    assert cut.sections[1].start_m == CUTOUT_UPSTREAM_M
+    assert cut.toll is None
+    assert not cut.on_ramps
+    assert cut.demand.periods[0].inflow_veh_h == 3 * SATURATED_VEH_H_LANE
+    assert cut.vehicles == topology.vehicles
+    assert cut.model == topology.model
+
+
+def test_toll_cutout_keeps_the_toll_and_its_plaza() -> None:
+    topology = load_topology()
+    toll = find_bottlenecks(topology)[-1]
+    cut = cutout_topology(topology, toll)
+    assert cut.toll == topology.toll
+    assert cut.sections[-1].lanes == topology.sections[-1].lanes
+    assert cut.road.length_m == CUTOUT_UPSTREAM_M
+
+
+def test_ca_discharge_at_a_lane_drop_conserves_vehicles_between_detectors() -> None:
+    topology = load_topology(LANE_DROP)
+    (drop,) = find_bottlenecks(topology)
+    cut = cutout_topology(topology, drop)
+    detectors = run_study(cut, seed=3).detectors
+    discharge = discharge_from_detectors(detectors)
+    queue = discharge_from_detectors(detectors, QUEUE_DETECTOR)
+    assert discharge.batches == MEASURE_MIN  # one batch per minute
+    assert 0 < discharge.stderr_veh_h < 0.05 * discharge.veh_h
+    # Two lanes cannot carry more than one vehicle per step each.
+    assert discharge.veh_h < 2 * SATURATED_VEH_H_LANE
+    # Between the two detectors the road holds at most one vehicle per cell: the counts
+    # that passed them differ by no more than that storage.
+    positions = {d.id: d.position_m for d in cut.detectors}
+    cells = _units.m_to_cells(positions[DISCHARGE_DETECTOR] - positions[QUEUE_DETECTOR])
+    hours = MEASURE_MIN / 60.0
+    passed_gap = abs(queue.veh_h - discharge.veh_h) * hours
+    assert passed_gap <= 3 * cells
+    # The queue upstream is dense: the drop is active.
+    upstream = detectors[detectors["detector"] == QUEUE_DETECTOR]
+    assert upstream["density_veh_km_lane"].mean() > 25.0
+
+
+def test_ca_discharge_at_the_toll_is_its_capacity(tmp_path: Path) -> None:
+    text = LANE_DROP.read_text("utf-8")
+    text = text.replace('name = "two lanes"', 'name = "toll plaza"').replace(
+        "[demand]", "[toll]\ncapacity_veh_h = 2400.0\nbooths = 2\n\n[demand]"
+    )
+    path = tmp_path / "toll.toml"
+    path.write_text(text, "utf-8")
+    topology = load_topology(path)
+    toll = find_bottlenecks(topology)[-1]
+    assert toll.kind == "toll"
+    discharge = ca_discharge(cutout_topology(topology, toll), seed=2)
+    assert discharge.veh_h == pytest.approx(2400.0, rel=0.05)
+
+
+def test_fd_roads_cover_both_branches() -> None:
+    topology = load_topology(LANE_DROP)
+    roads = fd_topologies(topology)
+    branches = [branch for branch, _ in roads]
+    assert "free" in branches
+    assert "congested" in branches
+    for branch, road in roads:
+        assert road.entry_lanes == topology.entry_lanes
+        assert (road.toll is not None) == (branch == "congested")
