@@ -17,6 +17,7 @@ import pytest
 
 from mchca import load_topology
 from mchca._cli import main
+from tests.conftest import SMALL_TOLL_TOML
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
@@ -200,3 +201,21 @@ def test_capacity_cli_bad_topology_fails_cleanly(
     assert err.count("\n") == 1
     assert "missing.toml" in err
     assert not out.exists()
+
+
+def test_toll_gate_keeps_its_capacity_at_the_matched_step(tmp_path: Path) -> None:
+    from sumo_net import TwinTuning, run_sumo_study  # noqa: PLC0415
+
+    saturating = "duration_min = 30.0\ninflow_veh_h = 2400.0"  # above the toll's 1500 veh/h
+    text = SMALL_TOLL_TOML.replace("duration_min = 10.0\ninflow_veh_h = 1600.0", saturating)
+    assert saturating in text
+    path = tmp_path / "toll.toml"
+    path.write_text(text, "utf-8")
+    topology = load_topology(path)
+    run_sumo_study(topology, tmp_path / "run", tuning=TwinTuning(step_length_s=STEP_S, tau_s=0.6))
+    run = json.loads((tmp_path / "run" / "run.json").read_text("utf-8"))
+    assert run["step_length_s"] == STEP_S
+    assert run["toll"]["saturated_windows"] >= 3
+    assert run["toll_outflow_veh_h"] == pytest.approx(1500.0, rel=0.05)
+    assert run["toll"]["max_window_outflow_veh_h"] == pytest.approx(1500.0, rel=0.001)
+    assert run["collisions"] == run["teleports"] == 0
