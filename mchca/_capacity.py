@@ -40,6 +40,8 @@ CUTOUT_DOWNSTREAM_M = 1000.0
 """Road kept after a bottleneck (m), to a free exit."""
 WARMUP_S = 240
 """Saturated demand before measuring (s): the queue forms and the discharge settles."""
+TOLL_WARMUP_S = 900
+"""Saturated demand before measuring the toll (s): its wide plaza takes that long to fill."""
 MEASURE_MIN = 10.0
 """Measured time per bottleneck (min)."""
 BATCH_S = 60.0
@@ -222,6 +224,7 @@ def cutout_topology(
     end = min(topology.road.length_m, bottleneck.position_m + downstream_m)
     if bottleneck.kind == "toll":
         end = topology.road.length_m
+        warmup_s = max(warmup_s, TOLL_WARMUP_S)
     elif bottleneck.kind == "merge" and bottleneck.ramp_index is not None:
         ramp = topology.on_ramps[bottleneck.ramp_index]
         start = max(0.0, min(start, ramp.position_m - upstream_m))
@@ -232,8 +235,8 @@ def cutout_topology(
     local = bottleneck.position_m - start
     detection_m = topology.detection.length_m
     if bottleneck.kind == "toll":
-        plaza = topology.sections[-1]
-        discharge_at = max(0.0, plaza.start_m - start - 2 * detection_m)
+        # At the booths: upstream of them the plaza is still filling (14 lanes of queue).
+        discharge_at = length - detection_m
     else:
         discharge_at = max(local + _units.CELL_M, length - 2 * detection_m)
     queue_at = max(0.0, local - 300.0)
