@@ -401,16 +401,10 @@ def run_sumo_twin(
     if match not in MATCH_CHOICES:
         msg = f"match {match!r}: choose one of {', '.join(MATCH_CHOICES)}"
         raise OptionError(msg)
-    if match == "none" and not measure:
-        return run_sumo_study(
-            topology,
-            out_dir,
-            seed=seed,
-            car_following=car_following,
-            progress=progress,
-            options=options,
-        )
-    result = capacity_match(topology, match, car_following=car_following)
+    tuning, record = LITERAL_TWIN, None
+    if match == "capacity" or measure:
+        result = capacity_match(topology, match, car_following=car_following)
+        tuning, record = result.tuning, result.record
     return run_sumo_study(
         topology,
         out_dir,
@@ -418,6 +412,6 @@ def run_sumo_twin(
         car_following=car_following,
         progress=progress,
         options=options,
-        tuning=result.tuning,
-        calibration=result.record,
+        tuning=tuning,
+        calibration=record,
     )

@@ -438,7 +438,7 @@ def run_sumo_study(
     """Build and run the SUMO twin of ``topology``; write its outputs into ``out_dir``.
 
     ``tuning`` replaces the literal twin's step and vehicle-type parameters (e.g. from
-    :func:`sumo_net.match_capacity`); ``calibration`` is recorded in ``run.json``.
+    :func:`sumo_net.capacity_match`); ``calibration`` is recorded in ``run.json``.
 
     ``DIR/detectors.csv`` (the CA's columns), ``DIR/run.json``, ``DIR/spacetime.npz`` and
     the SUMO files in ``DIR/sumo/`` (``sumo-gui -c DIR/sumo/road.sumocfg`` replays it);

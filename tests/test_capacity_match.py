@@ -24,10 +24,10 @@ if TYPE_CHECKING:
 
 pytest.importorskip("sumo_net")
 
-from comparison import run_pair
 from sumo_net._calibrate import STEP_S, capacity_match
 
 LANE_DROP = Path(__file__).parent / "data" / "lane_drop.toml"
+ISSUE_COLUMNS = "bottleneck,kind,position_m,lanes_before,lanes_after,model,discharge_veh_h,discharge_veh_h_lane,stderr_veh_h"
 UPSTREAM_DETECTOR = "D4"
 """The lane-drop road's detector just upstream of the drop."""
 
@@ -60,16 +60,8 @@ def cache_home(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
 def _pair(root: Path, match: str, cache_home: Path) -> Path:
     out = root / match
     assert cache_home.is_dir()
-    run_pair(
-        topology_path=LANE_DROP,
-        overrides={},
-        out_dir=out,
-        seed=1,
-        car_following="krauss",
-        variant=None,
-        progress=False,
-        match=match,
-    )
+    command = ["pair", "--topology", str(LANE_DROP), "--match", match, "--out", str(out)]
+    assert main([*command, "--quiet"]) == 0
     return out
 
 
@@ -168,17 +160,7 @@ def test_capacity_cli_writes_the_tables(tmp_path: Path) -> None:
     out = tmp_path / "cap"
     assert main(["capacity", "--topology", str(LANE_DROP), "--out", str(out)]) == 0
     table = pd.read_csv(out / "capacity.csv")
-    assert list(table.columns[:9]) == [
-        "bottleneck",
-        "kind",
-        "position_m",
-        "lanes_before",
-        "lanes_after",
-        "model",
-        "discharge_veh_h",
-        "discharge_veh_h_lane",
-        "stderr_veh_h",
-    ]
+    assert list(table.columns[:9]) == ISSUE_COLUMNS.split(",")
     assert set(table["model"]) == {"ca", "sumo", "sumo_matched"}
     rows = table.set_index("model")
     assert rows.loc["ca", "discharge_veh_h_lane"] == pytest.approx(

@@ -12,7 +12,14 @@ import pandas as pd
 import pytest
 
 from mchca import OptionError, Topology, topology_from_dict
-from sumo_net import dawdle_sigma, road_layout, run_sumo_study, vehicle_types, write_routes
+from sumo_net import (
+    TwinTuning,
+    dawdle_sigma,
+    road_layout,
+    run_sumo_study,
+    vehicle_types,
+    write_routes,
+)
 
 PERIODS = [(8.0, 700.0), (8.0, 1400.0), (4.0, 0.0)]
 """(minutes, veh/h) of the demand test: two free-flow periods, then an empty one."""
@@ -164,3 +171,32 @@ def test_dropped_inflow_is_counted_not_queued(tmp_path: Path) -> None:
 def test_unknown_car_following_model_is_refused(topology: Topology, tmp_path: Path) -> None:
     with pytest.raises(OptionError, match="krauss, nasch, idm"):
         write_routes(topology, road_layout(topology), tmp_path / "r.xml", car_following="wiedemann")
+
+
+def test_tuning_replaces_tau_and_adds_vehicle_type_attributes(topology: Topology) -> None:
+    tuning = TwinTuning(step_length_s=0.5, tau_s=0.7, vtype=(("lcAssertive", 1.5),))
+    literal = vehicle_types(topology, "krauss")
+    tuned = vehicle_types(topology, "krauss", tuning)
+    for name in ("fast", "slow"):
+        assert tuned[name]["tau"] == 0.7
+        assert tuned[name]["lcAssertive"] == 1.5
+        rest = {k: v for k, v in tuned[name].items() if k not in ("tau", "lcAssertive")}
+        assert rest == {k: v for k, v in literal[name].items() if k != "tau"}
+
+
+def test_half_second_step_inserts_the_same_demand(
+    topology: Topology, run_dir: Path, tmp_path: Path
+) -> None:
+    """SUMO's flow probability is per second: the same files give the same veh/h at 0.5 s."""
+    run = run_sumo_study(topology, tmp_path / "half", seed=3, tuning=TwinTuning(0.5, 0.5))
+    info = json.loads((run / "run.json").read_text())
+    mean, sigma = _binomial_sigma(topology, topology.on_ramps[0].share)
+    assert info["step_length_s"] == 0.5
+    assert abs(info["inserted"] - mean) < 4 * sigma
+    assert info["exited"] == info["inserted"]
+    assert info["collisions"] == info["teleports"] == 0
+    # vehicle_updates stay vehicle-seconds (counted once per second, not per step): per
+    # vehicle about what the 1 s run counts (free flow, same road).
+    whole = json.loads((run_dir / "run.json").read_text())
+    per_vehicle = info["vehicle_updates"] / info["inserted"]
+    assert per_vehicle == pytest.approx(whole["vehicle_updates"] / whole["inserted"], rel=0.15)
