@@ -221,6 +221,7 @@ def run_pair(
                 **note,
                 "seed": seed,
                 "car_following": car_following,
+                "match": match,
                 "overrides": dict(overrides),
                 "wall_seconds_ca": ca_wall,
                 "wall_seconds_total": time.perf_counter() - started,

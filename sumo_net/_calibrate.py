@@ -57,7 +57,7 @@ if TYPE_CHECKING:
 Match = Literal["capacity", "none"]
 MATCH_CHOICES: tuple[str, ...] = ("capacity", "none")
 
-PROCEDURE_VERSION = 1
+PROCEDURE_VERSION = 2
 """Bumped whenever the procedure below changes, so old cache entries are not reused."""
 STEP_S = 0.5
 """SUMO step of the matched twin (s)."""
@@ -235,10 +235,15 @@ def calibrate(topology: Topology, car_following: str = "krauss") -> CapacityMatc
         "car_following": car_following,
         "step_length_s": STEP_S,
     }
+    note = None
     if not bottlenecks:
+        note = "no lane drop or on-ramp merge: nothing to match; the literal twin runs"
+    elif car_following == "nasch":
+        note = "SUMO's NaSch is a cellular model of the 1 s step: not matched, literal twin"
+    if note is not None:
         record.update(
             tuning=LITERAL_TWIN.as_dict(),
-            note="no lane drop or on-ramp merge: nothing to match; the literal twin runs",
+            note=note,
             bottlenecks=[],
             sumo_runs=0,
             wall_s=time.perf_counter() - started,

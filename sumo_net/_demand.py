@@ -8,6 +8,9 @@ dawdling probability R is mapped onto each car-following model's own random term
 - ``krauss``: SUMO's Krauss slows every step by sigma x accel x U(0, 1) (U uniform), mean
   sigma x accel / 2. The CA slows by one cell (7.5 m/s = accel x 1 s) with probability R,
   mean R x accel. Equal means give sigma = 2 R (capped at 1, i.e. exact for R <= 0.5).
+  At a step dt shorter than 1 s Krauss slows by sigma x accel x dt x U every step and
+  regains it within the step, so the same mean speed loss needs sigma = 2 R x 1 s / dt
+  (capped at 1: exact for R <= 0.25 at 0.5 s).
 - ``nasch``: SUMO's cellular NaSch model dawdles by exactly one cell with probability
   sigma; its cell is the speed gained in one step (accel x 1 s = 7.5 m/s), so sigma = R.
 - ``idm``: SUMO's IDM has no random term; R is not used and only the demand is random.
@@ -58,10 +61,14 @@ TAU_S = 1.0
 """Driver reaction time = one step (s)."""
 
 
-def dawdle_sigma(R: float, car_following: str) -> float | None:
-    """Return the SUMO ``sigma`` for the CA's dawdling probability R (None: no random term)."""
+def dawdle_sigma(R: float, car_following: str, step_length_s: float = 1.0) -> float | None:
+    """Return the SUMO ``sigma`` for the CA's dawdling probability R (None: no random term).
+
+    ``step_length_s``: SUMO's step (s); Krauss's sigma is scaled so that the mean slowdown
+    per second stays R x one cell.
+    """
     if car_following == "krauss":
-        return min(1.0, 2.0 * R)
+        return min(1.0, 2.0 * R * _units.STEP_S / step_length_s)
     if car_following == "nasch":
         return R
     return None
@@ -111,7 +118,7 @@ def vehicle_types(
     its vehicle-type attributes.
     """
     model = check_car_following(car_following)
-    sigma = dawdle_sigma(topology.model.R, car_following)
+    sigma = dawdle_sigma(topology.model.R, car_following, tuning.step_length_s)
     mix = topology.vehicles
     out: dict[str, dict[str, Any]] = {}
     for name, vtype, share in (

@@ -375,7 +375,7 @@ def _run_json(
             ),
             "passed": gate.passed_total if gate else 0,
         }
-    sigma = dawdle_sigma(topology.model.R, car_following)
+    sigma = dawdle_sigma(topology.model.R, car_following, tuning.step_length_s)
     return {
         "source": "sumo",
         "seed": seed,
@@ -414,7 +414,7 @@ def _run_json(
             "R": topology.model.R,
             "sigma": sigma,
             "mapping": {
-                "krauss": "sigma = min(1, 2 R): equal mean slowdown per step",
+                "krauss": "sigma = min(1, 2 R x 1 s / step): equal mean slowdown",
                 "nasch": "sigma = R: dawdle one cell with probability R",
                 "idm": "none: SUMO's IDM has no random term",
             }[car_following],
