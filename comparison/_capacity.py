@@ -24,7 +24,7 @@ mpl.use("Agg")
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from mchca._capacity import ca_capacities, find_bottlenecks
+from mchca._capacity import ca_capacities, ca_fundamental_diagram, find_bottlenecks
 from mchca._output import package_versions, staged_output_dir, write_json
 
 if TYPE_CHECKING:
@@ -72,12 +72,20 @@ def measure_capacities(topology: Topology, *, car_following: str = "krauss") -> 
     bottlenecks are measured here.
     """
     from sumo_net._calibrate import CALIBRATION_SEED, capacity_match  # noqa: PLC0415 - SUMO
-    from sumo_net._capacity import sumo_capacities  # noqa: PLC0415
+    from sumo_net._capacity import sumo_capacities, sumo_fundamental_diagram  # noqa: PLC0415
     from sumo_net._demand import LITERAL_TWIN  # noqa: PLC0415
 
     matched = capacity_match(topology, "capacity", car_following=car_following)
     literal = capacity_match(topology, "none", car_following=car_following)
     tuned = matched.tuning != LITERAL_TWIN
+    if "fd" not in matched.record:  # nothing to match: the records carry no diagrams
+        fd_points = {
+            "ca": ca_fundamental_diagram(topology, CALIBRATION_SEED),
+            "sumo": sumo_fundamental_diagram(
+                topology, seed=CALIBRATION_SEED, car_following=car_following
+            ),
+        }
+        matched.record["fd"] = literal.record["fd"] = fd_points
     bottlenecks = find_bottlenecks(topology)
     known = {(e["bottleneck"], e["position_m"]) for e in literal.record["bottlenecks"]}
     rest = [b for b in bottlenecks if (b.name, b.position_m) not in known]
@@ -194,6 +202,8 @@ class CapacitiesSection:
 
     html: str
     markdown: str
+    figures: tuple[str, ...] = ()
+    """Names of the figures it embeds (written into the figures folder)."""
 
 
 def _calibration(analysis: Analysis) -> dict[str, Any] | None:
@@ -288,6 +298,7 @@ def capacities_section(analysis: Analysis, figures_dir: Path | None = None) -> C
     record = _calibration(analysis)
     if record is None:
         return CapacitiesSection("", "")
+    names: tuple[str, ...] = ()
     header = [
         "bottleneck",
         "kind",
@@ -320,7 +331,7 @@ def capacities_section(analysis: Analysis, figures_dir: Path | None = None) -> C
         notes.append(sentence)
     fd = record.get("fd")
     png = b""
-    if isinstance(fd, dict):
+    if isinstance(fd, dict) and record["bottlenecks"]:
         frame = pd.DataFrame.from_records(
             [{"model": m, **p} for m, points in fd.items() for p in points]
         )
@@ -350,4 +361,5 @@ def capacities_section(analysis: Analysis, figures_dir: Path | None = None) -> C
             figures_dir.mkdir(parents=True, exist_ok=True)
             (figures_dir / FD_FIGURE).write_bytes(png)
             md.append(f"![{caption}](figures/{FD_FIGURE})\n")
-    return CapacitiesSection("\n".join(parts) + "\n", "\n".join(md) + "\n")
+        names = (FD_FIGURE,)
+    return CapacitiesSection("\n".join(parts) + "\n", "\n".join(md) + "\n", names)

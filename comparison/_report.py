@@ -573,13 +573,13 @@ def write_report(
     for figure in figures:
         (directory / FIGURES_DIR / figure.name).write_bytes(figure.png)
     comparison_table(analysis).to_csv(directory / COMPARISON_CSV, index=False, float_format="%.6g")
+    capacities = capacities_section(analysis, directory / FIGURES_DIR)
     data = summary(analysis)
     data["title"] = title
-    data["figures"] = [f.name for f in figures]
+    data["figures"] = [f.name for f in figures] + list(capacities.figures)
     if extra_summary:
         data.update(extra_summary)
     write_json(directory / SUMMARY_JSON, data)
-    capacities = capacities_section(analysis, directory / FIGURES_DIR)
     (directory / REPORT_MD).write_text(
         render_markdown(title, intro, figures, tables) + capacities.markdown, "utf-8"
     )

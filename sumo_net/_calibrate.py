@@ -12,7 +12,9 @@ twin runs at ``STEP_S`` = 0.5 s and tau is searched in [``TAU_MIN_S``, ``TAU_MAX
    vehicle's headway in a saturated queue is about tau plus a constant), so the secant
    on 1/D from tau = 0.5 and 0.8 s lands within a few per cent; it goes on until
    |D - target| <= ``TOLERANCE`` x target or ``MAX_RUNS`` SUMO runs. A run with a
-   collision or a teleport is never chosen.
+   collision or a teleport is never chosen. Where even tau = 0.5 s discharges less than
+   the target, the search is repeated at ``FINER_STEP_S`` = 0.25 s (tau from 0.25 s).
+   Krauss's sigma follows the step (:func:`sumo_net._demand.dawdle_sigma`).
 4. The other matched bottlenecks are measured once with the chosen tau (the record says
    how close they are).
 
@@ -57,10 +59,12 @@ if TYPE_CHECKING:
 Match = Literal["capacity", "none"]
 MATCH_CHOICES: tuple[str, ...] = ("capacity", "none")
 
-PROCEDURE_VERSION = 2
+PROCEDURE_VERSION = 3
 """Bumped whenever the procedure below changes, so old cache entries are not reused."""
 STEP_S = 0.5
 """SUMO step of the matched twin (s)."""
+FINER_STEP_S = 0.25
+"""Step tried next when even tau = 0.5 s discharges less than the CA (s)."""
 TAU_MIN_S = 0.5
 """Smallest tau tried (s): one step; below it Krauss vehicles collide."""
 TAU_MAX_S = 2.0
@@ -115,7 +119,7 @@ def cache_key(topology: Topology, match: str, car_following: str) -> str:
         "fd": fd,
         "versions": package_versions(),
         "seed": CALIBRATION_SEED,
-        "step_s": STEP_S,
+        "step_s": [STEP_S, FINER_STEP_S],
         "tau_range_s": [TAU_MIN_S, TAU_MAX_S],
         "tolerance": TOLERANCE,
     }
@@ -171,33 +175,38 @@ def _bottleneck_entry(b: Bottleneck) -> dict[str, Any]:
     }
 
 
-def _secant_tau(points: list[tuple[float, float]], target: float) -> float:
+def _secant_tau(points: list[tuple[float, float]], target: float, tau_min: float) -> float:
     """Next tau: the secant of 1/D through the two nearest points, clipped to the range."""
     ranked = sorted(points, key=lambda p: abs(p[1] - target))[:2]
     (t0, d0), (t1, d1) = ranked
     y0, y1, y = 1.0 / d0, 1.0 / d1, 1.0 / target
     if math.isclose(y0, y1) or math.isclose(t0, t1):
-        return min(TAU_MAX_S, max(TAU_MIN_S, 0.5 * (t0 + t1)))
+        return min(TAU_MAX_S, max(tau_min, 0.5 * (t0 + t1)))
     tau = t0 + (y - y0) * (t1 - t0) / (y1 - y0)
-    return round(min(TAU_MAX_S, max(TAU_MIN_S, tau)), 3)
+    return round(min(TAU_MAX_S, max(tau_min, tau)), 3)
 
 
 def _search_tau(
-    cutout: Topology, target: float, car_following: str
+    cutout: Topology, target: float, car_following: str, step_s: float
 ) -> tuple[float, list[dict[str, Any]]]:
-    """Search tau (s) at ``STEP_S`` whose SUMO discharge on ``cutout`` is ``target`` veh/h."""
+    """Search tau (s) at ``step_s`` whose SUMO discharge on ``cutout`` is ``target`` veh/h.
+
+    tau >= the step (below it Krauss vehicles collide); starts at the step and 0.3 s more.
+    """
     tried: list[dict[str, Any]] = []
     points: list[tuple[float, float]] = []
+    tau_min = max(step_s, min(TAU_MIN_S, step_s))
 
     def measure(tau: float) -> None:
         m = sumo_discharge(
             cutout,
-            tuning=TwinTuning(step_length_s=STEP_S, tau_s=tau),
+            tuning=TwinTuning(step_length_s=step_s, tau_s=tau),
             seed=CALIBRATION_SEED,
             car_following=car_following,
         )
         tried.append(
             {
+                "step_length_s": step_s,
                 "tau_s": tau,
                 "discharge_veh_h": m.discharge.veh_h,
                 "stderr_veh_h": m.discharge.stderr_veh_h,
@@ -212,12 +221,12 @@ def _search_tau(
     def off(point: tuple[float, float]) -> float:
         return abs(relative_gap(target, point[1]))
 
-    for tau in TAU_START_S:
-        measure(tau)
+    for offset in TAU_START_S:
+        measure(round(tau_min + offset - TAU_START_S[0], 3))
     while len(tried) < MAX_RUNS and len(points) >= 2:  # noqa: PLR2004 - a secant needs two
         if off(min(points, key=off)) <= TOLERANCE:
             break
-        tau = _secant_tau(points, target)
+        tau = _secant_tau(points, target, tau_min)
         if any(math.isclose(tau, p[0]) for p in points):
             break  # clipped to a range end already measured: nothing closer to find
         measure(tau)
@@ -253,9 +262,16 @@ def calibrate(topology: Topology, car_following: str = "krauss") -> CapacityMatc
     targets = [ca_discharge(c, CALIBRATION_SEED) for c in cutouts]
     per_lane = [t.veh_h / b.lanes_after for t, b in zip(targets, bottlenecks, strict=True)]
     decisive = min(range(len(bottlenecks)), key=lambda i: per_lane[i])
-    tau, tried = _search_tau(cutouts[decisive], targets[decisive].veh_h, car_following)
-    tuning = TwinTuning(step_length_s=STEP_S, tau_s=tau)
-    chosen = next(t for t in reversed(tried) if math.isclose(t["tau_s"], tau))
+    goal = targets[decisive].veh_h
+    tried: list[dict[str, Any]] = []
+    for step in (STEP_S, FINER_STEP_S):
+        tau, tried_here = _search_tau(cutouts[decisive], goal, car_following, step)
+        tried += tried_here
+        chosen = next(t for t in reversed(tried_here) if math.isclose(t["tau_s"], tau))
+        if chosen["discharge_veh_h"] >= (1 - TOLERANCE) * goal:
+            break  # a shorter step only helps where SUMO discharges too little at tau = step
+    tuning = TwinTuning(step_length_s=step, tau_s=tau)
+    record["step_length_s"] = step
     runs = len(tried)
     entries = []
     for i, (b, cutout, target) in enumerate(zip(bottlenecks, cutouts, targets, strict=True)):
@@ -368,7 +384,7 @@ def capacity_match(
         if (
             cached is not None
             and cached.get("cache_key") == key
-            and (not with_fd or "fd" in cached)
+            and (not with_fd or not cached.get("bottlenecks") or "fd" in cached)
         ):
             cached["cache"] = "hit"
             cached["cache_file"] = str(path)
@@ -377,7 +393,7 @@ def capacity_match(
         result = calibrate(topology, car_following)
     else:
         result = measure_literal(topology, car_following)
-    if with_fd:
+    if with_fd and result.record["bottlenecks"]:
         result = _with_fd(result, topology, car_following)
     record = {**result.record, "cache_key": key}
     problem = _write_cache(path, record) if use_cache else "not used"
