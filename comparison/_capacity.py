@@ -321,7 +321,8 @@ def capacities_section(analysis: Analysis, figures_dir: Path | None = None) -> C
         ),
         (
             "Discharge: queue discharge rate on a short cut-out around each bottleneck under "
-            "saturated demand, standard error by 1-min batch means (docs/sumo.md)."
+            "saturated demand, standard error by 1-min batch means (docs/sumo.md). The "
+            "other bottlenecks (merges, speed limits, the toll): comparison.measure_capacities."
         ),
     ]
     if record.get("note"):
