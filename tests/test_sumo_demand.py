@@ -180,8 +180,11 @@ def test_tuning_replaces_tau_and_adds_vehicle_type_attributes(topology: Topology
     for name in ("fast", "slow"):
         assert tuned[name]["tau"] == 0.7
         assert tuned[name]["lcAssertive"] == 1.5
-        rest = {k: v for k, v in tuned[name].items() if k not in ("tau", "lcAssertive")}
-        assert rest == {k: v for k, v in literal[name].items() if k != "tau"}
+        # Krauss's dawdling per step follows the step: the same mean slowdown per second.
+        assert tuned[name]["sigma"] == pytest.approx(min(1.0, 2 * topology.model.R / 0.5))
+        changed = ("tau", "lcAssertive", "sigma")
+        rest = {k: v for k, v in tuned[name].items() if k not in changed}
+        assert rest == {k: v for k, v in literal[name].items() if k not in changed}
 
 
 def test_half_second_step_inserts_the_same_demand(
