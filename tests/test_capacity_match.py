@@ -190,6 +190,9 @@ def test_toll_gate_keeps_its_capacity_at_the_matched_step(tmp_path: Path) -> Non
 
     saturating = "duration_min = 30.0\ninflow_veh_h = 2400.0"  # above the toll's 1500 veh/h
     text = SMALL_TOLL_TOML.replace("duration_min = 10.0\ninflow_veh_h = 1600.0", saturating)
+    text = text.replace(
+        "duration_min = 10.0\ninflow_veh_h = 900.0", "duration_min = 2.0\ninflow_veh_h = 900.0"
+    )
     assert saturating in text
     path = tmp_path / "toll.toml"
     path.write_text(text, "utf-8")
