@@ -204,3 +204,15 @@ def test_toll_gate_keeps_its_capacity_at_the_matched_step(tmp_path: Path) -> Non
     assert run["toll_outflow_veh_h"] == pytest.approx(1500.0, rel=0.05)
     assert run["toll"]["max_window_outflow_veh_h"] == pytest.approx(1500.0, rel=0.001)
     assert run["collisions"] == run["teleports"] == 0
+
+
+@pytest.mark.parametrize("command", ["sumo", "pair"])
+def test_match_option_refuses_an_unknown_mode(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "out"
+    with pytest.raises(SystemExit) as exit_info:
+        main([command, "--match", "exact", "--out", str(out)])
+    assert exit_info.value.code == 2
+    assert "--match" in capsys.readouterr().err
+    assert not out.exists()
