@@ -224,11 +224,15 @@ def _capacity_rows(record: Mapping[str, Any]) -> list[list[str]]:
     rows = []
     for b in record["bottlenecks"]:
         lanes = max(int(b["lanes_after"]), 1)
-        for model, value, err in (
-            ("ca", b["target_veh_h"], b["target_stderr_veh_h"]),
-            ("sumo", b["achieved_veh_h"], b["achieved_stderr_veh_h"]),
-        ):
-            gap = "" if model == "ca" else f"{100 * float(b['gap']):+.1f} %"
+        measured = [
+            ("ca", b["target_veh_h"], b["target_stderr_veh_h"], None),
+            ("sumo", b["achieved_veh_h"], b["achieved_stderr_veh_h"], b["gap"]),
+        ]
+        if "literal_veh_h" in b:  # a matched record keeps the literal twin's figure too
+            before = ("sumo, unmatched", b["literal_veh_h"], b["literal_stderr_veh_h"])
+            measured.insert(1, (*before, b["literal_gap"]))
+        for model, value, err, rel in measured:
+            gap = "" if rel is None else f"{100 * float(rel):+.1f} %"
             rows.append(
                 [
                     str(b["bottleneck"]),

@@ -406,6 +406,17 @@ def ca_capacities(
     return capacity_rows(bottlenecks, "ca", discharges)
 
 
+def peak_demand_veh_h(topology: Topology, position_m: float) -> float:
+    """The largest scheduled flow that reaches ``position_m`` (veh/h).
+
+    The busiest period's entrance inflow, plus the on-ramps that join before the position
+    and less the off-ramps that leave before it (their shares of that inflow).
+    """
+    on = sum(r.share for r in topology.on_ramps if r.position_m < position_m)
+    off = sum(r.share for r in topology.off_ramps if r.position_m + r.length_m <= position_m)
+    return max(p.inflow_veh_h for p in topology.demand.periods) * (1.0 + on - off)
+
+
 def relative_gap(reference: float, other: float) -> float:
     """(other - reference) / reference, NaN when either is missing."""
     if not np.isfinite(reference) or not np.isfinite(other) or reference == 0:

@@ -38,11 +38,13 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from mchca._capacity import (
     Bottleneck,
+    Discharge,
     ca_discharge,
     ca_fundamental_diagram,
     cutout_topology,
     fd_topologies,
     find_bottlenecks,
+    peak_demand_veh_h,
     relative_gap,
 )
 from mchca._errors import OptionError
@@ -59,7 +61,7 @@ if TYPE_CHECKING:
 Match = Literal["capacity", "none"]
 MATCH_CHOICES: tuple[str, ...] = ("capacity", "none")
 
-PROCEDURE_VERSION = 3
+PROCEDURE_VERSION = 4
 """Bumped whenever the procedure below changes, so old cache entries are not reused."""
 STEP_S = 0.5
 """SUMO step of the matched twin (s)."""
@@ -79,6 +81,9 @@ MAX_RUNS = 5
 CALIBRATION_SEED = 1
 """Seed of every calibration run (both models)."""
 MATCHED_KINDS = ("lane_drop", "merge")
+UNREACHED_MARGIN = 0.05
+"""A bottleneck whose peak demand stays this far below both models' discharge never
+queues in either: it decides nothing, and is not matched."""
 
 
 @dataclass(frozen=True)
@@ -109,13 +114,16 @@ def cache_key(topology: Topology, match: str, car_following: str) -> str:
     parameters and options), the procedure and its constants, package versions (SUMO's
     included), the car-following model and the match mode.
     """
-    cutouts = [cutout_topology(topology, b).sha256() for b in matched_bottlenecks(topology)]
+    matched = matched_bottlenecks(topology)
+    cutouts = [cutout_topology(topology, b).sha256() for b in matched]
+    demands = [peak_demand_veh_h(topology, b.position_m) for b in matched]
     fd = [road.sha256() for _, road in fd_topologies(topology)]
     payload = {
         "procedure": PROCEDURE_VERSION,
         "match": match,
         "car_following": car_following,
         "cutouts": cutouts,
+        "peak_demand_veh_h": demands,
         "fd": fd,
         "versions": package_versions(),
         "seed": CALIBRATION_SEED,
@@ -258,8 +266,29 @@ def calibrate(topology: Topology, car_following: str = "krauss") -> CapacityMatc
             wall_s=time.perf_counter() - started,
         )
         return CapacityMatch(LITERAL_TWIN, record)
+    literal = measure_literal(topology, car_following)
+    demands = [peak_demand_veh_h(topology, b.position_m) for b in bottlenecks]
+    if all(
+        demand < (1 - UNREACHED_MARGIN) * min(e["target_veh_h"], e["achieved_veh_h"])
+        for demand, e in zip(demands, literal.record["bottlenecks"], strict=True)
+    ):
+        record.update(
+            tuning=LITERAL_TWIN.as_dict(),
+            note=(
+                f"the peak demand at the lane drops or merges ({max(demands):.0f} veh/h) stays "
+                "below both models' discharge there: none queues, so none decides the "
+                "study; not matched, the literal twin runs (its gap is in the table)"
+            ),
+            bottlenecks=literal.record["bottlenecks"],
+            sumo_runs=literal.record["sumo_runs"],
+            wall_s=time.perf_counter() - started,
+        )
+        return CapacityMatch(LITERAL_TWIN, record)
     cutouts = [cutout_topology(topology, b) for b in bottlenecks]
-    targets = [ca_discharge(c, CALIBRATION_SEED) for c in cutouts]
+    targets = [
+        Discharge(e["target_veh_h"], e["target_stderr_veh_h"], 0)
+        for e in literal.record["bottlenecks"]
+    ]
     per_lane = [t.veh_h / b.lanes_after for t, b in zip(targets, bottlenecks, strict=True)]
     decisive = min(range(len(bottlenecks)), key=lambda i: per_lane[i])
     goal = targets[decisive].veh_h
@@ -272,9 +301,10 @@ def calibrate(topology: Topology, car_following: str = "krauss") -> CapacityMatc
             break  # a shorter step only helps where SUMO discharges too little at tau = step
     tuning = TwinTuning(step_length_s=step, tau_s=tau)
     record["step_length_s"] = step
-    runs = len(tried)
+    runs = len(tried) + literal.record["sumo_runs"]
     entries = []
-    for i, (b, cutout, target) in enumerate(zip(bottlenecks, cutouts, targets, strict=True)):
+    zipped = zip(bottlenecks, cutouts, targets, literal.record["bottlenecks"], strict=True)
+    for i, (b, cutout, target, before) in enumerate(zipped):
         if i == decisive:
             achieved, stderr = chosen["discharge_veh_h"], chosen["stderr_veh_h"]
             collisions, teleports = chosen["collisions"], chosen["teleports"]
@@ -296,6 +326,9 @@ def calibrate(topology: Topology, car_following: str = "krauss") -> CapacityMatc
                 "gap": relative_gap(target.veh_h, achieved),
                 "collisions": collisions,
                 "teleports": teleports,
+                "literal_veh_h": before["achieved_veh_h"],
+                "literal_stderr_veh_h": before["achieved_stderr_veh_h"],
+                "literal_gap": before["gap"],
             }
         )
     record.update(

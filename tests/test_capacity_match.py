@@ -25,6 +25,7 @@ if TYPE_CHECKING:
 pytest.importorskip("sumo_net")
 
 from sumo_net._calibrate import STEP_S, capacity_match
+from sumo_net._demand import LITERAL_TWIN
 
 LANE_DROP = Path(__file__).parent / "data" / "lane_drop.toml"
 ISSUE_COLUMNS = "bottleneck,kind,position_m,lanes_before,lanes_after,model,discharge_veh_h,discharge_veh_h_lane,stderr_veh_h"
@@ -90,7 +91,9 @@ def test_matched_discharge_at_the_drop_agrees_within_5_percent(matched: Path) ->
     assert abs(drop["achieved_veh_h"] / drop["target_veh_h"] - 1) <= 0.05
     assert drop["collisions"] == drop["teleports"] == 0
     assert all(t["collisions"] == t["teleports"] == 0 for t in record["search"])
-    assert record["sumo_runs"] == len(record["search"]) >= 2
+    assert len(record["search"]) >= 2
+    assert record["sumo_runs"] == len(record["search"]) + 1  # + the literal twin's run
+    assert drop["literal_veh_h"] < 0.95 * drop["target_veh_h"]  # the gap it closed
     assert record["wall_s"] > 0
     # The run itself used the calibrated parameters, and stayed safe.
     assert run["step_length_s"] == STEP_S
@@ -216,3 +219,16 @@ def test_match_option_refuses_an_unknown_mode(
     assert exit_info.value.code == 2
     assert "--match" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_drop_the_demand_never_reaches_is_not_matched(cache_home: Path) -> None:
+    # Peak 4000 veh/h: below both models' discharge at the drop (about 4230 and 5900).
+    below = {"demand.periods.1.inflow_veh_h": "3500", "demand.periods.2.inflow_veh_h": "4000"}
+    topology = load_topology(LANE_DROP, below)
+    assert cache_home.is_dir()
+    result = capacity_match(topology, "capacity", with_fd=False)
+    assert result.tuning == LITERAL_TWIN
+    assert "not matched" in result.record["note"]
+    (drop,) = result.record["bottlenecks"]
+    assert drop["achieved_veh_h"] < 0.95 * drop["target_veh_h"]  # the gap is still shown
+    assert 0.95 * min(drop["achieved_veh_h"], drop["target_veh_h"]) > 4000
