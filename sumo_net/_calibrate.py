@@ -7,7 +7,9 @@ twin runs at ``STEP_S`` = 0.5 s and tau is searched in [``TAU_MIN_S``, ``TAU_MAX
 
 1. The bottlenecks to match are the lane drops (else the on-ramp merges); the decisive one
    is the one whose CA discharge (veh/h/lane) is lowest: it is the first to queue.
-2. Target: the CA's discharge on its cut-out (:func:`mchca.ca_discharge`).
+2. Target: the CA's discharge on its cut-out (:func:`mchca.ca_discharge`), and the literal
+   twin's. If the peak demand at every such bottleneck stays ``UNREACHED_MARGIN`` below
+   both, none ever queues: nothing is matched and the literal twin runs.
 3. SUMO's discharge D(tau) on the same cut-out. 1/D is nearly linear in tau (a
    vehicle's headway in a saturated queue is about tau plus a constant), so the secant
    on 1/D from tau = 0.5 and 0.8 s lands within a few per cent; it goes on until
