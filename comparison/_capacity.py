@@ -276,6 +276,8 @@ def onset_sentence(analysis: Analysis, record: Mapping[str, Any]) -> str:
     if math.isfinite(ca_onset) and math.isfinite(other_onset):
         diff = other_onset - ca_onset
         onset = f"{other} jams {abs(diff):.0f} min {'earlier' if diff < 0 else 'later'} than ca"
+        if diff == 0:
+            onset = f"{other} jams in the same interval as ca"
     else:
         diff = -math.inf if math.isfinite(other_onset) else math.inf
         onset = f"only {other if math.isfinite(other_onset) else 'ca'} jams"
