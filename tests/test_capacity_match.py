@@ -107,6 +107,9 @@ def test_matched_jam_onset_upstream_of_the_drop_within_10_min(matched: Path) -> 
     assert math.isfinite(ca)
     assert math.isfinite(sumo)
     assert abs(sumo - ca) <= 10.0
+    section = (matched / "report.md").read_text("utf-8").split("## Capacities")[1]
+    assert "sumo, unmatched" in section  # before and after matching, side by side
+    assert "not explained by a capacity difference" in section
 
 
 def test_unmatched_report_shows_the_capacity_gap(literal: Path) -> None:
@@ -123,6 +126,8 @@ def test_unmatched_report_shows_the_capacity_gap(literal: Path) -> None:
         assert "Capacities" in text
         assert shown in text, name
     assert (literal / "figures" / "capacity_fd.png").stat().st_size > 0
+    # SUMO jams earlier upstream of the drop, and the section says why.
+    assert "a capacity difference that explains the onset difference" in text
 
 
 def test_second_match_comes_from_the_cache(matched: Path) -> None:
