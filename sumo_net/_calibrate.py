@@ -277,7 +277,7 @@ def calibrate(topology: Topology, car_following: str = "krauss") -> CapacityMatc
         record.update(
             tuning=LITERAL_TWIN.as_dict(),
             note=(
-                f"the peak demand at the lane drops or merges ({max(demands):.0f} veh/h) stays "
+                f"The peak demand at the lane drops or merges ({max(demands):.0f} veh/h) stays "
                 "below both models' discharge there: none queues, so none decides the "
                 "study; not matched, the literal twin runs (its gap is in the table)"
             ),
