@@ -10,6 +10,11 @@ from __future__ import annotations
 
 from comparison._align import Aligned, Source, align, load_source
 from comparison._analysis import Analysis, analyse, comparison_table
+from comparison._capacity import (
+    capacities_parts,
+    measure_capacities,
+    write_capacities,
+)
 from comparison._claims import claims_table
 from comparison._jams import (
     FrontFit,
@@ -40,6 +45,7 @@ __all__ = [
     "applicable_variants",
     "apply_variant",
     "best_lag",
+    "capacities_parts",
     "claims_table",
     "compare_pair",
     "comparison_table",
@@ -50,10 +56,12 @@ __all__ = [
     "hourly_flows",
     "load_source",
     "main_queue",
+    "measure_capacities",
     "pair_topology",
     "report_from_sources",
     "rmse",
     "run_pair",
     "theil_u",
+    "write_capacities",
     "write_report",
 ]

@@ -23,6 +23,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from comparison._analysis import Analysis, comparison_table, summary
+from comparison._capacity import FD_FIGURE, capacities_parts
 from comparison._claims import AS_GIVEN, FAILS, HOLDS, NOT_APPLICABLE, NOT_MEASURABLE
 from comparison._jams import censoring_note
 from comparison._variants import describe_variant
@@ -738,6 +739,15 @@ def _agreement_section(analysis: Analysis) -> Section | None:
     return None if table is None else Section("Agreement", tables=(table,))
 
 
+def _capacities_section(analysis: Analysis) -> Section | None:
+    parts = capacities_parts(analysis)
+    if parts is None:
+        return None
+    figures = (ReportFigure(FD_FIGURE, parts.fd_caption, parts.fd_png),) if parts.fd_png else ()
+    table = Table("Discharge per bottleneck and model", parts.header, parts.rows)
+    return Section("Capacities", lines=parts.notes, figures=figures, tables=(table,))
+
+
 def _per_detector_section(analysis: Analysis) -> Section:
     return Section("Per detector", tables=(_per_detector_table(analysis),), in_markdown=False)
 
@@ -748,6 +758,7 @@ SECTION_BUILDERS: tuple[Callable[[Analysis], Section | None], ...] = (
     _density_section,
     _spacetime_section,
     _jams_section,
+    _capacities_section,
     _claims_section,
     _agreement_section,
     _per_detector_section,

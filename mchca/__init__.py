@@ -14,6 +14,7 @@ The public API; the implementation lives in private modules. A study in a notebo
 from __future__ import annotations
 
 from mchca import _jit_cache  # noqa: F401 - first: sets numba's cache before any kernel
+from mchca._capacity import Bottleneck, ca_discharge, cutout_topology, find_bottlenecks
 from mchca._errors import (
     MchcaError,
     OptionError,
@@ -32,6 +33,7 @@ from mchca._topology import Topology, load_topology, topology_from_dict
 
 __all__ = [
     "DETECTOR_COLUMNS",
+    "Bottleneck",
     "MchcaError",
     "ModelParams",
     "OptionError",
@@ -46,6 +48,9 @@ __all__ = [
     "SumoError",
     "Topology",
     "TopologyError",
+    "ca_discharge",
+    "cutout_topology",
+    "find_bottlenecks",
     "fundamental_diagram",
     "load_topology",
     "read_detectors_csv",

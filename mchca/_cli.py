@@ -30,6 +30,10 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
+if TYPE_CHECKING:
+    _Commands = argparse._SubParsersAction["_Parser"]  # noqa: SLF001 - argparse's own type
+
+
 def _formatter(prog: str) -> argparse.HelpFormatter:
     return argparse.RawDescriptionHelpFormatter(prog, max_help_position=32)
 
@@ -110,6 +114,16 @@ def _add_car_following(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _add_match(parser: argparse.ArgumentParser, default: str) -> None:
+    parser.add_argument(
+        "--match",
+        choices=("capacity", "none"),
+        default=default,
+        help="capacity: calibrate SUMO's lane-drop/merge discharge to the CA's first "
+        f"(cached); none: the literal twin (default: {default})",
+    )
+
+
 def _load(
     args: argparse.Namespace, overrides: dict[str, str], *, sumo_twin: bool = False
 ) -> Topology:
@@ -187,7 +201,7 @@ def _cmd_plot(args: argparse.Namespace) -> None:
 
 
 def _cmd_sumo(args: argparse.Namespace) -> None:
-    from sumo_net import run_sumo_study  # noqa: PLC0415
+    from sumo_net import run_sumo_twin  # noqa: PLC0415
 
     overrides = _parse_sets(args.sets)
     topology = _load(args, overrides, sumo_twin=True)
@@ -195,10 +209,13 @@ def _cmd_sumo(args: argparse.Namespace) -> None:
         "topology": str(args.topology or "<default>"),
         "set": overrides,
         "car_following": args.car_following,
+        "match": args.match,
     }
-    out = run_sumo_study(
+    out = run_sumo_twin(
         topology,
         args.out,
+        match=args.match,
+        measure=False,
         seed=args.seed,
         car_following=args.car_following,
         progress=not args.quiet,
@@ -221,8 +238,19 @@ def _cmd_pair(args: argparse.Namespace) -> None:
         variant=args.variant,
         progress=not args.quiet,
         replace=args.force,
+        match=args.match,
     )
     sys.stdout.write(f"report: {report}\n")
+
+
+def _cmd_capacity(args: argparse.Namespace) -> None:
+    from comparison import measure_capacities, write_capacities  # noqa: PLC0415
+    from mchca._output import check_output_dir  # noqa: PLC0415
+
+    topology = _load(args, {}, sumo_twin=True)
+    check_output_dir(args.out, replace=args.force)
+    out = write_capacities(measure_capacities(topology), args.out, replace=args.force)
+    sys.stdout.write(f"wrote {out}/capacity.csv, fd.csv and fd.png\n")
 
 
 def _cmd_report(args: argparse.Namespace) -> None:
@@ -243,6 +271,97 @@ def _cmd_report(args: argparse.Namespace) -> None:
         replace=args.force,
     )
     sys.stdout.write(f"report: {report}\n")
+
+
+def _add_fd_command(sub: _Commands) -> None:
+    fd = sub.add_parser(
+        "fd",
+        help="measure a fundamental diagram on a ring",
+        formatter_class=_formatter,
+        description="Periodic one-lane ring at each density; writes fd.csv (veh/cell, "
+        "veh/cell/step, cells/step) and fd.png.",
+        epilog=_examples(
+            "mchca fd --length 1000 --vmax 5 --R 0.2 --alpha 0.75 --densities 0.05,0.1,0.2,0.4",
+            "mchca fd --vmax 1 --R 0.5 --alpha 1 --densities 0.1,0.3,0.5 --out results/fd1",
+        ),
+    )
+    fd.add_argument("--lanes", type=int, default=1, help="lanes (only 1)")
+    fd.add_argument("--length", type=int, default=1000, metavar="CELLS", help="ring cells")
+    fd.add_argument("--vmax", type=int, default=5, help="top speed, cells/step")
+    fd.add_argument("--R", type=float, default=0.2, help="randomisation probability")
+    fd.add_argument("--alpha", type=float, default=0.75, help="anticipation strength")
+    fd.add_argument(
+        "--densities",
+        default="0.02,0.05,0.08,0.1,0.12,0.15,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9",
+        help="comma-separated densities, veh/cell",
+    )
+    fd.add_argument("--steps", type=int, default=5000, help="measured steps per density")
+    fd.add_argument("--warmup", type=int, default=2000, help="discarded steps per density")
+    fd.add_argument("--seed", type=_seed, default=1, help="random seed")
+    fd.add_argument("--update", choices=("ordered", "parallel"), default="ordered")
+    fd.add_argument("--out", type=_out_dir, default=Path("results/fd"), help="output directory")
+    fd.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_force(fd)
+    fd.set_defaults(func=_cmd_fd)
+
+
+def _add_report_command(sub: _Commands) -> None:
+    report = sub.add_parser(
+        "report",
+        help="compare finished runs and observed data, and write the report",
+        formatter_class=_formatter,
+        epilog=_examples(
+            "mchca report results/ca results/sumo --out results/report",
+            "mchca report results/ca observed.csv --out results/vs-observed",
+            "mchca report d07_text_station_5min_2024_05_01.txt results/ca "
+            "--pems-stations stations.csv --topology my.toml --out results/vs-pems",
+        ),
+    )
+    report.add_argument(
+        "sources", nargs="+", type=Path, metavar="SOURCE", help="run directories or CSV files"
+    )
+    report.add_argument("--out", type=_out_dir, default=Path("results/report"))
+    _add_force(report)
+    report.add_argument(
+        "--topology",
+        type=Path,
+        default=None,
+        help="topology whose road, schedule and expectations the sources are judged against "
+        "(default: the one the first run carries)",
+    )
+    report.add_argument(
+        "--pems-stations",
+        type=Path,
+        default=None,
+        metavar="MAP.csv",
+        help="read PeMS station_5min files among the sources; MAP.csv gives "
+        "station,detector,position_m[,lanes] for the stations to use",
+    )
+    report.add_argument(
+        "--effective-vehicle-length",
+        type=float,
+        default=None,
+        metavar="M",
+        help="effective vehicle length (m) for density from PeMS occupancy "
+        "(default 6.7 m: a car plus a loop detector)",
+    )
+    report.set_defaults(func=_cmd_report)
+
+
+def _add_capacity_command(sub: _Commands) -> None:
+    capacity = sub.add_parser(
+        "capacity",
+        help="measure every bottleneck's capacity and the fundamental diagram in both models",
+        formatter_class=_formatter,
+        description="Queue discharge at every lane drop, merge, speed limit and toll, on short "
+        "cut-outs; writes capacity.csv, fd.csv and fd.png into --out.",
+        epilog=_examples("mchca capacity", "mchca capacity --topology study.toml --out cap"),
+    )
+    capacity.add_argument("--topology", metavar="FILE", type=Path, help="topology TOML file")
+    capacity.add_argument("--out", type=_out_dir, default=Path("results/capacity"))
+    capacity.add_argument("--quiet", action="store_true", help="no progress messages")
+    _add_force(capacity)
+    capacity.set_defaults(func=_cmd_capacity)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -294,35 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_study_options(run, "results/ca")
     run.set_defaults(func=_cmd_run)
 
-    fd = sub.add_parser(
-        "fd",
-        help="measure a fundamental diagram on a ring",
-        formatter_class=_formatter,
-        description="Periodic one-lane ring at each density; writes fd.csv (veh/cell, "
-        "veh/cell/step, cells/step) and fd.png.",
-        epilog=_examples(
-            "mchca fd --length 1000 --vmax 5 --R 0.2 --alpha 0.75 --densities 0.05,0.1,0.2,0.4",
-            "mchca fd --vmax 1 --R 0.5 --alpha 1 --densities 0.1,0.3,0.5 --out results/fd1",
-        ),
-    )
-    fd.add_argument("--lanes", type=int, default=1, help="lanes (only 1)")
-    fd.add_argument("--length", type=int, default=1000, metavar="CELLS", help="ring cells")
-    fd.add_argument("--vmax", type=int, default=5, help="top speed, cells/step")
-    fd.add_argument("--R", type=float, default=0.2, help="randomisation probability")
-    fd.add_argument("--alpha", type=float, default=0.75, help="anticipation strength")
-    fd.add_argument(
-        "--densities",
-        default="0.02,0.05,0.08,0.1,0.12,0.15,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9",
-        help="comma-separated densities, veh/cell",
-    )
-    fd.add_argument("--steps", type=int, default=5000, help="measured steps per density")
-    fd.add_argument("--warmup", type=int, default=2000, help="discarded steps per density")
-    fd.add_argument("--seed", type=_seed, default=1, help="random seed")
-    fd.add_argument("--update", choices=("ordered", "parallel"), default="ordered")
-    fd.add_argument("--out", type=_out_dir, default=Path("results/fd"), help="output directory")
-    fd.add_argument("--quiet", action="store_true", help="no progress bar")
-    _add_force(fd)
-    fd.set_defaults(func=_cmd_fd)
+    _add_fd_command(sub)
 
     plot = sub.add_parser(
         "plot",
@@ -351,6 +442,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_study_options(sumo, "results/sumo")
     _add_car_following(sumo)
+    _add_match(sumo, "none")
     sumo.set_defaults(func=_cmd_sumo)
 
     pair = sub.add_parser(
@@ -364,6 +456,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_study_options(pair, "results/pair")
     _add_car_following(pair)
+    _add_match(pair, "capacity")
     pair.add_argument(
         "--variant",
         default=None,
@@ -371,46 +464,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pair.set_defaults(func=_cmd_pair)
 
-    report = sub.add_parser(
-        "report",
-        help="compare finished runs and observed data, and write the report",
-        formatter_class=_formatter,
-        epilog=_examples(
-            "mchca report results/ca results/sumo --out results/report",
-            "mchca report results/ca observed.csv --out results/vs-observed",
-            "mchca report d07_text_station_5min_2024_05_01.txt results/ca "
-            "--pems-stations stations.csv --topology my.toml --out results/vs-pems",
-        ),
-    )
-    report.add_argument(
-        "sources", nargs="+", type=Path, metavar="SOURCE", help="run directories or CSV files"
-    )
-    report.add_argument("--out", type=_out_dir, default=Path("results/report"))
-    _add_force(report)
-    report.add_argument(
-        "--topology",
-        type=Path,
-        default=None,
-        help="topology whose road, schedule and expectations the sources are judged against "
-        "(default: the one the first run carries)",
-    )
-    report.add_argument(
-        "--pems-stations",
-        type=Path,
-        default=None,
-        metavar="MAP.csv",
-        help="read PeMS station_5min files among the sources; MAP.csv gives "
-        "station,detector,position_m[,lanes] for the stations to use",
-    )
-    report.add_argument(
-        "--effective-vehicle-length",
-        type=float,
-        default=None,
-        metavar="M",
-        help="effective vehicle length (m) for density from PeMS occupancy "
-        "(default 6.7 m: a car plus a loop detector)",
-    )
-    report.set_defaults(func=_cmd_report)
+    _add_capacity_command(sub)
+
+    _add_report_command(sub)
     return parser
 
 

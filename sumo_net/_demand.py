@@ -8,6 +8,9 @@ dawdling probability R is mapped onto each car-following model's own random term
 - ``krauss``: SUMO's Krauss slows every step by sigma x accel x U(0, 1) (U uniform), mean
   sigma x accel / 2. The CA slows by one cell (7.5 m/s = accel x 1 s) with probability R,
   mean R x accel. Equal means give sigma = 2 R (capped at 1, i.e. exact for R <= 0.5).
+  At a step dt shorter than 1 s Krauss slows by sigma x accel x dt x U every step and
+  regains it within the step, so the same mean speed loss needs sigma = 2 R x 1 s / dt
+  (capped at 1: exact for R <= 0.25 at 0.5 s).
 - ``nasch``: SUMO's cellular NaSch model dawdles by exactly one cell with probability
   sigma; its cell is the speed gained in one step (accel x 1 s = 7.5 m/s), so sigma = R.
 - ``idm``: SUMO's IDM has no random term; R is not used and only the demand is random.
@@ -58,10 +61,14 @@ TAU_S = 1.0
 """Driver reaction time = one step (s)."""
 
 
-def dawdle_sigma(R: float, car_following: str) -> float | None:
-    """Return the SUMO ``sigma`` for the CA's dawdling probability R (None: no random term)."""
+def dawdle_sigma(R: float, car_following: str, step_length_s: float = 1.0) -> float | None:
+    """Return the SUMO ``sigma`` for the CA's dawdling probability R (None: no random term).
+
+    ``step_length_s``: SUMO's step (s); Krauss's sigma is scaled so that the mean slowdown
+    per second stays R x one cell.
+    """
     if car_following == "krauss":
-        return min(1.0, 2.0 * R)
+        return min(1.0, 2.0 * R * _units.STEP_S / step_length_s)
     if car_following == "nasch":
         return R
     return None
@@ -77,13 +84,41 @@ def check_car_following(car_following: str) -> str:
         raise OptionError(msg) from None
 
 
-def vehicle_types(topology: Topology, car_following: str) -> dict[str, dict[str, Any]]:
+@dataclass(frozen=True)
+class TwinTuning:
+    """Parameters that replace the literal twin's, e.g. from the capacity calibration.
+
+    ``step_length_s`` is SUMO's step (s); ``tau_s`` the reaction time (s); ``vtype`` any
+    further vehicle-type attributes (name, value), e.g. ``("lcAssertive", 1.5)``.
+    """
+
+    step_length_s: float = 1.0
+    tau_s: float = TAU_S
+    vtype: tuple[tuple[str, float], ...] = ()
+
+    def as_dict(self) -> dict[str, Any]:
+        """The tuning as plain values (for ``run.json`` and the cache)."""
+        return {
+            "step_length_s": self.step_length_s,
+            "tau_s": self.tau_s,
+            "vtype": dict(self.vtype),
+        }
+
+
+LITERAL_TWIN = TwinTuning()
+"""The untuned twin: 1 s step, tau = one step, SUMO's own lane-change defaults."""
+
+
+def vehicle_types(
+    topology: Topology, car_following: str, tuning: TwinTuning = LITERAL_TWIN
+) -> dict[str, dict[str, Any]]:
     """Return the two SUMO vehicle types as attribute mappings (m, s, m/s, m/s^2).
 
-    Written into the route file and into ``run.json``.
+    Written into the route file and into ``run.json``; ``tuning`` replaces tau and adds
+    its vehicle-type attributes.
     """
     model = check_car_following(car_following)
-    sigma = dawdle_sigma(topology.model.R, car_following)
+    sigma = dawdle_sigma(topology.model.R, car_following, tuning.step_length_s)
     mix = topology.vehicles
     out: dict[str, dict[str, Any]] = {}
     for name, vtype, share in (
@@ -101,11 +136,12 @@ def vehicle_types(topology: Topology, car_following: str) -> dict[str, dict[str,
             "accel": ACCEL_M_S2,
             "decel": DECEL_M_S2,
             "emergencyDecel": EMERGENCY_DECEL_M_S2,
-            "tau": TAU_S,
+            "tau": tuning.tau_s,
             "probability": share,
         }
         if sigma is not None:
             attrs["sigma"] = sigma
+        attrs.update(dict(tuning.vtype))
         out[name] = attrs
     return out
 
@@ -171,7 +207,11 @@ def _routes(root: ET.Element, topology: Topology, layout: Layout) -> None:
 
 
 def _flows(root: ET.Element, topology: Topology, layout: Layout) -> None:
-    """Add one Bernoulli flow per entry lane and per on-ramp for every period."""
+    """Add one Bernoulli flow per entry lane and per on-ramp for every period.
+
+    SUMO's ``probability`` is per second: with a shorter step it draws every step with
+    probability x step length itself (measured: same veh/h at 0.5 s), so it is not scaled.
+    """
     lanes = topology.entry_lanes
     for period in demand_periods(topology):
         common = {
@@ -213,11 +253,18 @@ def _flows(root: ET.Element, topology: Topology, layout: Layout) -> None:
             ET.SubElement(root, "flow", attrs | common)
 
 
-def write_routes(topology: Topology, layout: Layout, path: Path, *, car_following: str) -> Path:
+def write_routes(
+    topology: Topology,
+    layout: Layout,
+    path: Path,
+    *,
+    car_following: str,
+    tuning: TwinTuning = LITERAL_TWIN,
+) -> Path:
     """Write the vehicle types, routes and flows (``.rou.xml``) and return its path."""
     root = ET.Element("routes")
     dist = ET.SubElement(root, "vTypeDistribution", {"id": "mix"})
-    for name, attrs in vehicle_types(topology, car_following).items():
+    for name, attrs in vehicle_types(topology, car_following, tuning).items():
         if attrs["probability"] <= 0:
             continue
         values = {k: _fmt(v) if isinstance(v, float) else str(v) for k, v in attrs.items()}

@@ -25,6 +25,8 @@ from mchca._output import check_output_dir, package_versions, scratch_beside
 from mchca._record import RunMetadata, RunRecord, SpaceTime
 from sumo_net._binaries import ensure_sumo_home, sumo_binary
 from sumo_net._demand import (
+    LITERAL_TWIN,
+    TwinTuning,
     check_car_following,
     dawdle_sigma,
     sumo_warmup_s,
@@ -80,11 +82,13 @@ class SumoFiles:
     end_s: int
 
 
-def sumo_options(topology: Topology, seed: int) -> list[tuple[str, str]]:
+def sumo_options(
+    topology: Topology, seed: int, step_length_s: float = _units.STEP_S
+) -> list[tuple[str, str]]:
     """SUMO options that carry the CA's rules (written into the .sumocfg)."""
     overtake_right = "false" if topology.model.overtaking_ban else "true"
     options = [
-        ("step-length", _fmt(_units.STEP_S)),
+        ("step-length", _fmt(step_length_s)),
         ("seed", str(seed)),
         ("time-to-teleport", "-1"),
         ("time-to-teleport.highways", "-1"),
@@ -105,7 +109,12 @@ def _fmt(value: float) -> str:
 
 
 def write_sumo_files(
-    topology: Topology, directory: str | Path, *, seed: int = 1, car_following: str = "krauss"
+    topology: Topology,
+    directory: str | Path,
+    *,
+    seed: int = 1,
+    car_following: str = "krauss",
+    tuning: TwinTuning = LITERAL_TWIN,
 ) -> SumoFiles:
     """Write network, demand, detectors and a ``road.sumocfg`` into ``directory``.
 
@@ -120,7 +129,9 @@ def write_sumo_files(
     begin = 0
     schedule_start = sumo_warmup_s(topology)
     end = schedule_start + _units.min_to_steps(topology.demand.duration_min)
-    routes = write_routes(topology, layout, target / "road.rou.xml", car_following=car_following)
+    routes = write_routes(
+        topology, layout, target / "road.rou.xml", car_following=car_following, tuning=tuning
+    )
     plans = detector_plans(topology, layout)
     gate = gate_plan(layout, topology.detection.interval_s)
     additional = write_additional(
@@ -135,7 +146,7 @@ def write_sumo_files(
     ET.SubElement(timing, "begin", {"value": str(begin)})
     ET.SubElement(timing, "end", {"value": str(end)})
     processing = ET.SubElement(root, "processing")
-    for key, value in sumo_options(topology, seed):
+    for key, value in sumo_options(topology, seed, tuning.step_length_s):
         ET.SubElement(processing, key, {"value": value})
     config = target / "road.sumocfg"
     ET.indent(root)
@@ -159,13 +170,18 @@ class _Counters:
     backlog_by_interval: list[dict[str, float]] = field(default_factory=list)
     leaving_by_ramp: set[str] = field(default_factory=set)
 
-    def count_step(self, sim: ModuleType, off_ramps: set[str], *, warming_up: bool) -> None:
+    def count_step(
+        self, sim: ModuleType, off_ramps: set[str], *, warming_up: bool, whole_second: bool = True
+    ) -> None:
         """Count one step: vehicles present, departures by origin, off-ramp arrivals.
 
         One aggregate call per step plus one per departing vehicle (its route's last
-        edge), never a call per vehicle per step.
+        edge), never a call per vehicle per step. Vehicles present are counted once per
+        simulated second (``whole_second``), so ``vehicle_updates`` stays vehicle-seconds
+        with a step shorter than 1 s.
         """
-        self.vehicle_updates += sim.vehicle.getIDCount()
+        if whole_second:
+            self.vehicle_updates += sim.vehicle.getIDCount()
         for vehicle in sim.simulation.getDepartedIDList():
             if vehicle.startswith("entrance_"):
                 self.inserted_entrance += 1
@@ -204,11 +220,14 @@ def _simulate(
     files: SumoFiles,
     fcd: Path,
     interval_s: int,
+    *,
     progress: bool,
     on_progress: Callable[[int, int], None] | None,
+    substeps: int = 1,
 ) -> _Counters:
     """Step SUMO through libsumo from begin to end, counting vehicles in the network.
 
+    ``substeps``: SUMO steps per simulated second (1 / step length).
     ``on_progress(done_s, total_s)`` is called every ``PROGRESS_CHUNK_S`` simulated seconds
     (a paired study forwards it to its own progress bar).
     """
@@ -237,8 +256,14 @@ def _simulate(
         on_progress(0, total)
     try:
         for t in range(files.begin_s + 1, files.end_s + 1):
-            libsumo.simulationStep()
-            counters.count_step(libsumo, off_ramps, warming_up=t <= files.schedule_start_s)
+            for sub in range(substeps):
+                libsumo.simulationStep()
+                counters.count_step(
+                    libsumo,
+                    off_ramps,
+                    warming_up=t <= files.schedule_start_s,
+                    whole_second=sub == substeps - 1,
+                )
             since = t - files.schedule_start_s
             if since >= 0 and since % interval_s == 0:
                 pending = len(libsumo.simulation.getPendingVehicles())
@@ -325,6 +350,8 @@ def _run_json(
     stats: dict[str, dict[str, float]],
     gate: GateMeasurement | None,
     wall_s: float,
+    tuning: TwinTuning = LITERAL_TWIN,
+    calibration: Mapping[str, Any] | None = None,
 ) -> RunMetadata:
     vehicles = stats.get("vehicles", {})
     inserted = int(vehicles.get("inserted", 0))
@@ -352,7 +379,7 @@ def _run_json(
             ),
             "passed": gate.passed_total if gate else 0,
         }
-    sigma = dawdle_sigma(topology.model.R, car_following)
+    sigma = dawdle_sigma(topology.model.R, car_following, tuning.step_length_s)
     extras = {
         "car_following": car_following,
         "sumo_wall_seconds": counters.sumo_wall_s,
@@ -363,12 +390,14 @@ def _run_json(
         "emergency_braking": int(stats.get("safety", {}).get("emergencyBraking", 0)),
         "toll": toll,
         "topology_warmup_steps": topology.warmup_steps,
-        "vehicle_types": vehicle_types(topology, car_following),
+        "vehicle_types": vehicle_types(topology, car_following, tuning),
+        "step_length_s": tuning.step_length_s,
+        "calibration": dict(calibration or {"match": "none"}),
         "dawdling": {
             "R": topology.model.R,
             "sigma": sigma,
             "mapping": {
-                "krauss": "sigma = min(1, 2 R): equal mean slowdown per step",
+                "krauss": "sigma = min(1, 2 R x 1 s / step): equal mean slowdown",
                 "nasch": "sigma = R: dawdle one cell with probability R",
                 "idm": "none: SUMO's IDM has no random term",
             }[car_following],
@@ -413,8 +442,13 @@ def run_sumo_study(
     options: Mapping[str, Any] | None = None,
     replace: bool = False,
     on_progress: Callable[[int, int], None] | None = None,
+    tuning: TwinTuning = LITERAL_TWIN,
+    calibration: Mapping[str, Any] | None = None,
 ) -> Path:
     """Build and run the SUMO twin of ``topology``; write its run directory ``out_dir``.
+
+    ``tuning`` replaces the literal twin's step and vehicle-type parameters (e.g. from
+    :func:`sumo_net.capacity_match`); ``calibration`` is recorded in ``run.json``.
 
     ``DIR/detectors.csv`` (the CA's columns), ``DIR/run.json``, ``DIR/spacetime.npz`` and
     the SUMO files in ``DIR/sumo/`` (``sumo-gui -c DIR/sumo/road.sumocfg`` replays it);
@@ -431,9 +465,19 @@ def run_sumo_study(
     check_output_dir(out_dir, replace=replace)
     interval_s = _units.s_to_steps(topology.detection.interval_s)
     with scratch_beside(out_dir) as scratch:
-        files = write_sumo_files(topology, scratch / "sumo", seed=seed, car_following=car_following)
+        files = write_sumo_files(
+            topology, scratch / "sumo", seed=seed, car_following=car_following, tuning=tuning
+        )
         fcd = scratch / "fcd.csv"
-        counters = _simulate(files, fcd, interval_s, progress, on_progress)
+        substeps = round(_units.STEP_S / tuning.step_length_s)
+        counters = _simulate(
+            files,
+            fcd,
+            interval_s,
+            progress=progress,
+            on_progress=on_progress,
+            substeps=substeps,
+        )
         output = files.directory / OUTPUT_DIR
         table = detector_table(files.plans, output, schedule_start_s=files.schedule_start_s)
         grid = spacetime(
@@ -454,6 +498,8 @@ def run_sumo_study(
             stats=stats,
             gate=gate,
             wall_s=time.perf_counter() - started,
+            tuning=tuning,
+            calibration=calibration,
         )
         record = RunRecord(table, metadata, grid)
         return record.write(out_dir, replace=replace, attachments={"sumo": files.directory})
