@@ -17,7 +17,7 @@ import pytest
 
 from mchca import load_topology
 from mchca._cli import main
-from tests.conftest import SMALL_TOLL_TOML
+from conftest import SMALL_TOLL_TOML
 
 if TYPE_CHECKING:
     from collections.abc import Iterator

@@ -11,7 +11,7 @@ from mchca import TopologyError, load_topology, topology_from_dict
 from mchca._cli import main
 from mchca._expectations import KINDS, NeverJams
 from mchca._topology import packaged_topology_path, read_topology_dict
-from tests.conftest import SMALL_TOLL_TOML, write_topology
+from conftest import SMALL_TOLL_TOML, write_topology
 
 ONE_OF_EACH = """
 [[expectations]]

@@ -98,3 +98,10 @@ def test_importing_the_library_leaves_matplotlibs_backend_alone() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
     )
     assert result.stdout.strip() == "svg"
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "tests").glob("test_*.py")), ids=lambda p: p.name)
+def test_test_modules_import_siblings_as_plain_pytest_does(path: Path) -> None:
+    """``pytest`` and ``python -m pytest`` both collect: no import through a ``tests`` package."""
+    imports = _imports(ast.parse(path.read_text("utf-8")))
+    assert not [n for n in imports if n == "tests" or n.startswith("tests.")]
