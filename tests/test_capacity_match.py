@@ -14,10 +14,10 @@ from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 import pytest
+from conftest import SMALL_TOLL_TOML
 
 from mchca import load_topology
 from mchca._cli import main
-from conftest import SMALL_TOLL_TOML
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
