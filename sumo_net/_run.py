@@ -24,6 +24,7 @@ from tqdm import tqdm
 from mchca import _units
 from mchca._errors import OptionError
 from mchca._output import package_versions, staged_output_dir, write_detectors_csv, write_json
+from mchca._travel import TRAVEL_CSV, run_metrics, write_travel_times
 from sumo_net._binaries import ensure_sumo_home, sumo_binary
 from sumo_net._demand import (
     check_car_following,
@@ -44,6 +45,7 @@ from sumo_net._detectors import (
     write_additional,
 )
 from sumo_net._network import Layout, build_network, road_layout
+from sumo_net._trips import TRIPINFO_FILE, read_trips, tripinfo_options
 
 if TYPE_CHECKING:
     from types import ModuleType
@@ -97,6 +99,7 @@ def sumo_options(topology: Topology, seed: int) -> list[tuple[str, str]]:
     ]
     if topology.model.blocked_inflow == "drop":
         options.append(("max-depart-delay", "0"))
+    options.extend(tripinfo_options(OUTPUT_DIR))
     return options
 
 
@@ -452,5 +455,14 @@ def run_sumo_study(
             gate=gate,
             wall_s=time.perf_counter() - started,
         )
+        trips = read_trips(
+            output / TRIPINFO_FILE,
+            topology,
+            files.layout,
+            schedule_start_s=files.schedule_start_s,
+            end_s=files.end_s,
+        )
+        write_travel_times(trips, stage / TRAVEL_CSV)
+        info["travel"] = run_metrics(trips, arrays, topology)
         write_json(stage / "run.json", info)
     return Path(out_dir)
