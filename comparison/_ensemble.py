@@ -40,9 +40,8 @@ import pandas as pd
 from tqdm import tqdm
 
 from comparison._align import QUANTITIES, align
-from comparison._claims import CLAIMS, Claim, SourceView, evaluate
+from comparison._claims import CLAIMS, NOT_APPLICABLE, NOT_MEASURABLE, Claim, SourceView, evaluate
 from comparison._claims import HOLDS as CLAIM_HOLDS
-from comparison._claims import NOT_APPLICABLE, NOT_MEASURABLE
 from comparison._jams import JamCriteria, detector_jams, fit_front
 from comparison._pair import pair_topology
 from comparison._variants import apply_variant
@@ -238,7 +237,7 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
         threads_per_worker=1,
         processes=True,
         dashboard_address=None,
-        silence_logs=logging.ERROR,
+        silence_logs=logging.CRITICAL,
     )
     try:
         with Client(cluster) as client:
@@ -346,6 +345,7 @@ def run_tasks(
     if not seeds:
         msg = "seeds: give at least one seed"
         raise OptionError(msg)
+    check_runnable(topology, model)
     data = topology.model_dump(mode="json")
     return [
         RunTask(
@@ -360,6 +360,19 @@ def run_tasks(
         for seed in seeds
         for name in model_runs(model)
     ]
+
+
+def check_runnable(topology: Topology, model: str) -> None:
+    """Refuse, before any run starts, a topology a model cannot build (no simulation)."""
+    if "ca" in model_runs(model):
+        from mchca._model import ModelParams, RoadLayout  # noqa: PLC0415 - heavy import
+
+        RoadLayout.from_topology(topology)
+        ModelParams.from_topology(topology)
+    if "sumo" in model_runs(model):
+        from sumo_net import road_layout  # noqa: PLC0415 - heavy import
+
+        road_layout(topology)
 
 
 # -- expectations judged on one run --------------------------------------------------------
@@ -554,12 +567,22 @@ def bands_table(runs: Sequence[RunSummary]) -> pd.DataFrame:
     return result.reset_index()
 
 
+def quantile_band(values: Sequence[float] | np.ndarray | pd.Series) -> tuple[float, float, float]:
+    """5th percentile, median and 95th percentile of the finite ``values`` (NaN if none)."""
+    array = np.asarray(values, dtype=float)
+    finite = array[np.isfinite(array)]
+    if finite.size == 0:
+        return math.nan, math.nan, math.nan
+    p5, median, p95 = np.quantile(finite, BAND_QUANTILES)
+    return float(p5), float(median), float(p95)
+
+
 def _band(values: Sequence[float]) -> dict[str, float]:
     array = np.asarray(values, dtype=float)
     finite = array[np.isfinite(array)]
     if finite.size == 0:
         return {"n": 0, "median": math.nan, "p5": math.nan, "p95": math.nan}
-    p5, median, p95 = np.quantile(finite, BAND_QUANTILES)
+    p5, median, p95 = quantile_band(finite)
     return {
         "n": int(finite.size),
         "median": float(median),
@@ -575,7 +598,7 @@ def expectation_table(
 ) -> pd.DataFrame:
     """Per expectation and model: runs judged, share holding, its 95 % Wilson interval."""
     rows = []
-    models = sorted({r.model for r in runs}, key=lambda m: MODELS.index(m))
+    models = sorted({r.model for r in runs}, key=MODELS.index)
     for expectation in expectations:
         for model in models:
             verdicts = [r.verdicts[expectation.id] for r in runs if r.model == model]
@@ -613,7 +636,7 @@ def summary_dict(
 ) -> dict[str, Any]:
     """``summary.json``: counts, failures, onset, front, travel and expectation figures."""
     by_model: dict[str, Any] = {}
-    for model in sorted({r.model for r in runs}, key=lambda m: MODELS.index(m)):
+    for model in sorted({r.model for r in runs}, key=MODELS.index):
         mine = [r for r in runs if r.model == model]
         onsets: dict[str, Any] = {}
         for detector in mine[0].jams["detector"]:

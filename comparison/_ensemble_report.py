@@ -19,6 +19,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pandas as pd
 
+from comparison._ensemble import ensemble_table, quantile_band
 from comparison._report import ReportFigure, Table, _frame_table, _png, render_html
 from mchca._plot import source_colour
 
@@ -46,6 +47,8 @@ OUTCOME_LABELS = {
 }
 """Axis labels of the run-level figures, with units."""
 
+BAND_COLUMNS = 3
+"""Panels side by side in the density-band figure."""
 MAX_BAND_PANELS = 18
 """At most this many detectors get a density-band panel (upstream first)."""
 
@@ -63,7 +66,7 @@ def density_bands_figure(bands: pd.DataFrame) -> Figure:
     detectors = (bands.drop_duplicates("detector").sort_values("position_m")["detector"].tolist())[
         :MAX_BAND_PANELS
     ]
-    columns = 3 if len(detectors) > 3 else len(detectors)  # noqa: PLR2004 - panel grid width
+    columns = min(len(detectors), BAND_COLUMNS)
     rows = math.ceil(len(detectors) / max(columns, 1))
     fig, axes = plt.subplots(
         rows, max(columns, 1), figsize=(12, 2.3 * rows + 0.6), sharex=True, squeeze=False
@@ -118,7 +121,7 @@ def onsets_figure(ensemble: pd.DataFrame) -> Figure:
                 continue
             y = row + offset
             ax.scatter(onsets, np.full(onsets.size, y), s=9, color=_colour(model), alpha=0.6)
-            p5, median, p95 = np.quantile(onsets, (0.05, 0.5, 0.95))
+            p5, median, p95 = quantile_band(onsets)
             ax.plot([p5, p95], [y, y], color=_colour(model), linewidth=2.5, alpha=0.8)
             ax.plot([median], [y], marker="|", markersize=12, color="black")
         ax.scatter([], [], color=_colour(model), label=MODEL_NAMES[model])
@@ -163,9 +166,7 @@ def _band_rows(outcomes: pd.DataFrame, names: Sequence[str]) -> pd.DataFrame:
         for name in names:
             values = outcomes.loc[outcomes["model"] == model, name].to_numpy(dtype=float)
             finite = values[np.isfinite(values)]
-            p5, median, p95 = (
-                np.quantile(finite, (0.05, 0.5, 0.95)) if finite.size else (math.nan,) * 3
-            )
+            p5, median, p95 = quantile_band(finite)
             rows.append(
                 {
                     "model": model,
@@ -184,7 +185,7 @@ def _onset_rows(ensemble: pd.DataFrame) -> pd.DataFrame:
     for (model, detector), group in ensemble.groupby(["model", "detector"], sort=False):
         onsets = group["onset_min"].to_numpy(dtype=float)
         finite = onsets[np.isfinite(onsets)]
-        p5, median, p95 = np.quantile(finite, (0.05, 0.5, 0.95)) if finite.size else (math.nan,) * 3
+        p5, median, p95 = quantile_band(finite)
         rows.append(
             {
                 "model": model,
@@ -210,8 +211,6 @@ def write_ensemble_report(
     summary: Mapping[str, Any],
 ) -> Path:
     """Write the ensemble's ``report.html`` (self-contained) and return its path."""
-    from comparison._ensemble import ensemble_table  # noqa: PLC0415 - avoids a cycle
-
     ensemble = ensemble_table(runs)
     figures: list[ReportFigure] = []
     tables: list[Table] = []
@@ -260,9 +259,11 @@ def write_ensemble_report(
     if failed:
         tables.append(_frame_table("Failed runs", pd.DataFrame(failed)))
     intro = [
-        f"{summary.get('model', '')} ensemble on {topology.road.name}: "
-        f"{len(runs)} runs finished, {len(failed)} failed "
-        f"(seeds {_seed_text(summary.get('seeds', []))}).",
+        (
+            f"{summary.get('model', '')} ensemble on {topology.road.name}: "
+            f"{len(runs)} runs finished, {len(failed)} failed "
+            f"(seeds {_seed_text(summary.get('seeds', []))})."
+        ),
         f"Warm-up: {summary.get('warmup', {}).get('warmup_steps', '?')} s.",
         "Every figure is one value per run; bands are the 5th to 95th percentiles.",
     ]
@@ -286,18 +287,18 @@ def sweep_figure(table: pd.DataFrame, parameter: str, outcomes: Sequence[str]) -
         label = OUTCOME_LABELS.get(name, name)
         for model in _models(table):
             mine = table[table["model"] == model]
-            grouped = mine.groupby(parameter)[name]
             x = np.asarray(sorted(mine[parameter].unique()), dtype=float)
-            stats = grouped.quantile([0.05, 0.5, 0.95]).unstack()
-            if stats.empty:
+            stats = np.array(
+                [quantile_band(mine.loc[mine[parameter] == value, name]) for value in x]
+            ).reshape(-1, 3)
+            if not np.isfinite(stats).any():
                 continue
-            stats = stats.reindex(x)
             ax.fill_between(
-                x, stats[0.05], stats[0.95], color=_colour(model), alpha=0.25, linewidth=0
+                x, stats[:, 0], stats[:, 2], color=_colour(model), alpha=0.25, linewidth=0
             )
             ax.plot(
                 x,
-                stats[0.5],
+                stats[:, 1],
                 marker="o",
                 color=_colour(model),
                 label=f"{MODEL_NAMES[model]} median, 5-95 %",
@@ -329,22 +330,17 @@ def write_sweep_report(
         for index, parameter in enumerate(parameters)
         if not table.empty
     ]
-    rows = []
-    if not table.empty:
-        for keys, group in table.groupby([*parameters, "model"], sort=True):
-            values = keys if isinstance(keys, tuple) else (keys,)
-            row: dict[str, Any] = dict(zip([*parameters, "model"], values, strict=True))
-            row["runs"] = len(group)
-            for name in outcomes:
-                row[f"{name} median"] = float(group[name].median())
-            rows.append(row)
-    tables = [_frame_table("Medians per parameter combination", pd.DataFrame(rows))]
+    tables = [
+        _frame_table("Medians per parameter combination", pd.DataFrame(summary.get("medians", [])))
+    ]
     failed = summary.get("failed", [])
     if failed:
         tables.append(_frame_table("Failed runs", pd.DataFrame(failed)))
     intro = [
-        f"Sweep of {', '.join(parameters)} ({summary.get('model', '')}); "
-        f"{summary.get('runs_total', 0)} runs, {len(failed)} failed.",
+        (
+            f"Sweep of {', '.join(parameters)} ({summary.get('model', '')}); "
+            f"{summary.get('runs_total', 0)} runs, {len(failed)} failed."
+        ),
         "Each point: the median over seeds; band: 5th to 95th percentile.",
     ]
     path.write_text(render_html(f"Sweep: {', '.join(parameters)}", intro, figures, tables), "utf-8")

@@ -10,16 +10,20 @@ import argparse
 import sys
 import textwrap
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn, TypeVar
 
 from mchca._errors import MchcaError, OptionError
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Callable, Sequence
 
     from mchca._topology import Topology
 
 EXIT_USAGE = 2
+EXIT_RUNS_FAILED = 1
+"""Exit status of an ensemble or sweep in which some run failed."""
+
+_T = TypeVar("_T")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -185,11 +189,147 @@ def _cmd_pair(args: argparse.Namespace) -> None:
     sys.stdout.write(f"report: {report}\n")
 
 
+def _flagged(flag: str, text: str, parse: Callable[[str], _T]) -> _T:
+    """Parse an option's text; a fault names the option."""
+    try:
+        return parse(text)
+    except OptionError as err:
+        raise OptionError(f"{flag}: {err}") from None
+
+
+def _ensemble_options(args: argparse.Namespace) -> dict[str, Any]:
+    from comparison._ensemble import check_model, parse_seeds  # noqa: PLC0415
+
+    _flagged("--model", args.model, check_model)
+    return {
+        "model": args.model,
+        "seeds": _flagged("--seeds", args.seeds, parse_seeds),
+        "out_dir": args.out,
+        "topology_path": args.topology,
+        "overrides": _parse_sets(args.sets),
+        "variant": args.variant,
+        "car_following": args.car_following,
+        "scheduler": args.scheduler,
+        "workers": args.workers,
+        "progress": not args.quiet,
+    }
+
+
+def _report_failures(failed: Sequence[Any], out: Path) -> None:
+    for outcome in failed:
+        sys.stderr.write(f"mchca: {outcome.task.label} failed: {outcome.error}\n")
+    if failed:
+        sys.stderr.write(f"mchca: {len(failed)} run(s) failed; the others are in {out}\n")
+        raise SystemExit(EXIT_RUNS_FAILED)
+
+
+def _cmd_ensemble(args: argparse.Namespace) -> None:
+    from comparison import run_ensemble  # noqa: PLC0415
+
+    result = run_ensemble(**_ensemble_options(args))
+    sys.stdout.write(f"report: {result.report}\n")
+    _report_failures(result.failed, result.out_dir)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> None:
+    from comparison import run_sweep  # noqa: PLC0415
+    from comparison._sweep import parse_vary  # noqa: PLC0415
+
+    vary = dict(_flagged("--vary", text, parse_vary) for text in args.vary)
+    if len(vary) != len(args.vary):
+        msg = "--vary: a key is given twice"
+        raise OptionError(msg)
+    result = run_sweep(vary=vary, **_ensemble_options(args))
+    sys.stdout.write(f"report: {result.report}\n")
+    _report_failures(result.failed, result.out_dir)
+
+
+def _add_ensemble_options(parser: argparse.ArgumentParser, default_out: str) -> None:
+    parser.add_argument(
+        "--model", default="ca", help="ca, sumo or pair (both models per seed; default: ca)"
+    )
+    parser.add_argument("--seeds", default="1-20", help="seeds, e.g. 1-20 or 1,3,5 (1-20)")
+    parser.add_argument(
+        "--topology",
+        metavar="FILE",
+        type=Path,
+        help="topology TOML file (default: the packaged Mexico City-Cuernavaca highway)",
+    )
+    parser.add_argument(
+        "--set",
+        dest="sets",
+        metavar="KEY=VALUE",
+        action="append",
+        default=[],
+        help="override a topology or model entry for every run, e.g. model.R=0.3",
+    )
+    parser.add_argument("--variant", default=None, help="no_toll or extra_lane")
+    _add_car_following(parser)
+    parser.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786 (default: a local cluster)",
+    )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="worker processes of the local cluster (default: one per core)",
+    )
+    parser.add_argument(
+        "--out", type=Path, default=Path(default_out), help=f"output directory ({default_out})"
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+
+
 def _cmd_report(args: argparse.Namespace) -> None:
     from comparison import report_from_sources  # noqa: PLC0415
 
     report = report_from_sources(args.sources, out_dir=args.out, topology_path=args.topology)
     sys.stdout.write(f"report: {report}\n")
+
+
+def _add_ensemble_commands(sub: argparse._SubParsersAction[_Parser]) -> None:
+    """The ``ensemble`` and ``sweep`` subcommands."""
+    ensemble = sub.add_parser(
+        "ensemble",
+        help="run a study over many seeds on Dask and summarise the spread",
+        formatter_class=_formatter,
+        description="One run per seed (and model), each a Dask task in its own worker "
+        "process; DIR/runs/ holds every run, a rerun skips finished ones. Writes "
+        "ensemble.csv, bands.csv, summary.json and report.html into --out. Exit status 1 "
+        "if a run failed (the others are kept).",
+        epilog=_examples(
+            "mchca ensemble --model ca --seeds 1-20 --out results/ens",
+            "mchca ensemble --model pair --seeds 1-4 --out results/ens-pair",
+            "mchca ensemble --seeds 1-100 --scheduler tcp://10.0.0.5:8786 --out results/big",
+        ),
+    )
+    _add_ensemble_options(ensemble, "results/ensemble")
+    ensemble.set_defaults(func=_cmd_ensemble)
+
+    sweep = sub.add_parser(
+        "sweep",
+        help="an ensemble at every combination of varied topology entries",
+        formatter_class=_formatter,
+        description="Any entry that --set accepts can vary; every combination runs every "
+        "seed. Writes sweep.csv, summary.json and report.html into --out.",
+        epilog=_examples(
+            "mchca sweep --vary toll.capacity_veh_h=3000,3500,4000,4500 --seeds 1-10 "
+            "--out results/toll",
+            "mchca sweep --vary vehicles.slow_share=0.1,0.2,0.3 --model pair --seeds 1-4",
+        ),
+    )
+    sweep.add_argument(
+        "--vary",
+        metavar="KEY=V1,V2,...",
+        action="append",
+        required=True,
+        help="a topology entry and its values, e.g. toll.capacity_veh_h=3000,4000",
+    )
+    _add_ensemble_options(sweep, "results/sweep")
+    sweep.set_defaults(func=_cmd_sweep)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -329,6 +469,8 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--out", type=Path, default=Path("results/report"))
     report.add_argument("--topology", type=Path, default=None, help="topology for the schematic")
     report.set_defaults(func=_cmd_report)
+
+    _add_ensemble_commands(sub)
     return parser
 
 

@@ -277,8 +277,9 @@ def ca_trips(
     entries: Sequence[str] = [ENTRANCE, *(r.id for r in topology.on_ramps)]
     exits: Sequence[str] = [ROAD_END, *(r.id for r in topology.off_ramps)]
     left = np.asarray(exit_point)[used] >= 0
-    entry_min = _units.steps_to_min(np.asarray(entry_step)[used])
-    exit_min = np.where(left, _units.steps_to_min(np.asarray(exit_step)[used]), np.nan)
+    minutes_per_step = _units.steps_to_min(1.0)
+    entry_min = np.asarray(entry_step)[used] * minutes_per_step
+    exit_min = np.where(left, np.asarray(exit_step)[used] * minutes_per_step, np.nan)
     end_min = _units.steps_to_min(end_step)
     return pd.DataFrame(
         {

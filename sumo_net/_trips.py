@@ -62,9 +62,9 @@ def read_trips(
     depart = raw["tripinfo_depart"].to_numpy(dtype=float)
     arrival = raw["tripinfo_arrival"].to_numpy(dtype=float)
     left = arrival >= 0
-    to_min = _units.steps_to_min
-    entry_min = to_min((depart - schedule_start_s) / _units.STEP_S)
-    exit_min = np.where(left, to_min((arrival - schedule_start_s) / _units.STEP_S), np.nan)
+    minutes_per_s = _units.steps_to_min(1.0) / _units.STEP_S
+    entry_min = (depart - schedule_start_s) * minutes_per_s
+    exit_min = np.where(left, (arrival - schedule_start_s) * minutes_per_s, np.nan)
     travel = np.where(left, arrival, float(end_s)) - depart
     return pd.DataFrame(
         {
@@ -73,7 +73,7 @@ def read_trips(
             "entry": entry,
             "entry_min": entry_min,
             "exit_min": exit_min,
-            "travel_time_min": to_min(travel / _units.STEP_S),
+            "travel_time_min": travel * minutes_per_s,
             "exit": np.where(left, [off.get(e, ROAD_END) for e in arrival_edge], ""),
         },
         columns=columns,
