@@ -237,7 +237,7 @@ def write_travel_times(trips: pd.DataFrame, path: Path) -> None:
     check_trips(trips, str(path))
     exited = trips[np.isfinite(trips["exit_min"].to_numpy(dtype=float))]
     exited = exited.sort_values(["exit_min", "vehicle"], kind="stable")
-    exited.loc[:, list(TRIP_COLUMNS)].to_csv(path, index=False, float_format="%.6g")
+    exited.loc[:, list(TRIP_COLUMNS)].to_csv(path, index=False, float_format="%.9g")
 
 
 def read_travel_times(path: str | Path) -> pd.DataFrame:

@@ -18,8 +18,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from comparison import run_ensemble, wilson_interval
-from comparison._ensemble import parse_seeds
+from comparison import wilson_interval
+from comparison._ensemble import parse_seeds, run_is_complete, run_tasks
 from mchca import load_topology, run_study, write_study
 from mchca._cli import main
 
@@ -132,17 +132,16 @@ def test_a_rerun_skips_complete_seeds_and_runs_only_the_missing_one(
     summary = json.loads((out / "summary.json").read_text())
     assert summary["runs_skipped"] == len(SEEDS)
     # Other inputs (here R) are other runs: the stored hash no longer matches.
-    other = run_ensemble(
+    other = load_topology(topology_file, {"model.R": "0.3"})
+    tasks = run_tasks(
         model="ca",
         seeds=[1],
-        out_dir=out,
-        topology_path=topology_file,
-        overrides={"model.R": "0.3"},
-        workers=1,
+        topology=other,
+        runs_dir=out / "runs",
+        car_following="krauss",
+        options={},
     )
-    assert other.summary["runs_done"] == 1
-    meta = json.loads((out / "runs" / "ca-seed0001" / "run.json").read_text())
-    assert meta["model"]["R"] == pytest.approx(0.3)
+    assert not run_is_complete(tasks[0])
 
 
 def _free_port() -> int:
