@@ -341,7 +341,10 @@ def run_tasks(
     options: Mapping[str, Any],
     label: str = "",
 ) -> list[RunTask]:
-    """One task per seed and model run, with its directory ``runs_dir/<model>-seed<N>``."""
+    """One task per seed and model run, with its directory ``runs_dir/<model>-seed<N>``.
+
+    Directories are absolute: a remote worker's working directory is not ours.
+    """
     if not seeds:
         msg = "seeds: give at least one seed"
         raise OptionError(msg)
@@ -352,7 +355,7 @@ def run_tasks(
             model=name,
             seed=seed,
             topology=data,
-            run_dir=str(runs_dir / f"{name}-seed{seed:04d}"),
+            run_dir=str(runs_dir.absolute() / f"{name}-seed{seed:04d}"),
             car_following=car_following,
             options={**options, "seed": seed, "car_following": car_following},
             label=f"{label}{name} seed {seed}",
@@ -629,6 +632,15 @@ def outcomes_table(runs: Sequence[RunSummary]) -> pd.DataFrame:
     )
 
 
+def failures(outcomes: Sequence[RunOutcome]) -> list[dict[str, Any]]:
+    """The failed runs as ``summary.json`` lists them: model, seed, label, error."""
+    return [
+        {"model": o.task.model, "seed": o.task.seed, "label": o.task.label, "error": o.error}
+        for o in outcomes
+        if o.status == "failed"
+    ]
+
+
 def summary_dict(
     runs: Sequence[RunSummary],
     outcomes: Sequence[RunOutcome],
@@ -657,11 +669,7 @@ def summary_dict(
         "runs_done": sum(o.status == "done" for o in outcomes),
         "runs_skipped": sum(o.status == "skipped" for o in outcomes),
         "runs_failed": sum(o.status == "failed" for o in outcomes),
-        "failed": [
-            {"model": o.task.model, "seed": o.task.seed, "label": o.task.label, "error": o.error}
-            for o in outcomes
-            if o.status == "failed"
-        ],
+        "failed": failures(outcomes),
         "models": by_model,
         "expectations": expectations.to_dict(orient="records"),
         "versions": package_versions(),

@@ -256,8 +256,7 @@ def write_ensemble_report(
             _frame_table("Run-level figures", _band_rows(outcomes, list(OUTCOME_LABELS))),
         ]
     failed = summary.get("failed", [])
-    if failed:
-        tables.append(_frame_table("Failed runs", pd.DataFrame(failed)))
+    tables.extend(_failed_tables(failed))
     intro = [
         (
             f"{summary.get('model', '')} ensemble on {topology.road.name}: "
@@ -270,6 +269,11 @@ def write_ensemble_report(
     title = f"Ensemble: {summary.get('model', '')}, {len(runs)} runs"
     path.write_text(render_html(title, intro, figures, tables), "utf-8")
     return path
+
+
+def _failed_tables(failed: Sequence[Mapping[str, Any]]) -> list[Table]:
+    """The table of failed runs, if any failed."""
+    return [_frame_table("Failed runs", pd.DataFrame(failed))] if failed else []
 
 
 def _seed_text(seeds: Sequence[int]) -> str:
@@ -334,8 +338,7 @@ def write_sweep_report(
         _frame_table("Medians per parameter combination", pd.DataFrame(summary.get("medians", [])))
     ]
     failed = summary.get("failed", [])
-    if failed:
-        tables.append(_frame_table("Failed runs", pd.DataFrame(failed)))
+    tables.extend(_failed_tables(failed))
     intro = [
         (
             f"Sweep of {', '.join(parameters)} ({summary.get('model', '')}); "

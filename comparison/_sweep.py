@@ -27,6 +27,7 @@ from comparison._ensemble import (
     default_expectations,
     ensemble_topology,
     execute,
+    failures,
     run_tasks,
     summarise_run,
 )
@@ -179,10 +180,7 @@ def run_sweep(
         "runs_done": sum(o.status == "done" for o in outcomes),
         "runs_skipped": sum(o.status == "skipped" for o in outcomes),
         "runs_failed": len(failed),
-        "failed": [
-            {"model": o.task.model, "seed": o.task.seed, "label": o.task.label, "error": o.error}
-            for o in failed
-        ],
+        "failed": failures(outcomes),
         "medians": _medians(table, list(vary)),
         "jam_criteria": criteria.describe(),
         "versions": package_versions(),
