@@ -1,8 +1,9 @@
 """CA ensemble of the default study (Mexico City-Cuernavaca, 10 L warm-up, 6 h) on a local
 Dask cluster: wall time of N seeds and the 100-seed figure extrapolated from it.
 
-Usage: python benchmarks/ensemble_ca.py [SEEDS] [WORKERS]   (defaults: 20 seeds, 2 workers)
-Prints figures only; the runs go to a temporary directory.
+Usage: python benchmarks/ensemble_ca.py [SEEDS] [WORKERS] [OUT]
+(defaults: 20 seeds, 2 workers, a temporary directory). Prints figures only; give OUT to
+keep the ensemble's outputs (a rerun there skips finished seeds, so time a fresh OUT).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ def main() -> None:
     seeds = int(sys.argv[1]) if len(sys.argv) > 1 else 20
     workers = int(sys.argv[2]) if len(sys.argv) > 2 else 2
     with tempfile.TemporaryDirectory() as scratch:
-        out = Path(scratch) / "ens"
+        out = Path(sys.argv[3]) if len(sys.argv) > 3 else Path(scratch) / "ens"
         started = time.perf_counter()
         result = run_ensemble(model="ca", seeds=range(1, seeds + 1), out_dir=out, workers=workers)
         wall = time.perf_counter() - started
