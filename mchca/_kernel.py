@@ -55,8 +55,17 @@ RECORDERS = (
     "st_speed_sum",  # their speed sum per (lane, bin)
     "sat_steps",  # per exit lane: steps with a vehicle waiting at the booth
     "sat_exits",  # per exit lane: exits during those steps
+    "trip_log",  # (rows, TRIP_FIELDS) entry and exit events (issue 10 prototype)
+    "n_trip_log",  # (1,) rows of trip_log in use
 )
 """Order of the accumulator arrays passed to :func:`movement` as one tuple."""
+
+TRIP_ENTRY = 0
+TRIP_EXIT = 1
+TRIP_FIELDS = 5
+"""A trip event: (TRIP_ENTRY or TRIP_EXIT, vehicle id, step, point, type); the point is
+0 (entrance / end of the road) or 1 + the on- or off-ramp's index; the step is the
+``STEPS`` counter when it happened."""
 
 SATURATION_CELLS = 5
 """An exit lane counts as saturated while its leader is within this many cells of the end."""
@@ -260,6 +269,20 @@ def _draw_type(slow_share: float, rs: np.ndarray) -> int:
     return 1 if uniform(rs) < slow_share else 0
 
 
+@njit(cache=True, inline="always")
+def _log_trip(
+    log: np.ndarray, n_log: np.ndarray, kind: int, ident: int, step: int, point: int, t: int
+) -> None:
+    """Append one trip event to ``log`` (sized by the caller for every event of a call)."""
+    row = n_log[0]
+    log[row, 0] = kind
+    log[row, 1] = ident
+    log[row, 2] = step
+    log[row, 3] = point
+    log[row, 4] = t
+    n_log[0] = row + 1
+
+
 @njit(cache=True)
 def _gap_ahead(
     pos: np.ndarray,
@@ -305,6 +328,8 @@ def ramps(
     next_id: np.ndarray,
     rs: np.ndarray,
     counters: np.ndarray,
+    trip_log: np.ndarray,
+    n_trip_log: np.ndarray,
 ) -> None:
     """Off-ramps remove, then on-ramps insert (MODEL.md, "Ramps")."""
     for r in range(off_ramps.shape[0]):
@@ -323,6 +348,10 @@ def ramps(
         if found < 0:
             counters[OFFRAMP_MISSED] += 1
         else:
+            _log_trip(
+                trip_log, n_trip_log, TRIP_EXIT, vid[lane, found], counters[STEPS], 1 + r,
+                typ[lane, found],
+            )  # fmt: skip
             _remove_at(pos, vel, typ, vid, n, lane, found)
             counters[EXITED_RAMPS] += 1
     for r in range(on_ramps.shape[0]):
@@ -353,6 +382,7 @@ def ramps(
         d = _gap_ahead(pos, n, lane, cell, obstacle, exit_lane, cells)
         v = min(vmax[t], d)
         _insert_at(pos, vel, typ, vid, n, lane, k_insert, cell, v, t, next_id[0])
+        _log_trip(trip_log, n_trip_log, TRIP_ENTRY, next_id[0], counters[STEPS], 1 + r, t)
         next_id[0] += 1
         on_backlog[r] -= 1
         counters[INSERTED_RAMPS] += 1
@@ -653,6 +683,8 @@ def movement(
         st_speed_sum,
         sat_steps,
         sat_exits,
+        trip_log,
+        n_trip_log,
     ) = recorders
     lanes = n.shape[0]
     n_det = det_start.shape[0]
@@ -720,6 +752,7 @@ def movement(
                 # reached the (empty) boundary cell: leaves the road
                 counters[EXITED_END] += 1
                 sat_exits[lane] += saturated[lane]
+                _log_trip(trip_log, n_trip_log, TRIP_EXIT, vid[lane, k], counters[STEPS], 0, t)
                 continue
             if x_new < 0:
                 # still in the mini-system: cleared (queued demand waits; else lost)
@@ -730,6 +763,7 @@ def movement(
             if x < 0:
                 backlog[lane] -= 1
                 counters[INSERTED_ENTRANCE] += 1
+                _log_trip(trip_log, n_trip_log, TRIP_ENTRY, vid[lane, k], counters[STEPS], 0, t)
             # detectors: crossings of a detector's first cell, and presence in its stretch
             if n_det > 0 and v > 0:
                 dd = next_det[x + det_offset]
@@ -816,7 +850,7 @@ def advance_road(
         ramps(
             pos, vel, typ, vid, n, on_ramps, q_on, on_backlog, off_ramps, q_off,
             lane_ok, obstacle, exit_lane, vmax, slow_share, queue, cells, next_id, rs,
-            counters,
+            counters, recorders[-2], recorders[-1],
         )  # fmt: skip
         if multilane == 1:
             lane_changes(

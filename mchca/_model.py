@@ -315,8 +315,11 @@ class Simulation:
             "st_speed_sum": self.st_speed_sum,
             "sat_steps": self.sat_steps,
             "sat_exits": self.sat_exits,
+            "trip_log": np.zeros((0, _kernel.TRIP_FIELDS), np.int64),
+            "n_trip_log": np.zeros(1, np.int64),
         }
         self._recorders = tuple(named[name] for name in _kernel.RECORDERS)
+        self._trip_events: list[np.ndarray] = []
 
     # -- state ---------------------------------------------------------------------------
     @property
@@ -380,6 +383,7 @@ class Simulation:
         ``lane_changes=False`` skips sub-step 1 (see :meth:`lane_change_substep`).
         """
         update, queue, ban, ban_min, overtaker_first = self._flags()
+        self._size_trip_log(steps)
         q_on_arr = np.zeros(self.layout.on_ramps.shape[0]) if q_on is None else q_on
         q_off_arr = np.zeros(self.layout.off_ramps.shape[0]) if q_off is None else q_off
         _advance_road(
@@ -396,6 +400,33 @@ class Simulation:
             self._det_offset, 1 if record else 0, self._recorders, self._next_id, self._stream,
             self.counters,
         )  # fmt: skip
+        self._drain_trip_log()
+
+    def _size_trip_log(self, steps: int) -> None:
+        """Make room in the trip log for every event ``steps`` steps can produce."""
+        layout = self.layout
+        per_step = (
+            layout.entry_lanes + layout.on_ramps.shape[0] + layout.lanes + layout.off_ramps.shape[0]
+        )
+        rows = steps * per_step
+        if self._recorders[-2].shape[0] < rows:
+            log = np.zeros((rows, _kernel.TRIP_FIELDS), np.int64)
+            self._recorders = (*self._recorders[:-2], log, self._recorders[-1])
+
+    def _drain_trip_log(self) -> None:
+        used = int(self._recorders[-1][0])
+        if used:
+            self._trip_events.append(self._recorders[-2][:used].copy())
+            self._recorders[-1][0] = 0
+
+    def trip_events(self) -> np.ndarray:
+        """Every entry and exit so far, one row each: (kind, id, step, point, type).
+
+        See :data:`mchca._kernel.TRIP_FIELDS`; ``step`` counts from the first step.
+        """
+        if not self._trip_events:
+            return np.zeros((0, _kernel.TRIP_FIELDS), np.int64)
+        return np.concatenate(self._trip_events)
 
     def lane_change_substep(self) -> None:
         """Only sub-step 1 (lane changes) on the current state: for tests and inspection."""

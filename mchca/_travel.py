@@ -266,12 +266,13 @@ def ca_trips(
 ) -> pd.DataFrame:
     """The CA's trip table, from per-vehicle arrays indexed by vehicle id.
 
-    The interface the kernel is to fill (TODO, issue 10; the kernel does not record these
-    yet): ``vehicle_type`` 0 fast / 1 slow; ``entry_point`` 0 the entrance, 1 + i on-ramp i;
-    ``exit_point`` 0 the end of the road, 1 + i off-ramp i (-1 while on the road);
-    ``entry_step`` and ``exit_step`` in steps from the start of the first demand period
-    (negative during the warm-up; ``exit_step`` -1 while on the road); ``end_step`` the
-    last step of the run. Ids never assigned have ``entry_point`` -1 and are skipped.
+    What the kernel must expose, per vehicle id (a prototype, ``Simulation.trip_events``
+    with :func:`ca_trips_from_events`, fills it): ``vehicle_type`` 0 fast / 1 slow;
+    ``entry_point`` 0 the entrance, 1 + i on-ramp i; ``exit_point`` 0 the end of the road,
+    1 + i off-ramp i (-1 while on the road); ``entry_step`` and ``exit_step`` in steps
+    from the start of the first demand period (negative during the warm-up; ``exit_step``
+    -1 while on the road); ``end_step`` the last step of the run. Ids never assigned
+    have ``entry_point`` -1 and are skipped.
     """
     used = np.flatnonzero(np.asarray(entry_point) >= 0)
     entries: Sequence[str] = [ENTRANCE, *(r.id for r in topology.on_ramps)]
@@ -294,4 +295,38 @@ def ca_trips(
             ),
         },
         columns=list(TRIP_COLUMNS),
+    )
+
+
+def ca_trips_from_events(
+    events: IntArray, *, schedule_start_step: int, end_step: int, topology: Topology
+) -> pd.DataFrame:
+    """The CA's trip table from the kernel's trip events (``Simulation.trip_events()``).
+
+    Rows (kind, id, step, point, type), kind 0 = entry, 1 = exit, as
+    :data:`mchca._kernel.TRIP_FIELDS` says; steps count from the first step of the run and
+    become steps from the start of the schedule here (``schedule_start_step`` = the
+    warm-up). ``end_step`` is the run's last step, counted the same way.
+    """
+    entries = events[events[:, 0] == 0]
+    exits = events[events[:, 0] == 1]
+    size = int(events[:, 1].max()) + 1 if events.size else 0
+    vehicle_type = np.zeros(size, np.int64)
+    entry_point = np.full(size, -1, np.int64)
+    entry_step = np.zeros(size, np.int64)
+    exit_point = np.full(size, -1, np.int64)
+    exit_step = np.full(size, -1, np.int64)
+    vehicle_type[entries[:, 1]] = entries[:, 4]
+    entry_point[entries[:, 1]] = entries[:, 3]
+    entry_step[entries[:, 1]] = entries[:, 2] - schedule_start_step
+    exit_point[exits[:, 1]] = exits[:, 3]
+    exit_step[exits[:, 1]] = exits[:, 2] - schedule_start_step
+    return ca_trips(
+        vehicle_type=vehicle_type,
+        entry_point=entry_point,
+        entry_step=entry_step,
+        exit_point=exit_point,
+        exit_step=exit_step,
+        end_step=end_step - schedule_start_step,
+        topology=topology,
     )
