@@ -236,7 +236,8 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
         n_workers=workers or os.cpu_count() or 1,
         threads_per_worker=1,
         processes=True,
-        dashboard_address=None,
+        dashboard_address=":0",  # any free port: a fixed one may be taken (no dashboard
+        # without bokeh; the scheduler still serves its health pages there)
         silence_logs=logging.CRITICAL,
     )
     try:
