@@ -12,6 +12,7 @@ import sys
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
+from dataclasses import replace as replace_fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -23,6 +24,7 @@ from mchca import _units
 from mchca._errors import OptionError, SumoError
 from mchca._output import check_output_dir, package_versions, scratch_beside
 from mchca._record import RunMetadata, RunRecord, SpaceTime
+from mchca._travel import TRAVEL_CSV, run_metrics, travel_times_table
 from sumo_net._binaries import ensure_sumo_home, sumo_binary
 from sumo_net._demand import (
     check_car_following,
@@ -43,6 +45,7 @@ from sumo_net._detectors import (
     write_additional,
 )
 from sumo_net._network import Layout, build_network, road_layout
+from sumo_net._trips import TRIPINFO_FILE, read_trips, tripinfo_options
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping
@@ -97,6 +100,7 @@ def sumo_options(topology: Topology, seed: int) -> list[tuple[str, str]]:
     ]
     if topology.model.blocked_inflow == "drop":
         options.append(("max-depart-delay", "0"))
+    options.extend(tripinfo_options(OUTPUT_DIR))
     return options
 
 
@@ -455,5 +459,14 @@ def run_sumo_study(
             gate=gate,
             wall_s=time.perf_counter() - started,
         )
-        record = RunRecord(table, metadata, grid)
+        trips = read_trips(
+            output / TRIPINFO_FILE,
+            topology,
+            files.layout,
+            schedule_start_s=files.schedule_start_s,
+            end_s=files.end_s,
+        )
+        travel = run_metrics(trips, grid.arrays(), topology)
+        metadata = replace_fields(metadata, extras={**metadata.extras, "travel": travel})
+        record = RunRecord(table, metadata, grid, tables={TRAVEL_CSV: travel_times_table(trips)})
         return record.write(out_dir, replace=replace, attachments={"sumo": files.directory})
