@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from mchca import _units
 from mchca._errors import TopologyError
+from mchca._events import EVENT_KINDS, Event, check_events
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping
@@ -196,6 +197,7 @@ class Topology(_Frozen):
     vehicles: Vehicles = Vehicles()
     model: Model = Model()
     demand: Demand
+    events: tuple[Event, ...] = ()
 
     @model_validator(mode="after")
     def _consistent(self) -> Topology:
@@ -205,6 +207,7 @@ class Topology(_Frozen):
         _check_toll(self)
         _check_detectors(self)
         _check_demand(self)
+        check_events(self)
         return self
 
     # -- derived figures ---------------------------------------------------------------
@@ -392,6 +395,8 @@ def _format_loc(loc: tuple[int | str, ...]) -> str:
         if isinstance(part, int):
             out += f"[{part}]"
         elif part.startswith(("function-", "tagged-union", "literal[", "int", "float")):
+            continue
+        elif part in EVENT_KINDS:  # the tag of an event's schema, not a key of the file
             continue
         else:
             out += f".{part}" if out else part
