@@ -47,7 +47,9 @@ class _Timed(_Frozen):
     @model_validator(mode="after")
     def _start_before_end(self) -> _Timed:
         if self.end_min <= self.start_min:
-            msg = f"end_min: must be later than start_min ({self.start_min:g}), got {self.end_min:g}"
+            msg = (
+                f"end_min: must be later than start_min ({self.start_min:g}), got {self.end_min:g}"
+            )
             raise ValueError(msg)
         return self
 
@@ -117,6 +119,7 @@ class RampClosure(_Timed):
 
 EVENT_KINDS = ("lane_closure", "speed_limit", "ramp_closure")
 """The ``kind`` of each event type (the key that picks its schema)."""
+
 
 def _kind_of(value: object) -> str | None:
     """The ``kind`` of a raw event (a mapping) or a validated one."""

@@ -58,6 +58,8 @@ def topology_summary(topology: Topology, source: str) -> str:
         end = start + p.duration_min
         lines.append(f"  {start:>6g}-{end:<6g} min  {p.inflow_veh_h:g} veh/h")
         start = end
-    lines.append(f"events: {len(t.events)}" + (" (minutes from the first period)" if t.events else ""))
+    lines.append(
+        f"events: {len(t.events)}" + (" (minutes from the first period)" if t.events else "")
+    )
     lines.extend(f"  {describe_event(e)}" for e in t.events)
     return "\n".join(lines)

@@ -394,9 +394,10 @@ def _format_loc(loc: tuple[int | str, ...]) -> str:
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif part.startswith(("function-", "tagged-union", "literal[", "int", "float")):
-            continue
-        elif part in EVENT_KINDS:  # the tag of an event's schema, not a key of the file
+        elif (
+            part.startswith(("function-", "tagged-union", "literal[", "int", "float"))
+            or part in EVENT_KINDS
+        ):
             continue
         else:
             out += f".{part}" if out else part

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Literal
 from mchca import _units
 from mchca._errors import OptionError
 from sumo_net._binaries import run_tool
+from sumo_net._events import event_split_points
 
 if TYPE_CHECKING:
     from mchca._topology import Topology
@@ -278,14 +279,15 @@ def _split_long(points: list[float], max_edge_m: float) -> list[float]:
 def road_layout(topology: Topology, max_edge_m: float = MAX_EDGE_M) -> Layout:
     """Split the road into main edges and attach ramps and the toll (no files written).
 
-    Edges break at every section boundary, at both ends of every auxiliary lane, and
-    wherever else an edge would be longer than ``max_edge_m``.
+    Edges break at every section boundary, at both ends of every auxiliary lane and of
+    every event's range, and wherever else an edge would be longer than ``max_edge_m``.
     """
     stretches = _aux_stretches(topology)
     cuts = {0.0, topology.road.length_m}
     cuts.update(s.start_m for s in topology.sections)
     for start, end, _kind, _i in stretches:
         cuts.update((start, end))
+    cuts.update(event_split_points(topology))
     points = _split_long(sorted(cuts), max_edge_m)
     edges: list[MainEdge] = []
     for k, (start, end) in enumerate(itertools.pairwise(points)):

@@ -11,7 +11,7 @@ import math
 import sys
 import time
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -42,7 +42,8 @@ from sumo_net._detectors import (
     lane_count_per_bin,
     write_additional,
 )
-from sumo_net._network import Layout, build_network, road_layout
+from sumo_net._events import EventApplier, EventPlan, event_plan
+from sumo_net._network import EXIT_EDGE_ID, Layout, build_network, road_layout
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping
@@ -78,6 +79,7 @@ class SumoFiles:
     begin_s: int
     schedule_start_s: int
     end_s: int
+    events: EventPlan = field(default_factory=EventPlan)
 
 
 def sumo_options(topology: Topology, seed: int) -> list[tuple[str, str]]:
@@ -140,9 +142,10 @@ def write_sumo_files(
     config = target / "road.sumocfg"
     ET.indent(root)
     ET.ElementTree(root).write(config, encoding="UTF-8", xml_declaration=True)
-    return SumoFiles(
+    files = SumoFiles(
         target, config, net, routes, additional, layout, plans, gate, begin, schedule_start, end
     )
+    return replace(files, events=event_plan(topology, layout, schedule_start))
 
 
 @dataclass
@@ -158,6 +161,7 @@ class _Counters:
     sumo_wall_s: float = 0.0
     backlog_by_interval: list[dict[str, float]] = field(default_factory=list)
     leaving_by_ramp: set[str] = field(default_factory=set)
+    events: dict[str, Any] = field(default_factory=dict)
 
     def count_step(self, sim: ModuleType, off_ramps: set[str], *, warming_up: bool) -> None:
         """Count one step: vehicles present, departures by origin, off-ramp arrivals.
@@ -217,6 +221,7 @@ def _simulate(
 
     counters = _Counters()
     off_ramps = {ramp.id for ramp in files.layout.off_ramps}
+    events = EventApplier(files.events, EXIT_EDGE_ID)
     started = time.perf_counter()
     try:
         libsumo.start(_sumo_command(files, fcd))
@@ -239,6 +244,8 @@ def _simulate(
         for t in range(files.begin_s + 1, files.end_s + 1):
             libsumo.simulationStep()
             counters.count_step(libsumo, off_ramps, warming_up=t <= files.schedule_start_s)
+            if events.active:
+                events.step(libsumo, t, counters.leaving_by_ramp)
             since = t - files.schedule_start_s
             if since >= 0 and since % interval_s == 0:
                 pending = len(libsumo.simulation.getPendingVehicles())
@@ -253,6 +260,7 @@ def _simulate(
         if on_progress is not None:
             on_progress(total, total)
         counters.backlog_at_end = len(libsumo.simulation.getPendingVehicles())
+        counters.events = events.summary() if events.active else {}
     finally:
         bar.close()
         libsumo.close()
@@ -375,6 +383,7 @@ def _run_json(
         },
         "blocked_inflow": topology.model.blocked_inflow,
         "sumo_files": "sumo/road.sumocfg",
+        "events": counters.events,
     }
     return RunMetadata(
         source="sumo",
