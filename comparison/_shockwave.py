@@ -131,8 +131,9 @@ class TrafficState:
         n = int(q.size)
         if n == 0:
             return cls(math.nan, math.nan, math.nan, math.nan, 0)
-        se = (lambda a: float(a.std(ddof=1)) / math.sqrt(n)) if n > 1 else (lambda _a: math.nan)
-        return cls(float(q.mean()), se(q), float(k.mean()), se(k), n)
+        q_se = float(q.std(ddof=1)) / math.sqrt(n) if n > 1 else math.nan
+        k_se = float(k.std(ddof=1)) / math.sqrt(n) if n > 1 else math.nan
+        return cls(float(q.mean()), q_se, float(k.mean()), k_se, n)
 
 
 @dataclass(frozen=True)

@@ -145,3 +145,57 @@ def write_run_dir(
     """Write :func:`synthetic_record` into ``out_dir`` (replacing it), as ``mchca run`` would."""
     record = synthetic_record(table, source=source, topology=topology, seed=seed, options=options)
     return record.write(out_dir, replace=True)
+
+
+def lwr_queue_table(
+    positions_m: Mapping[str, float],
+    *,
+    bottleneck_m: float,
+    onset_min: float,
+    end_min: float,
+    arriving: tuple[float, float],
+    queued: tuple[float, float],
+    discharge: tuple[float, float],
+    duration_min: float = 120.0,
+    interval_min: float = 1.0,
+    lanes: int = 2,
+) -> pd.DataFrame:
+    """A detector table of a temporary bottleneck whose fronts obey shock-wave theory.
+
+    States are (flow veh/h/lane, density veh/km/lane). From ``onset_min`` a queue in the
+    ``queued`` state grows upstream of ``bottleneck_m`` into ``arriving`` traffic at
+    (q_a - q_q) / (k_q - k_a) km/h; at ``end_min`` the bottleneck goes and ``discharge``
+    traffic eats the queue from its head at (q_d - q_q) / (k_q - k_d) km/h upstream. A
+    detector averages the states over each interval (flow and density by time), so the
+    exact front speeds are known for the tests.
+    """
+    (qa, ka), (qq, kq), (qd, kd) = arriving, queued, discharge
+    tail_km_h = (qa - qq) / (kq - ka)
+    recovery_km_h = (qd - qq) / (kq - kd)
+    rows: list[dict[str, Any]] = []
+    starts = np.arange(0.0, duration_min, interval_min)
+    for detector, position in positions_m.items():
+        km = (bottleneck_m - position) / 1000.0
+        t_tail = onset_min + 60.0 * km / tail_km_h if km >= 0 else float("inf")
+        t_recovery = end_min + 60.0 * km / recovery_km_h if km >= 0 else float("inf")
+        if t_recovery <= t_tail:  # the recovery wave caught the tail before it got here
+            t_tail = t_recovery = float("inf")
+        for t0 in starts:
+            t1 = t0 + interval_min
+            in_queue = max(0.0, min(t1, t_recovery) - max(t0, t_tail)) / interval_min
+            in_discharge = max(0.0, t1 - max(t0, t_recovery)) / interval_min
+            in_arriving = 1.0 - in_queue - in_discharge
+            flow = in_arriving * qa + in_queue * qq + in_discharge * qd
+            density = in_arriving * ka + in_queue * kq + in_discharge * kd
+            rows.append(
+                {
+                    "detector": detector,
+                    "position_m": position,
+                    "t_start_min": t0,
+                    "t_end_min": t1,
+                    "density_veh_km_lane": density,
+                    "flow_veh_h": flow * lanes,
+                    "speed_km_h": flow / density,
+                }
+            )
+    return pd.DataFrame(rows, columns=list(DETECTOR_COLUMNS))

@@ -178,6 +178,9 @@ def check_events(topology: Topology) -> None:
 
 def _check_range(topology: Topology, event: LaneClosure | SpeedLimit, entry: str) -> None:
     length = topology.road.length_m
+    if event.to_m - event.from_m < _units.CELL_M:
+        msg = f"{entry}.to_m: the range is shorter than one cell ({_units.CELL_M:g} m)"
+        raise ValueError(msg)
     if event.to_m > length + _EPS_M:
         msg = f"{entry}.to_m: {event.to_m:g} m is past the road end ({length:g} m)"
         raise ValueError(msg)
@@ -329,7 +332,8 @@ class RoadState:
         lane end. A vehicle inside a closed stretch (there when it began) reads the entry
         at x + 1 and so sees no obstacle behind it: it drives on out.
         """
-        return np.minimum(layout.obstacle_next(), closure_obstacles(self.closed))
+        out: np.ndarray = np.minimum(layout.obstacle_next(), closure_obstacles(self.closed))
+        return out
 
 
 def closure_obstacles(closed: np.ndarray) -> np.ndarray:
@@ -348,12 +352,15 @@ def closure_obstacles(closed: np.ndarray) -> np.ndarray:
 
 
 def cell_range(from_m: float, to_m: float, cells: int) -> tuple[int, int]:
-    """Cells [a, b) that share road with [from_m, to_m): every cell the range touches."""
-    a = _units.m_to_cell(from_m)
-    b = _units.m_to_cell(to_m)
-    if _units.cell_to_m(b) < to_m - _EPS_M:
-        b += 1
-    return a, min(b, cells)
+    """Cells [a, b) of the range [from_m, to_m): its ends rounded to the nearest cell edge.
+
+    Ranges that touch in metres never share a cell; a range at least one cell long gets
+    at least one cell.
+    """
+    half = 0.5 * _units.CELL_M
+    a = _units.m_to_cell(from_m + half)
+    b = max(a + 1, _units.m_to_cell(to_m + half))
+    return min(a, cells - 1), min(b, cells)
 
 
 def event_steps(event: _Timed) -> tuple[int, int]:
@@ -387,9 +394,9 @@ class EventTimeline:
 def event_timeline(topology: Topology, layout: RoadLayout) -> EventTimeline:
     """The road's states over the schedule, one from step 0 and one per change step.
 
-    Each closure closes every cell its range touches on its lanes, each limit caps the
-    cells it touches at ``floor(limit / 27 km/h)`` cells/step (never above the layout's
-    own limit), each ramp closure shuts its ramp. A state is built only at steps where
+    Each closure closes the cells of its range (:func:`cell_range`) on its lanes, each
+    limit caps its cells at ``floor(limit / 27 km/h)`` cells/step (never above the
+    layout's own limit), each ramp closure shuts its ramp. A state is built only at steps where
     some event starts or ends, and two events that change at one step give one state.
     """
     windows = [event_steps(e) for e in topology.events]

@@ -78,9 +78,14 @@ class EventPlan:
     ramp_actions: tuple[RampAction, ...] = ()
 
     @property
+    def actions(self) -> tuple[LaneAction | RampAction, ...]:
+        """Every action, lanes first."""
+        return (*self.lane_actions, *self.ramp_actions)
+
+    @property
     def seconds(self) -> tuple[int, ...]:
         """The SUMO seconds at which something happens, sorted."""
-        return tuple(sorted({a.second for a in (*self.lane_actions, *self.ramp_actions)}))
+        return tuple(sorted({a.second for a in self.actions}))
 
 
 def _edges_over(layout: Layout, from_m: float, to_m: float) -> list[int]:
@@ -141,7 +146,7 @@ class EventApplier:
     def __post_init__(self) -> None:
         """Index the actions by second."""
         self._by_second: dict[int, list[LaneAction | RampAction]] = {}
-        for action in (*self.plan.lane_actions, *self.plan.ramp_actions):
+        for action in self.plan.actions:
             self._by_second.setdefault(action.second, []).append(action)
 
     @property
