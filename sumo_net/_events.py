@@ -8,9 +8,11 @@
   At the end the lanes get their permissions back and the vehicles recompute again.
 - A speed limit sets the lanes' maximum speed to the limit (never above the lane's own)
   and restores it at the end.
-- An on-ramp closure disallows the ramp's feeder lane: its flow's vehicles cannot depart
-  and are removed while they wait (the CA draws no ramp vehicle while a ramp is closed);
-  an off-ramp closure sends every vehicle bound for the ramp to the road end instead
+- An on-ramp closure removes each of the ramp's vehicles in the step it departs, on the
+  feeder edge before it reaches the road (the CA draws no ramp vehicle while a ramp is
+  closed; SUMO cannot pause a flow, and disallowing the feeder lane is fatal for a flow
+  with a fixed departure lane); the run's counts leave them out.
+- An off-ramp closure sends every vehicle bound for the ramp to the road end instead
   (``vehicle.changeTarget``), those on the road when it starts and those entering later.
 
 Times: an event at ``start_min`` acts at SUMO second ``schedule_start_s + 60 start_min``,
@@ -21,7 +23,7 @@ run's metadata carry the log.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from mchca import _units
 from mchca._events import LaneClosure, RampClosure, SpeedLimit, event_steps, ramp_index
@@ -31,6 +33,14 @@ if TYPE_CHECKING:
 
     from mchca._topology import Topology
     from sumo_net._network import Layout
+
+
+class RunCounts(Protocol):
+    """The run's counters that ramp closures correct (see ``sumo_net._run._Counters``)."""
+
+    inserted_on_ramps: int
+    leaving_by_ramp: set[str]
+
 
 _EPS_M = 1e-6
 """Tolerance (m) when matching edges to an event's range."""
@@ -141,28 +151,33 @@ class EventApplier:
     _speed: dict[str, float] = field(default_factory=dict)
     _closed_on: set[str] = field(default_factory=set)
     _closed_off: set[str] = field(default_factory=set)
-    _next: int = 0
+    _now: int = 0
 
     def __post_init__(self) -> None:
-        """Index the actions by second."""
-        self._by_second: dict[int, list[LaneAction | RampAction]] = {}
-        for action in self.plan.actions:
-            self._by_second.setdefault(action.second, []).append(action)
+        """Order the actions by second."""
+        self._pending = sorted(self.plan.actions, key=lambda a: a.second)
 
     @property
     def active(self) -> bool:
         """Whether there is anything to do at all (no events: the hook costs nothing)."""
-        return bool(self._by_second)
+        return bool(self.plan.actions)
 
-    def step(self, sim: ModuleType, second: int, leaving_by_ramp: set[str]) -> None:
+    def step(self, sim: ModuleType, second: int, counters: RunCounts) -> None:
         """Call after the simulation step that ends at ``second`` (SUMO time).
 
-        Applies that second's actions (they take effect from the next step), then keeps
-        closed ramps closed: waiting vehicles of a closed on-ramp are removed, vehicles
-        entering towards a closed off-ramp are sent to the road end (and dropped from
-        ``leaving_by_ramp``, the run's off-ramp count).
+        Applies the actions due by then (they take effect from the next step; one due at
+        the very first second acts after the first step), then keeps closed ramps closed:
+        vehicles departing from a closed on-ramp are removed (and taken off
+        ``counters.inserted_on_ramps``), vehicles entering towards a closed off-ramp are
+        sent to the road end (and dropped from ``counters.leaving_by_ramp``, whose members
+        count as off-ramp exits).
         """
-        actions = self._by_second.get(second, ())
+        leaving_by_ramp = counters.leaving_by_ramp
+        due = 0
+        while due < len(self._pending) and self._pending[due].second <= second:
+            due += 1
+        actions, self._pending = self._pending[:due], self._pending[due:]
+        self._now = second
         lanes_changed = False
         for action in actions:
             if isinstance(action, LaneAction):
@@ -173,11 +188,14 @@ class EventApplier:
         if lanes_changed:
             for vehicle in sim.vehicle.getIDList():
                 sim.vehicle.updateBestLanes(vehicle)
-        if self._closed_on:
-            self._remove_waiting(sim)
-        if self._closed_off:
+        if self._closed_on or self._closed_off:
             for vehicle in sim.simulation.getDepartedIDList():
-                self._reroute(sim, vehicle, leaving_by_ramp)
+                if sim.vehicle.getRoute(vehicle)[0] in self._closed_on:
+                    sim.vehicle.remove(vehicle)
+                    self.removed_at_closed_on_ramps += 1
+                    counters.inserted_on_ramps -= 1
+                elif self._closed_off:
+                    self._reroute(sim, vehicle, leaving_by_ramp)
 
     def _lane_action(self, sim: ModuleType, action: LaneAction) -> None:
         for lane in action.lanes:
@@ -194,6 +212,7 @@ class EventApplier:
         self.log.append(
             {
                 "second": action.second,
+                "applied_at": self._now,
                 "event": action.event,
                 "action": action.what,
                 "lanes": list(action.lanes),
@@ -205,18 +224,15 @@ class EventApplier:
     def _ramp_action(self, sim: ModuleType, action: RampAction, leaving: set[str]) -> None:
         entry: dict[str, Any] = {
             "second": action.second,
+            "applied_at": self._now,
             "event": action.event,
             "action": f"{action.what} {action.side}-ramp",
             "edge": action.edge,
         }
-        lane = f"{action.edge}_0"
         if action.side == "on":
             if action.what == "close":
-                self._allowed[lane] = tuple(sim.lane.getAllowed(lane))
-                sim.lane.setDisallowed(lane, ["all"])
                 self._closed_on.add(action.edge)
             else:
-                sim.lane.setAllowed(lane, list(self._allowed.pop(lane, ())))
                 self._closed_on.discard(action.edge)
         elif action.what == "close":
             self._closed_off.add(action.edge)
@@ -227,12 +243,6 @@ class EventApplier:
         else:
             self._closed_off.discard(action.edge)
         self.log.append(entry)
-
-    def _remove_waiting(self, sim: ModuleType) -> None:
-        for vehicle in sim.simulation.getPendingVehicles():
-            if sim.vehicle.getRoute(vehicle)[0] in self._closed_on:
-                sim.vehicle.remove(vehicle)
-                self.removed_at_closed_on_ramps += 1
 
     def _reroute(self, sim: ModuleType, vehicle: str, leaving: set[str]) -> None:
         route = sim.vehicle.getRoute(vehicle)

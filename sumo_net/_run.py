@@ -245,7 +245,7 @@ def _simulate(
             libsumo.simulationStep()
             counters.count_step(libsumo, off_ramps, warming_up=t <= files.schedule_start_s)
             if events.active:
-                events.step(libsumo, t, counters.leaving_by_ramp)
+                events.step(libsumo, t, counters)
             since = t - files.schedule_start_s
             if since >= 0 and since % interval_s == 0:
                 pending = len(libsumo.simulation.getPendingVehicles())
@@ -335,7 +335,9 @@ def _run_json(
     wall_s: float,
 ) -> RunMetadata:
     vehicles = stats.get("vehicles", {})
-    inserted = int(vehicles.get("inserted", 0))
+    inserted = int(vehicles.get("inserted", 0)) - counters.events.get(
+        "removed_at_closed_on_ramps", 0
+    )
     running = int(vehicles.get("running", 0))
     sim_seconds = files.end_s - files.begin_s
     toll: dict[str, Any] | None = None
