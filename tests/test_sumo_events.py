@@ -17,8 +17,6 @@ from sumo_net import road_layout, run_sumo_study
 from sumo_net._events import event_plan
 
 if TYPE_CHECKING:
-    from pathlib import Path
-
     from mchca import RunRecord, Topology
 
 CLOSURE = {
@@ -104,7 +102,7 @@ def test_a_queue_forms_behind_the_closure_and_clears_after_it(closure_run: RunRe
     downstream = jams[jams["position_m"] >= CLOSURE["from_m"]]
     assert downstream["onset_min"].isna().all()  # nothing jams past the closure
     chain = jams.set_index("detector").loc[list(fit.detectors)]
-    assert len(chain) >= 4  # noqa: PLR2004 - a queue over at least a kilometre
+    assert len(chain) >= 4
     assert chain["position_m"].max() < CLOSURE["from_m"]
     assert (chain["onset_min"] >= CLOSURE["start_min"]).all()
     assert chain["dissolution_min"].notna().all()  # the whole queue clears
@@ -126,7 +124,7 @@ def test_the_queue_tail_moves_as_shock_wave_theory_predicts(closure_run: RunReco
     assert tail.agrees, (tail.predicted_km_h, tail.measured_km_h, tail.combined_se_km_h)
 
 
-def _ramp_topology(**events: Any) -> Topology:
+def _ramp_topology() -> Topology:
     length = 3000.0
     data: dict[str, Any] = {
         "road": {"name": "ramps and limits", "length_m": length},
@@ -171,11 +169,11 @@ def test_a_temporary_limit_holds_speeds_down_only_while_it_lasts(ramp_run: RunRe
     limited = table[table["detector"] == "L"].set_index("t_start_min")["speed_km_h"]
     during = limited.loc[5.0:7.0].to_numpy(dtype=float)  # a minute after it starts
     before = limited.loc[2.0:3.0].to_numpy(dtype=float)
-    assert np.nanmax(during) <= 60.0 + 1e-6  # noqa: PLR2004 - the limit
-    assert np.nanmin(before) > 60.0  # noqa: PLR2004 - free flow is faster
+    assert np.nanmax(during) <= 60.0 + 1e-6
+    assert np.nanmin(before) > 60.0
 
 
-def test_events_leave_a_run_without_them_unchanged(tmp_path: Path) -> None:
+def test_a_run_without_events_has_no_actions_and_fewer_edges() -> None:
     topology = _ramp_topology()
     plain = topology.model_copy(update={"events": ()})
     layout = road_layout(plain)

@@ -1,0 +1,141 @@
+"""Shock-wave check on synthetic queues whose fronts obey the theory exactly."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pytest
+
+from comparison._align import align
+from comparison._jams import JamCriteria, detector_jams, fit_front
+from comparison._shockwave import (
+    MeasuredFront,
+    TrafficState,
+    check_front,
+    lanes_from_table,
+    line_speed,
+    predicted_speed,
+    queue_checks,
+    rows_html,
+    rows_markdown,
+    shockwave_rows,
+)
+from comparison._synthetic import lwr_queue_table
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+POSITIONS = {f"D{i:02d}": 250.0 * i for i in range(1, 20)}
+ARRIVING, QUEUED, DISCHARGE = (1500.0, 20.0), (1000.0, 70.0), (1800.0, 28.0)
+LANES = 2
+
+
+def _checks(table: pd.DataFrame, lanes: int = LANES) -> list[Any]:
+    aligned = align({"s": table})
+    jams = detector_jams(aligned, "s", JamCriteria())
+    fit = fit_front(jams, aligned.interval_min)
+    return queue_checks(
+        aligned.table("s"), jams, fit, lambda _x: float(lanes), interval_min=aligned.interval_min
+    )
+
+
+def _theory(a: tuple[float, float], b: tuple[float, float]) -> float:
+    """Upstream speed of the front between states a and b (km/h)."""
+    return -(b[0] - a[0]) / (b[1] - a[1])
+
+
+def _table(**kw: float) -> pd.DataFrame:
+    args = {"bottleneck_m": 4500.0, "onset_min": 10.0, "end_min": 40.0} | kw
+    return lwr_queue_table(
+        POSITIONS, arriving=ARRIVING, queued=QUEUED, discharge=DISCHARGE, lanes=LANES, **args
+    )
+
+
+def test_the_states_either_side_of_the_tail_are_the_queue_and_the_arriving_traffic() -> None:
+    tail, _ = _checks(_table())
+    assert tail.before.flow_veh_h_lane == pytest.approx(ARRIVING[0])
+    assert tail.before.density_veh_km_lane == pytest.approx(ARRIVING[1])
+    assert tail.after.flow_veh_h_lane == pytest.approx(QUEUED[0])
+    assert tail.after.density_veh_km_lane == pytest.approx(QUEUED[1])
+
+
+def test_the_predicted_tail_speed_is_the_theory_and_the_fit_finds_it() -> None:
+    tail, _ = _checks(_table())
+    exact = _theory(ARRIVING, QUEUED)
+    assert tail.predicted_km_h == pytest.approx(exact)
+    assert tail.measured_km_h == pytest.approx(exact, rel=0.02)
+    assert tail.agrees
+    assert tail.within_errors
+
+
+def test_the_recovery_wave_after_the_bottleneck_goes_is_predicted_too() -> None:
+    _, recovery = _checks(_table())
+    exact = _theory(QUEUED, DISCHARGE)
+    assert recovery.wave == "recovery"
+    assert recovery.before.density_veh_km_lane == pytest.approx(QUEUED[1])
+    assert recovery.after.density_veh_km_lane == pytest.approx(DISCHARGE[1])
+    assert recovery.predicted_km_h == pytest.approx(exact)
+    assert recovery.measured_km_h == pytest.approx(exact, rel=0.03)
+    assert recovery.agrees
+
+
+def test_flow_per_lane_uses_the_lanes_so_a_wrong_count_breaks_the_agreement() -> None:
+    tail, _ = _checks(_table(), lanes=1)  # flows read as twice what they are per lane
+    assert tail.predicted_km_h == pytest.approx(2 * _theory(ARRIVING, QUEUED))
+    assert not tail.agrees
+
+
+def test_lanes_can_be_read_off_the_table_itself() -> None:
+    table = _table()
+    lanes_at = lanes_from_table(table)
+    assert {lanes_at(x) for x in POSITIONS.values()} == {float(LANES)}
+
+
+def test_a_front_that_does_not_match_its_states_is_flagged() -> None:
+    table = _table()
+    aligned = align({"s": table})
+    jams = detector_jams(aligned, "s", JamCriteria())
+    fit = fit_front(jams, aligned.interval_min)
+    front = MeasuredFront.tail_of(fit, jams)
+    wrong = MeasuredFront(
+        front.detectors, front.positions_m, front.times_min, 2 * front.speed_km_h, 0.1
+    )
+    check = check_front(
+        aligned.table("s"), wrong, lambda _x: 2.0, wave="queue tail", interval_min=1.0
+    )
+    assert not check.agrees
+    assert "DISAGREE" in shockwave_rows({("s", "q"): [check]})[0]["verdict"]
+
+
+def test_the_prediction_error_grows_with_noisy_states() -> None:
+    up = TrafficState(1500.0, 30.0, 20.0, 1.0, 10)
+    down = TrafficState(1000.0, 30.0, 70.0, 2.0, 10)
+    speed, se = predicted_speed(up, down)
+    assert speed == pytest.approx(10.0)
+    # first-order propagation by hand: var = (2 * 30^2) / 50^2 + 500^2 (1 + 4) / 50^4
+    assert se == pytest.approx(math.sqrt(2 * 900 / 2500 + 250000 * 5 / 50**4))
+    sharp = TrafficState(1500.0, 3.0, 20.0, 0.1, 10)
+    assert predicted_speed(sharp, down)[1] < se
+
+
+def test_line_speed_reads_a_straight_front() -> None:
+    x = np.array([1000.0, 2000.0, 3000.0])
+    t = 30.0 - x / 1000.0 * 6.0  # 1 km every 6 min upstream = 10 km/h
+    speed, se = line_speed(x, t, 1.0)
+    assert speed == pytest.approx(10.0)
+    assert se > 0
+
+
+def test_report_rows_render_in_markdown_and_html() -> None:
+    checks = _checks(_table())
+    rows = shockwave_rows({("CA", "closure"): checks})
+    assert [r["wave"] for r in rows] == ["queue tail", "recovery"]
+    markdown = rows_markdown(rows)
+    assert markdown.count("\n") == 2 + len(rows)
+    assert "| CA | closure | queue tail |" in markdown
+    html = rows_html(rows)
+    assert html.count("<tr") == 1 + len(rows)
+    assert "disagree" not in html
+    assert "No queue" in rows_markdown([])
