@@ -8,6 +8,10 @@ topology file.
 - ``extra_lane``: every section gets one more lane, except the toll plaza (the last
   section when there is a toll), which keeps its booths and their capacity: the paper's
   question is whether a wider road helps while the toll stays as it is.
+- ``incident``: on the default road, a crash closes the left lane (lane 2) of the
+  three-lane stretch at 45.5-45.8 km, 1.5 km before D13, for 30 min (100-130 min, in
+  the 3500 veh/h period); detectors I1-I7 every 500 m upstream of it measure its queue
+  (docs/mch.md).
 """
 
 from __future__ import annotations
@@ -35,11 +39,44 @@ def _extra_lane(data: dict[str, Any]) -> dict[str, Any]:
     return data
 
 
+INCIDENT_FROM_M = 45500.0
+"""Where the incident's closure starts (m from the entrance)."""
+
+INCIDENT: dict[str, Any] = {
+    "kind": "lane_closure",
+    "name": "incident",
+    "lanes": [2],
+    "from_m": INCIDENT_FROM_M,
+    "to_m": INCIDENT_FROM_M + 300.0,
+    "start_min": 100.0,
+    "end_min": 130.0,
+}
+"""The incident variant's closure (default road: lane 2 of 3, 1.5 km before D13)."""
+
+INCIDENT_DETECTORS = tuple(
+    {"id": f"I{k}", "position_m": INCIDENT_FROM_M - 500.0 * k} for k in range(1, 8)
+)
+"""Detectors every 500 m upstream of the incident (45.0 to 42.0 km), for its queue."""
+
+
+def _incident(data: dict[str, Any]) -> dict[str, Any]:
+    data.setdefault("events", []).append(dict(INCIDENT))
+    data.setdefault("detectors", []).extend(dict(d) for d in INCIDENT_DETECTORS)
+    return data
+
+
 VARIANTS: dict[str, tuple[Callable[[dict[str, Any]], dict[str, Any]], str]] = {
     "no_toll": (_no_toll, "the toll booth removed (the plaza section stays)"),
     "extra_lane": (
         _extra_lane,
         "one more lane on every section; the toll plaza and its booths unchanged",
+    ),
+    "incident": (
+        _incident,
+        (
+            "lane 2 of 3 closed at 45.5-45.8 km (1.5 km before D13) from 100 to 130 min; "
+            "detectors I1-I7 every 500 m upstream"
+        ),
     ),
 }
 """Variant name -> (function on the raw topology mapping, one-line description)."""

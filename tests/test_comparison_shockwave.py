@@ -1,4 +1,5 @@
-"""Shock-wave check on synthetic queues whose fronts obey the theory exactly."""
+"""Shock-wave check and event expectations on synthetic queues whose fronts obey the
+theory exactly."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 
 from comparison._align import align
+from comparison._event_checks import queue_clears, queue_forms, tail_reaches
 from comparison._jams import JamCriteria, detector_jams, fit_front
 from comparison._shockwave import (
     MeasuredFront,
@@ -139,3 +141,37 @@ def test_report_rows_render_in_markdown_and_html() -> None:
     assert html.count("<tr") == 1 + len(rows)
     assert "disagree" not in html
     assert "No queue" in rows_markdown([])
+
+
+# -- expectations for events (comparison/_event_checks.py) --------------------------------
+
+
+def _event_jams() -> pd.DataFrame:
+    aligned = align({"s": _table()})
+    return detector_jams(aligned, "s", JamCriteria())
+
+
+def test_a_queue_that_forms_and_clears_passes_the_event_expectations() -> None:
+    jams = _event_jams()
+    where = {"from_m": 4600.0, "start_min": 10.0}
+    forms = queue_forms(jams, within_min=2.0, **where)
+    assert forms.passed
+    assert 0.0 <= forms.measured <= 2.0
+    assert not queue_forms(jams, within_min=0.0, **where).passed or forms.measured == 0.0
+    clears = queue_clears(jams, end_min=40.0, within_min=30.0, **where)
+    assert clears.passed
+    # the recovery wave reaches the furthest detector last: (4500 - 250) m at its speed
+    recovery_km_h = _theory(QUEUED, DISCHARGE)
+    tail_reached = 40.0 + 60.0 * 4.25 / recovery_km_h - 40.0
+    assert clears.measured == pytest.approx(tail_reached, abs=2.0)
+    assert not queue_clears(jams, end_min=40.0, within_min=5.0, **where).passed
+    assert tail_reaches(jams, position_m=1000.0, **where).passed
+    assert not tail_reaches(jams, position_m=100.0, **where).passed
+
+
+def test_no_queue_fails_every_event_expectation() -> None:
+    jams = _event_jams()
+    elsewhere = {"from_m": 4600.0, "start_min": 100.0}  # after everything happened
+    assert not queue_forms(jams, within_min=10.0, **elsewhere).passed
+    assert not queue_clears(jams, end_min=110.0, within_min=10.0, **elsewhere).passed
+    assert math.isnan(tail_reaches(jams, position_m=4000.0, **elsewhere).measured)

@@ -39,7 +39,7 @@ def test_unknown_variant_lists_the_known_ones():
     data, _ = read_topology_dict()
     with pytest.raises(OptionError, match="known ones: no_toll, extra_lane"):
         apply_variant(data, "tunnel")
-    assert set(VARIANTS) == {"no_toll", "extra_lane"}
+    assert set(VARIANTS) == {"no_toll", "extra_lane", "incident"}
 
 
 def test_pair_topology_applies_the_variant_after_the_overrides():
