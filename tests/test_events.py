@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import pytest
 
+from comparison._align import align
+from comparison._jams import JamCriteria, detector_jams, fit_front
+from comparison._shockwave import queue_checks
 from mchca import RoadLayout, TopologyError, topology_from_dict
 from mchca._events import LaneClosure, RampClosure, SpeedLimit, cell_range, event_timeline
 from mchca._summary import topology_summary
@@ -256,3 +261,109 @@ def test_closures_that_touch_in_metres_share_no_cell() -> None:
     timeline, layout = _timeline(events)
     for state in timeline.states:
         assert (state.lane_ok(layout).sum(axis=0)[: layout.cells - 1] >= 1).all()
+
+
+# -- the CA running a closure: the timeline's arrays handed to today's kernel ------------
+#
+# Until the kernel takes the timeline itself (issue 12), this drives it the way the study
+# loop will: split the steps at the change steps and, at each, swap in the state's
+# lane_ok, obstacle and vlimit arrays. It reaches into Simulation's private arrays for
+# that, and only here.
+
+CA_CLOSURE = {
+    "kind": "lane_closure",
+    "lanes": [1],
+    "from_m": 4000.0,
+    "to_m": 4200.0,
+    "start_min": 5.0,
+    "end_min": 20.0,
+}
+
+
+def _ca_closure_topology() -> Any:
+    length = 5000.0
+    return topology_from_dict(
+        {
+            "road": {"name": "CA closure", "length_m": length},
+            "sections": [{"start_m": 0.0, "end_m": length, "lanes": 2}],
+            "detection": {"interval_s": 60.0},
+            "detectors": [
+                {"id": f"D{k:02d}", "position_m": float(x)}
+                for k, x in enumerate(range(250, 4800, 250))
+            ],
+            "demand": {
+                "warmup": 300,
+                "periods": [
+                    {"duration_min": 25.0, "inflow_veh_h": 3400.0},
+                    {"duration_min": 15.0, "inflow_veh_h": 1200.0},
+                ],
+            },
+            "events": [CA_CLOSURE],
+        }
+    )
+
+
+@pytest.fixture(scope="module")
+def ca_closure() -> dict[str, Any]:
+    """Run the CA through the closure step by step, checking the closed cells every step."""
+    from mchca._model import ModelParams, Simulation  # noqa: PLC0415 - only this test
+    from mchca._study import _Recorder  # noqa: PLC0415 - the study's own detector sums
+
+    topo = _ca_closure_topology()
+    layout = RoadLayout.from_topology(topo)
+    timeline = event_timeline(topo, layout)
+    own = dataclasses.replace(layout, vlimit=layout.vlimit.copy())
+    sim = Simulation(own, ModelParams.from_topology(topo), 11)
+    q_in = {0: 3400.0 / 3600.0 / 2, 1: 1200.0 / 3600.0 / 2}
+    sim.advance(topo.warmup_steps, q_in=q_in[0])
+    sim.reset_accumulators()
+    recorder = _Recorder(sim)
+    positions = {d.id: d.position_m for d in topo.detectors}
+    total = min_to_steps(topo.demand.duration_min)
+    inside_at_start: set[int] = set()
+    entered = 0
+    state = timeline.state_at(0)
+    for step in range(total):
+        if step in timeline.change_steps:
+            state = timeline.state_at(step)
+            sim._lane_ok = state.lane_ok(own)
+            sim._obstacle = state.obstacle_next(own)
+            own.vlimit[:] = state.vlimit
+            now = sim.vehicles()
+            inside_at_start = set(now["id"][state.closed[now["lane"], now["x"]] == 1].tolist())
+        sim.advance(1, q_in=q_in[0] if step < min_to_steps(25.0) else q_in[1], record=True)
+        recorder.det_steps += 1
+        now = sim.vehicles()
+        on_closed = now["id"][(now["x"] >= 0) & (state.closed[now["lane"], now["x"].clip(0)] == 1)]
+        entered += len(set(on_closed.tolist()) - inside_at_start)
+        if (step + 1) % 60 == 0:
+            recorder.detector_interval(step // 60, step // 60 + 1, positions)
+    table = pd.DataFrame.from_records(recorder.rows)
+    return {"topology": topo, "table": table, "entered_closed": entered, "sim": sim}
+
+
+def test_no_ca_vehicle_ever_enters_a_closed_cell(ca_closure: dict[str, Any]) -> None:
+    assert ca_closure["entered_closed"] == 0
+    # and no vehicle stood in two places at once: one vehicle per occupied cell
+    now = ca_closure["sim"].vehicles()
+    cells = set(zip(now["lane"].tolist(), now["x"].tolist(), strict=True))
+    assert len(cells) == now["id"].size
+
+
+def test_a_ca_queue_forms_behind_the_closure_and_clears_after_it(
+    ca_closure: dict[str, Any],
+) -> None:
+    aligned = align({"ca": ca_closure["table"]})
+    jams = detector_jams(aligned, "ca", JamCriteria())
+    fit = fit_front(jams, aligned.interval_min)
+    assert jams.loc[jams["position_m"] >= CA_CLOSURE["from_m"], "onset_min"].isna().all()
+    chain = jams.set_index("detector").loc[list(fit.detectors)]
+    assert len(chain) >= 3
+    assert (chain["onset_min"] >= CA_CLOSURE["start_min"]).all()
+    assert chain["dissolution_min"].notna().all()
+    assert chain["dissolution_min"].max() <= CA_CLOSURE["end_min"] + 15.0
+    topo = ca_closure["topology"]
+    tail = queue_checks(
+        aligned.table("ca"), jams, fit, topo.lanes_at, interval_min=aligned.interval_min
+    )[0]
+    assert tail.agrees, (tail.predicted_km_h, tail.measured_km_h, tail.combined_se_km_h)
