@@ -16,8 +16,10 @@ import matplotlib as mpl
 import numpy as np
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
 
 from mchca._errors import OptionError
+from mchca._events import EventBox, event_boxes
 from mchca._output import staged_files
 from mchca._record import SpaceTime, read_run
 
@@ -115,8 +117,14 @@ def density_figure(
     return fig
 
 
-def draw_spacetime(ax: Axes, spacetime: SpaceTime, norm: Normalize, title: str) -> QuadMesh:
-    """Draw a space-time speed diagram; returns the mesh (for a shared colour bar)."""
+def draw_spacetime(
+    ax: Axes,
+    spacetime: SpaceTime,
+    norm: Normalize,
+    title: str,
+    events: Sequence[EventBox] = (),
+) -> QuadMesh:
+    """Draw a space-time speed diagram, a dashed box per event; returns the mesh."""
     t_edges = np.append(spacetime.t_start_min, spacetime.t_start_min[-1] + spacetime.t_step_min)
     x_edges = np.append(spacetime.position_m, spacetime.position_m[-1] + spacetime.bin_m) / 1e3
     cmap = mpl.colormaps[SPEED_CMAP].with_extremes(bad="#f0f0f0")
@@ -124,21 +132,36 @@ def draw_spacetime(ax: Axes, spacetime: SpaceTime, norm: Normalize, title: str) 
     mesh = ax.pcolormesh(
         t_edges, x_edges, masked, cmap=cmap, norm=norm, shading="flat", rasterized=True
     )
+    for box in events:
+        ax.add_patch(
+            Rectangle(
+                (box.start_min, box.from_m / 1e3),
+                box.end_min - box.start_min,
+                max(box.to_m - box.from_m, 0.004 * (x_edges[-1] - x_edges[0]) * 1e3) / 1e3,
+                fill=False,
+                edgecolor="black",
+                linestyle="--",
+                linewidth=1.0,
+            )
+        )
+        ax.annotate(box.label, (box.end_min, box.to_m / 1e3), fontsize=6, va="bottom")
     ax.set_xlabel("time since the first demand period (min)")
     ax.set_ylabel("position from the entrance (km)")
     ax.set_title(title, fontsize=9)
     return mesh
 
 
-def spacetime_figure(spacetimes: Mapping[str, SpaceTime]) -> Figure:
-    """Space-time speed diagrams side by side on one colour scale (km/h)."""
+def spacetime_figure(
+    spacetimes: Mapping[str, SpaceTime], events: Sequence[EventBox] = ()
+) -> Figure:
+    """Space-time speed diagrams side by side on one colour scale (km/h), events boxed."""
     count = max(len(spacetimes), 1)
     fig = Figure(figsize=(5.2 * count + 1.2, 4.6))
     axes = fig.subplots(1, count, squeeze=False, sharey=True)
     norm = Normalize(*SPEED_SCALE_KM_H)
     mesh = None
     for ax, (name, spacetime) in zip(axes[0], spacetimes.items(), strict=False):
-        mesh = draw_spacetime(ax, spacetime, norm, f"{name}: speed")
+        mesh = draw_spacetime(ax, spacetime, norm, f"{name}: speed", events)
     if mesh is not None:
         bar = fig.colorbar(mesh, ax=list(axes[0]), fraction=0.03, pad=0.02)
         bar.set_label("speed (km/h); grey = no vehicle")
@@ -173,5 +196,6 @@ def plot_run(run_dir: Path, *, detectors: list[str], out_dir: Path | None) -> li
     density = density_figure({name: record.detectors}, detectors, record.topology())
     with staged_files(target) as staging:
         save_figure(density, staging / DENSITY_FIGURE)
-        save_figure(spacetime_figure({name: spacetime}), staging / SPACETIME_FIGURE)
+        boxes = event_boxes(record.topology())
+        save_figure(spacetime_figure({name: spacetime}, boxes), staging / SPACETIME_FIGURE)
     return [target / DENSITY_FIGURE, target / SPACETIME_FIGURE]

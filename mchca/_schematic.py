@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrowPatch, Rectangle
 
+from mchca._events import LaneClosure, RampClosure, event_boxes, ramp_index
 from mchca._topology import Ramp, Topology, load_topology
 
 if TYPE_CHECKING:
@@ -34,6 +35,7 @@ _ON_COLOUR = "#2a9d8f"
 _OFF_COLOUR = "#e76f51"
 _DETECTOR_COLOUR = "#264653"
 _TOLL_COLOUR = "#b5179e"
+_EVENT_COLOUR = "#d00000"
 _ZOOM_SHARE = 0.05
 """A final section shorter than this share of the road gets a zoomed panel."""
 
@@ -73,6 +75,7 @@ def draw_schematic(
     _draw_ramps(topology.off_ramps, ax, view, joining=False)
     _draw_detectors(topology, ax, view)
     _draw_toll(topology, ax, view)
+    _draw_events(topology, ax, view)
     ax.set_xlim(lo_km, hi_km + 0.1 * view.span_km)
     ax.set_ylim(-4.4, view.lanes * LANE_HEIGHT + 3.2)
     ax.set_yticks([(lane + 0.46) * LANE_HEIGHT for lane in range(view.lanes)])
@@ -169,6 +172,42 @@ def _draw_toll(topology: Topology, ax: Axes, view: _View) -> None:
     )
 
 
+def _draw_events(topology: Topology, ax: Axes, view: _View) -> None:
+    """Each event as a red box over the lanes it acts on, labelled with its minutes."""
+    for event, box in zip(topology.events, event_boxes(topology), strict=True):
+        if box.to_m / 1e3 < view.lo_km or box.from_m / 1e3 > view.hi_km:
+            continue
+        if isinstance(event, LaneClosure):
+            rows = sorted(event.lanes)
+        elif isinstance(event, RampClosure):
+            side, index = ramp_index(topology, event)
+            rows = [(topology.on_ramps if side == "on" else topology.off_ramps)[index].lane]
+        else:
+            rows = list(range(min(topology.lanes_at(box.from_m), view.lanes)))
+        width_km = max((box.to_m - box.from_m) / 1e3, 0.004 * view.span_km)
+        for lane in rows:
+            ax.add_patch(
+                Rectangle(
+                    (box.from_m / 1e3, lane * LANE_HEIGHT),
+                    width_km,
+                    LANE_HEIGHT * 0.92,
+                    facecolor="none",
+                    edgecolor=_EVENT_COLOUR,
+                    hatch="////" if event.kind == "lane_closure" else "..",
+                    linewidth=1.0,
+                )
+            )
+        ax.text(
+            box.from_m / 1e3,
+            view.lanes * LANE_HEIGHT + 2.4,
+            f"{box.label}\n{box.start_min:g}-{box.end_min:g} min",
+            color=_EVENT_COLOUR,
+            ha="center",
+            va="bottom",
+            fontsize=6,
+        )
+
+
 def schematic_figure(topology: Topology) -> Figure:
     """Draw the whole road, plus a zoom on the last section when it is short."""
     length_km = topology.road.length_m / 1e3
@@ -194,7 +233,14 @@ def schematic_figure(topology: Topology) -> Figure:
         Rectangle((0, 0), 1, 1, facecolor=_OFF_COLOUR, label="off-ramp (share of inflow)"),
         Rectangle((0, 0), 1, 1, facecolor=_DETECTOR_COLOUR, label="detector"),
     ]
-    fig.legend(handles=legend, loc="lower center", ncol=5, fontsize=7, frameon=False)
+    if topology.events:
+        legend.append(
+            Rectangle(
+                (0, 0), 1, 1, facecolor="none", edgecolor=_EVENT_COLOUR, hatch="////",
+                label="event (closed lanes; dotted: a limit)",
+            )
+        )  # fmt: skip
+    fig.legend(handles=legend, loc="lower center", ncol=len(legend), fontsize=7, frameon=False)
     fig.tight_layout(rect=(0, 0.05, 1, 1))
     return fig
 

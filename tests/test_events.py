@@ -8,12 +8,23 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
+from matplotlib.patches import Rectangle
 
 from comparison._align import align
 from comparison._jams import JamCriteria, detector_jams, fit_front
 from comparison._shockwave import queue_checks
 from mchca import RoadLayout, TopologyError, topology_from_dict
-from mchca._events import LaneClosure, RampClosure, SpeedLimit, cell_range, event_timeline
+from mchca._events import (
+    LaneClosure,
+    RampClosure,
+    SpeedLimit,
+    cell_range,
+    event_boxes,
+    event_timeline,
+)
+from mchca._plot import spacetime_figure
+from mchca._record import SpaceTime
+from mchca._schematic import schematic_figure
 from mchca._summary import topology_summary
 from mchca._topology import apply_overrides
 from mchca._units import CELL_M, km_h_to_cells_per_step, min_to_steps
@@ -367,3 +378,35 @@ def test_a_ca_queue_forms_behind_the_closure_and_clears_after_it(
         aligned.table("ca"), jams, fit, topo.lanes_at, interval_min=aligned.interval_min
     )[0]
     assert tail.agrees, (tail.predicted_km_h, tail.measured_km_h, tail.combined_se_km_h)
+
+
+# -- event boxes in figures -----------------------------------------------------------------
+
+
+def test_each_event_is_a_box_in_space_and_time_a_ramp_over_its_stretch() -> None:
+    events = [
+        _closure(name="crash"),
+        {"kind": "ramp_closure", "ramp": "R", "ramp_type": "on", "start_min": 1, "end_min": 2},
+    ]
+    topo = topology_from_dict(_road(events))
+    crash, ramp = event_boxes(topo)
+    assert (crash.from_m, crash.to_m, crash.start_min, crash.end_min) == (2000, 2500, 5, 15)
+    assert crash.label == "crash: lane 1 closed"
+    assert (ramp.from_m, ramp.to_m) == (1000.0, 1150.0)
+    assert event_boxes(None) == ()
+
+
+def test_figures_draw_one_marked_box_per_event() -> None:
+    topo = topology_from_dict(_road([_closure(), _closure(lanes=[2])]))
+    fig = schematic_figure(topo)
+    hatched = [p for p in fig.axes[0].patches if isinstance(p, Rectangle) and p.get_hatch()]
+    assert len(hatched) == 2  # one lane each
+    grid = SpaceTime(
+        position_m=np.arange(60) * 100.0,
+        t_start_min=np.arange(30.0),
+        density_veh_km_lane=np.full((30, 60), 10.0),
+        speed_km_h=np.full((30, 60), 100.0),
+    )
+    figure = spacetime_figure({"ca": grid}, event_boxes(topo))
+    boxes = [p for p in figure.axes[0].patches if isinstance(p, Rectangle)]
+    assert [(b.get_x(), b.get_width()) for b in boxes] == [(5.0, 10.0), (5.0, 10.0)]
