@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from mchca._units import km_h_to_m_s
+from comparison._jams import fit_front
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping, Sequence
@@ -48,8 +48,6 @@ measurement, or by at most :data:`AGREE_SIGMAS` combined standard errors."""
 
 AGREE_SIGMAS = 2.0
 """Combined standard errors allowed between prediction and measurement."""
-
-_M_PER_MIN_TO_KM_H = 1.0 / (60.0 * km_h_to_m_s(1.0))
 
 
 @dataclass(frozen=True)
@@ -83,34 +81,16 @@ class MeasuredFront:
     ) -> MeasuredFront | None:
         """The recovery wave of a fitted queue: its detectors' dissolutions, fitted.
 
-        None when fewer than two of them dissolve.
+        The jam-front fit on the dissolution times (so the same error model): a wave
+        clearing the queue upstream, as after an event ends. None when fewer than two of
+        the queue's detectors dissolve in such a wave.
         """
-        rows = jams.set_index("detector").loc[list(fit.detectors)]
-        rows = rows[np.isfinite(rows["dissolution_min"].to_numpy(dtype=float))]
-        if len(rows) < 2:  # noqa: PLR2004 - a line needs two points
+        rows = jams.set_index("detector").loc[list(fit.detectors)].reset_index()
+        rows = rows.assign(onset_min=rows["dissolution_min"], jammed_from_start=False)
+        recovery = fit_front(rows, interval_min)
+        if len(recovery.detectors) < 2:  # noqa: PLR2004 - a line needs two points
             return None
-        x = rows["position_m"].to_numpy(dtype=float)
-        t = rows["dissolution_min"].to_numpy(dtype=float)
-        speed, speed_se = line_speed(x, t, interval_min)
-        return cls(tuple(str(d) for d in rows.index), x, t, speed, speed_se)
-
-
-def line_speed(x_m: FloatArray, t_min: FloatArray, interval_min: float) -> tuple[float, float]:
-    """Speed (km/h, positive upstream) and its standard error of crossing times t(x).
-
-    Least squares t = a + b x, speed = -1/b; each time's error is the residual scatter but
-    never less than reading it off intervals of ``interval_min`` (interval / sqrt(12)), as
-    the jam-front fit does.
-    """
-    slope, intercept = np.polyfit(x_m, t_min, 1)
-    residual = t_min - (intercept + slope * x_m)
-    dof = x_m.size - 2
-    scatter = float(residual @ residual) / dof if dof > 0 else 0.0
-    timing_var = max(scatter, interval_min**2 / 12.0)
-    slope_se = math.sqrt(timing_var / float(((x_m - x_m.mean()) ** 2).sum()))
-    if slope == 0:
-        return math.inf, math.inf
-    return -_M_PER_MIN_TO_KM_H / float(slope), _M_PER_MIN_TO_KM_H * slope_se / float(slope) ** 2
+        return cls.tail_of(recovery, rows)
 
 
 @dataclass(frozen=True)

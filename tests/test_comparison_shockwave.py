@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
 import pytest
 
 from comparison._align import align
@@ -17,7 +16,6 @@ from comparison._shockwave import (
     TrafficState,
     check_front,
     lanes_from_table,
-    line_speed,
     predicted_speed,
     queue_checks,
     rows_html,
@@ -120,14 +118,6 @@ def test_the_prediction_error_grows_with_noisy_states() -> None:
     assert se == pytest.approx(math.sqrt(2 * 900 / 2500 + 250000 * 5 / 50**4))
     sharp = TrafficState(1500.0, 3.0, 20.0, 0.1, 10)
     assert predicted_speed(sharp, down)[1] < se
-
-
-def test_line_speed_reads_a_straight_front() -> None:
-    x = np.array([1000.0, 2000.0, 3000.0])
-    t = 30.0 - x / 1000.0 * 6.0  # 1 km every 6 min upstream = 10 km/h
-    speed, se = line_speed(x, t, 1.0)
-    assert speed == pytest.approx(10.0)
-    assert se > 0
 
 
 def test_report_rows_render_in_markdown_and_html() -> None:
