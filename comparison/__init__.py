@@ -11,10 +11,12 @@ from __future__ import annotations
 from comparison._align import Aligned, Source, align, load_source
 from comparison._analysis import Analysis, analyse, comparison_table
 from comparison._claims import CLAIMS, claims_table
+from comparison._event_checks import queue_clears, queue_forms, tail_reaches
 from comparison._jams import FrontFit, JamCriteria, detector_jams, fit_front
 from comparison._metrics import PairResult, best_lag, compare_pair, geh, hourly_flows, rmse, theil_u
 from comparison._pair import pair_topology, report_from_sources, run_pair
 from comparison._report import write_report
+from comparison._shockwave import ShockwaveCheck, queue_checks, shockwave_rows
 from comparison._variants import VARIANTS, apply_variant
 
 __all__ = [
@@ -25,6 +27,7 @@ __all__ = [
     "FrontFit",
     "JamCriteria",
     "PairResult",
+    "ShockwaveCheck",
     "Source",
     "align",
     "analyse",
@@ -39,9 +42,14 @@ __all__ = [
     "hourly_flows",
     "load_source",
     "pair_topology",
+    "queue_checks",
+    "queue_clears",
+    "queue_forms",
     "report_from_sources",
     "rmse",
     "run_pair",
+    "shockwave_rows",
+    "tail_reaches",
     "theil_u",
     "write_report",
 ]

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import html
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -31,11 +32,13 @@ import numpy.typing as npt
 from comparison._jams import fit_front
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Mapping, Sequence
+    from collections.abc import Callable, Sequence
 
     import pandas as pd
 
+    from comparison._align import Aligned
     from comparison._jams import FrontFit
+    from mchca._topology import Topology
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -380,3 +383,30 @@ def rows_html(rows: Sequence[Mapping[str, Any]]) -> str:
         cells = "".join(f"<td>{html.escape(str(r[c]))}</td>" for c in ROW_COLUMNS)
         body.append(f"<tr{mark}>{cells}</tr>")
     return f'<table class="shockwave"><tr>{head}</tr>{"".join(body)}</table>\n'
+
+
+def report_rows(
+    aligned: Aligned,
+    jams: Mapping[str, pd.DataFrame],
+    fronts: Mapping[str, Mapping[str, FrontFit] | FrontFit],
+    topology: Topology | None,
+    *,
+    samples: int = STATE_SAMPLES,
+) -> list[dict[str, Any]]:
+    """The report section's rows in one call: every source's queues, tail and recovery.
+
+    ``fronts[source]`` is the source's front fit, or a mapping of queue name to fit once
+    a source has several queues. Lanes come from ``topology``, else from the table.
+    """
+    checks: dict[tuple[str, str], list[ShockwaveCheck]] = {}
+    for source in aligned.sources:
+        table = aligned.table(source)
+        lanes_at = topology.lanes_at if topology is not None else lanes_from_table(table)
+        fits = fronts[source]
+        queues = {"main queue": fits} if not isinstance(fits, Mapping) else dict(fits)
+        for name, fit in queues.items():
+            checks[(source, name)] = queue_checks(
+                table, jams[source], fit, lanes_at, interval_min=aligned.interval_min,
+                samples=samples,
+            )  # fmt: skip
+    return shockwave_rows(checks)

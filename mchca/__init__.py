@@ -23,6 +23,7 @@ from mchca._errors import (
     SumoError,
     TopologyError,
 )
+from mchca._events import LaneClosure, RampClosure, SpeedLimit, event_timeline
 from mchca._fd import fundamental_diagram, ring_flow
 from mchca._model import ModelParams, RoadLayout, Simulation
 from mchca._output import DETECTOR_COLUMNS, read_detectors_csv
@@ -32,20 +33,24 @@ from mchca._topology import Topology, load_topology, topology_from_dict
 
 __all__ = [
     "DETECTOR_COLUMNS",
+    "LaneClosure",
     "MchcaError",
     "ModelParams",
     "OptionError",
     "OutputError",
     "OutputExistsError",
+    "RampClosure",
     "RoadLayout",
     "RunDirError",
     "RunMetadata",
     "RunRecord",
     "Simulation",
     "SpaceTime",
+    "SpeedLimit",
     "SumoError",
     "Topology",
     "TopologyError",
+    "event_timeline",
     "fundamental_diagram",
     "load_topology",
     "read_detectors_csv",

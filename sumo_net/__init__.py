@@ -10,11 +10,13 @@ from __future__ import annotations
 from sumo_net._binaries import sumo_binary
 from sumo_net._demand import CAR_FOLLOWING_MODELS, dawdle_sigma, vehicle_types, write_routes
 from sumo_net._detectors import detector_plans, detector_table
+from sumo_net._events import EventPlan, event_plan
 from sumo_net._network import Layout, TollGate, build_network, road_layout, toll_gate
 from sumo_net._run import SumoFiles, run_sumo_study, write_sumo_files
 
 __all__ = [
     "CAR_FOLLOWING_MODELS",
+    "EventPlan",
     "Layout",
     "SumoFiles",
     "TollGate",
@@ -22,6 +24,7 @@ __all__ = [
     "dawdle_sigma",
     "detector_plans",
     "detector_table",
+    "event_plan",
     "road_layout",
     "run_sumo_study",
     "sumo_binary",

@@ -18,6 +18,7 @@ from comparison._shockwave import (
     lanes_from_table,
     predicted_speed,
     queue_checks,
+    report_rows,
     rows_html,
     rows_markdown,
     shockwave_rows,
@@ -165,3 +166,17 @@ def test_no_queue_fails_every_event_expectation() -> None:
     assert not queue_forms(jams, within_min=10.0, **elsewhere).passed
     assert not queue_clears(jams, end_min=110.0, within_min=10.0, **elsewhere).passed
     assert math.isnan(tail_reaches(jams, position_m=4000.0, **elsewhere).measured)
+
+
+def test_report_rows_come_in_one_call_for_every_source() -> None:
+    aligned = align({"CA": _table(), "SUMO": _table(onset_min=12.0)})
+    jams = {s: detector_jams(aligned, s, JamCriteria()) for s in aligned.sources}
+    fronts = {s: fit_front(jams[s], aligned.interval_min) for s in aligned.sources}
+    rows = report_rows(aligned, jams, fronts, None)
+    assert [(r["source"], r["wave"]) for r in rows] == [
+        ("CA", "queue tail"),
+        ("CA", "recovery"),
+        ("SUMO", "queue tail"),
+        ("SUMO", "recovery"),
+    ]
+    assert all(r["verdict"] == "agree within errors" for r in rows)
