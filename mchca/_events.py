@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Strict, Tag, model_validator
 
 from mchca import _units
 
@@ -34,15 +34,21 @@ _EPS_M = 1e-6
 
 
 class _Frozen(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+Number = Annotated[float, Strict()]
+"""A number: a whole number is fine, strings and booleans are not (nor inf, nan)."""
+Whole = Annotated[int, Strict()]
+"""A whole number (floats, strings and booleans are refused)."""
 
 
 class _Timed(_Frozen):
     """What every event has: an optional name and its time window (min)."""
 
-    name: str = ""
-    start_min: Annotated[float, Field(ge=0)]
-    end_min: Annotated[float, Field(gt=0)]
+    name: Annotated[str, Strict()] = ""
+    start_min: Annotated[Number, Field(ge=0)]
+    end_min: Annotated[Number, Field(gt=0)]
 
     @model_validator(mode="after")
     def _start_before_end(self) -> _Timed:
@@ -61,8 +67,8 @@ class _Timed(_Frozen):
 class _Ranged(_Timed):
     """An event over a stretch of road [from_m, to_m)."""
 
-    from_m: Annotated[float, Field(ge=0)]
-    to_m: Annotated[float, Field(gt=0)]
+    from_m: Annotated[Number, Field(ge=0)]
+    to_m: Annotated[Number, Field(gt=0)]
 
     @model_validator(mode="after")
     def _from_before_to(self) -> _Ranged:
@@ -84,7 +90,7 @@ class LaneClosure(_Ranged):
     """
 
     kind: Literal["lane_closure"]
-    lanes: Annotated[tuple[Annotated[int, Field(ge=0)], ...], Field(min_length=1)]
+    lanes: Annotated[tuple[Annotated[Whole, Field(ge=0)], ...], Field(min_length=1)]
 
     @model_validator(mode="after")
     def _distinct_lanes(self) -> LaneClosure:
@@ -102,7 +108,7 @@ class SpeedLimit(_Ranged):
     """
 
     kind: Literal["speed_limit"]
-    speed_limit_km_h: Annotated[float, Field(gt=0)]
+    speed_limit_km_h: Annotated[Number, Field(gt=0)]
 
 
 class RampClosure(_Timed):
@@ -113,7 +119,7 @@ class RampClosure(_Timed):
     """
 
     kind: Literal["ramp_closure"]
-    ramp: str
+    ramp: Annotated[str, Strict()]
     ramp_type: Literal["on", "off"] | None = None
 
 
@@ -121,16 +127,25 @@ EVENT_KINDS = ("lane_closure", "speed_limit", "ramp_closure")
 """The ``kind`` of each event type (the key that picks its schema)."""
 
 
+def _tag(kind: str) -> str:
+    """The union tag of a kind, named like pydantic's own union tags.
+
+    Error locations skip it as they skip theirs: ``events[0].to_m``, not
+    ``events[0].lane_closure.to_m``.
+    """
+    return f"tagged-union[{kind}]"
+
+
 def _kind_of(value: object) -> str | None:
-    """The ``kind`` of a raw event (a mapping) or a validated one."""
+    """The union tag of a raw event (a mapping) or a validated one; None if no kind fits."""
     kind = value.get("kind") if isinstance(value, dict) else getattr(value, "kind", None)
-    return kind if kind in EVENT_KINDS else None
+    return _tag(kind) if kind in EVENT_KINDS else None
 
 
 Event = Annotated[
-    Annotated[LaneClosure, Tag("lane_closure")]
-    | Annotated[SpeedLimit, Tag("speed_limit")]
-    | Annotated[RampClosure, Tag("ramp_closure")],
+    Annotated[LaneClosure, Tag(_tag("lane_closure"))]
+    | Annotated[SpeedLimit, Tag(_tag("speed_limit"))]
+    | Annotated[RampClosure, Tag(_tag("ramp_closure"))],
     Discriminator(
         _kind_of,
         custom_error_type="event_kind",

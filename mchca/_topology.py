@@ -20,7 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from mchca import _units
 from mchca._errors import TopologyError
-from mchca._events import EVENT_KINDS, Event, check_events
+from mchca._events import Event, check_events
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping
@@ -394,10 +394,7 @@ def _format_loc(loc: tuple[int | str, ...]) -> str:
     for part in loc:
         if isinstance(part, int):
             out += f"[{part}]"
-        elif (
-            part.startswith(("function-", "tagged-union", "literal[", "int", "float"))
-            or part in EVENT_KINDS
-        ):
+        elif part.startswith(("function-", "tagged-union", "literal[", "int", "float")):
             continue
         else:
             out += f".{part}" if out else part

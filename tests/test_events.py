@@ -410,3 +410,9 @@ def test_figures_draw_one_marked_box_per_event() -> None:
     figure = spacetime_figure({"ca": grid}, event_boxes(topo))
     boxes = [p for p in figure.axes[0].patches if isinstance(p, Rectangle)]
     assert [(b.get_x(), b.get_width()) for b in boxes] == [(5.0, 10.0), (5.0, 10.0)]
+
+
+def test_event_numbers_must_be_numbers() -> None:
+    message = _error([_closure(start_min="5")])
+    assert message.startswith("road.toml: events[0].start_min: ")
+    assert _error([_closure(lanes=[1.0])]).startswith("road.toml: events[0].lanes[0]: ")
