@@ -207,7 +207,11 @@ class Topology(_Frozen):
         _check_toll(self)
         _check_detectors(self)
         _check_demand(self)
-        check_events(self)
+        return self
+
+    @model_validator(mode="after")
+    def _events_fit(self) -> Topology:
+        check_events(self)  # after the road itself is known to be whole
         return self
 
     # -- derived figures ---------------------------------------------------------------
