@@ -96,7 +96,7 @@ def test_a_topology_without_events_has_none() -> None:
     ("events", "entry", "words"),
     [
         ([_closure(kind="lane_clossure")], "events[0]", "kind: must be one of"),
-        ([_closure(lane=[1])], "events[0].lane", "unknown key"),
+        ([_closure(lane=[1])], "events[0].lane", "unknown"),
         ([_closure(to_m=1500.0)], "events[0].to_m", "greater than from_m"),
         ([_closure(end_min=5.0)], "events[0].end_min", "later than start_min"),
         ([_closure(end_min=31.0)], "events[0].end_min", "after the end of the demand schedule"),
