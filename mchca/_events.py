@@ -304,10 +304,10 @@ def _check_one_lane_open(topology: Topology) -> None:
             closed = {lane for _, e in closing for lane in e.lanes}
             if len(closed) >= lanes:
                 last = max(i for i, _ in closing)
+                others = " with the other closures" if len(closing) > 1 else ""
                 msg = (
-                    f"events[{last}].lanes: with the other closures every one of the {lanes} "
-                    f"lane(s) at {x0:g}-{x1:g} m is closed at {t0:g}-{t1:g} min; at least one "
-                    "lane must stay open"
+                    f"events[{last}].lanes: every one of the {lanes} lane(s) at {x0:g}-{x1:g} m "
+                    f"is closed{others} at {t0:g}-{t1:g} min; at least one lane must stay open"
                 )
                 raise ValueError(msg)
 
