@@ -11,6 +11,7 @@ from __future__ import annotations
 from comparison._align import Aligned, Source, align, load_source
 from comparison._analysis import Analysis, analyse, comparison_table
 from comparison._claims import claims_table
+from comparison._event_checks import queue_clears, queue_forms, tail_reaches
 from comparison._jams import (
     FrontFit,
     JamCriteria,
@@ -23,6 +24,7 @@ from comparison._jams import (
 from comparison._metrics import PairResult, best_lag, compare_pair, geh, hourly_flows, rmse, theil_u
 from comparison._pair import pair_topology, report_from_sources, run_pair
 from comparison._report import Section, write_report
+from comparison._shockwave import ShockwaveCheck, queue_checks, shockwave_rows
 from comparison._variants import VARIANTS, applicable_variants, apply_variant
 
 __all__ = [
@@ -34,6 +36,7 @@ __all__ = [
     "PairResult",
     "Queue",
     "Section",
+    "ShockwaveCheck",
     "Source",
     "align",
     "analyse",
@@ -51,9 +54,14 @@ __all__ = [
     "load_source",
     "main_queue",
     "pair_topology",
+    "queue_checks",
+    "queue_clears",
+    "queue_forms",
     "report_from_sources",
     "rmse",
     "run_pair",
+    "shockwave_rows",
+    "tail_reaches",
     "theil_u",
     "write_report",
 ]

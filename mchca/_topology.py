@@ -37,6 +37,7 @@ from pydantic import (
 from mchca import _units
 from mchca._errors import TopologyError
 from mchca._expectations import Expectation, check_expectations
+from mchca._events import Event, check_events
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -296,6 +297,7 @@ class Topology(_Frozen):
     demand: Demand
     expectations: tuple[Expectation, ...] = ()
     """What the study should show (mchca/_expectations.py); it does not change a run."""
+    events: tuple[Event, ...] = ()
 
     @model_validator(mode="after")
     def _consistent(self) -> Topology:
@@ -311,6 +313,11 @@ class Topology(_Frozen):
         check_expectations(
             self.expectations, {d.id for d in self.detectors}, has_toll=self.toll is not None
         )
+        return self
+
+    @model_validator(mode="after")
+    def _events_fit(self) -> Topology:
+        check_events(self)  # after the road itself is known to be whole
         return self
 
     # -- derived figures ---------------------------------------------------------------

@@ -44,7 +44,8 @@ from sumo_net._detectors import (
     lane_count_per_bin,
     write_additional,
 )
-from sumo_net._network import Layout, build_network, road_layout
+from sumo_net._events import EventApplier, EventPlan, event_plan
+from sumo_net._network import EXIT_EDGE_ID, Layout, build_network, road_layout
 from sumo_net._trips import TRIPINFO_FILE, read_trips, tripinfo_options
 
 if TYPE_CHECKING:
@@ -81,6 +82,7 @@ class SumoFiles:
     begin_s: int
     schedule_start_s: int
     end_s: int
+    events: EventPlan = field(default_factory=EventPlan)
 
 
 def sumo_options(topology: Topology, seed: int) -> list[tuple[str, str]]:
@@ -144,9 +146,10 @@ def write_sumo_files(
     config = target / "road.sumocfg"
     ET.indent(root)
     ET.ElementTree(root).write(config, encoding="UTF-8", xml_declaration=True)
-    return SumoFiles(
+    files = SumoFiles(
         target, config, net, routes, additional, layout, plans, gate, begin, schedule_start, end
     )
+    return replace_fields(files, events=event_plan(topology, layout, schedule_start))
 
 
 @dataclass
@@ -162,6 +165,7 @@ class _Counters:
     sumo_wall_s: float = 0.0
     backlog_by_interval: list[dict[str, float]] = field(default_factory=list)
     leaving_by_ramp: set[str] = field(default_factory=set)
+    events: dict[str, Any] = field(default_factory=dict)
 
     def count_step(self, sim: ModuleType, off_ramps: set[str], *, warming_up: bool) -> None:
         """Count one step: vehicles present, departures by origin, off-ramp arrivals.
@@ -221,6 +225,7 @@ def _simulate(
 
     counters = _Counters()
     off_ramps = {ramp.id for ramp in files.layout.off_ramps}
+    events = EventApplier(files.events, EXIT_EDGE_ID)
     started = time.perf_counter()
     try:
         libsumo.start(_sumo_command(files, fcd))
@@ -243,6 +248,8 @@ def _simulate(
         for t in range(files.begin_s + 1, files.end_s + 1):
             libsumo.simulationStep()
             counters.count_step(libsumo, off_ramps, warming_up=t <= files.schedule_start_s)
+            if events.active:
+                events.step(libsumo, t, counters)
             since = t - files.schedule_start_s
             if since >= 0 and since % interval_s == 0:
                 pending = len(libsumo.simulation.getPendingVehicles())
@@ -257,6 +264,7 @@ def _simulate(
         if on_progress is not None:
             on_progress(total, total)
         counters.backlog_at_end = len(libsumo.simulation.getPendingVehicles())
+        counters.events = events.summary() if events.active else {}
     finally:
         bar.close()
         libsumo.close()
@@ -331,7 +339,9 @@ def _run_json(
     wall_s: float,
 ) -> RunMetadata:
     vehicles = stats.get("vehicles", {})
-    inserted = int(vehicles.get("inserted", 0))
+    inserted = int(vehicles.get("inserted", 0)) - counters.events.get(
+        "removed_at_closed_on_ramps", 0
+    )
     running = int(vehicles.get("running", 0))
     sim_seconds = files.end_s - files.begin_s
     toll: dict[str, Any] | None = None
@@ -379,6 +389,7 @@ def _run_json(
         },
         "blocked_inflow": topology.model.blocked_inflow,
         "sumo_files": "sumo/road.sumocfg",
+        "events": counters.events,
     }
     return RunMetadata(
         source="sumo",
