@@ -86,6 +86,9 @@ RECORD_DETECTORS = 2
 """Bits of the ``record`` argument of :func:`movement`: which accumulators to fill. The
 warm-up, whose sums are discarded, fills neither (5 % of the default study's time)."""
 
+RAMP_CLOSED = -1.0
+"""An on-ramp probability that closes the ramp: nothing arrives, its queue waits."""
+
 SATURATION_CELLS = 5
 """An exit lane counts as saturated while its leader is within this many cells of the end."""
 
@@ -415,6 +418,8 @@ def ramps(
             _remove_at(pos, vel, typ, vid, n, lane, found)
             counters[EXITED_RAMPS] += 1
     for r in range(on_ramps.shape[0]):
+        if q_on[r] == RAMP_CLOSED:
+            continue  # closed (an event): no arrival, and its queue waits
         arrived = uniform(rs) < q_on[r]
         if arrived:
             counters[ARRIVED_RAMPS] += 1

@@ -284,6 +284,7 @@ class Simulation:
         # road's 14 plaza lanes make them (lanes x cells); uint8/int32 keep them in cache.
         self._lane_ok = layout.lane_ok().astype(np.uint8)
         self._obstacle = np.minimum(layout.obstacle_next(), _kernel.FAR_CELL).astype(np.int32)
+        self._vlimit = layout.vlimit
         self._exit = layout.exit_lanes()
         self._keep_lane = (
             np.zeros(layout.cells, np.uint8)
@@ -392,7 +393,8 @@ class Simulation:
         """Advance ``steps`` steps.
 
         ``q_in`` is the entrance probability per entry lane and ``q_on``/``q_off`` the
-        ramp probabilities per ramp (veh/step); ``record`` accumulates the space-time grid,
+        ramp probabilities per ramp (veh/step; an on-ramp's ``RAMP_CLOSED`` closes it:
+        nothing arrives and its queue waits); ``record`` accumulates the space-time grid,
         ``detectors`` the detector sums (off where they would be discarded: the warm-up);
         ``lane_changes=False`` skips sub-step 1 (see :meth:`lane_change_substep`).
         """
@@ -403,7 +405,7 @@ class Simulation:
         _advance_road(
             steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._target,
             self._newv, self._mpos, self._arrivals, self._n_arrivals, self._lane_scratch,
-            self._lane_ok, self._obstacle, self.layout.vlimit,
+            self._lane_ok, self._obstacle, self._vlimit,
             self._exit, self._keep_lane, self.layout.entry_lanes, self.layout.on_ramps,
             self.layout.off_ramps,
             float(q_in), np.asarray(q_on_arr, np.float64), np.asarray(q_off_arr, np.float64),
@@ -418,6 +420,27 @@ class Simulation:
             self.counters, PHASE_CYCLES,
         )  # fmt: skip
         self._drain_trip_log()
+
+    def set_road(self, lane_ok: np.ndarray, obstacle_next: np.ndarray, vlimit: np.ndarray) -> None:
+        """Change the road for the next steps (an event: a closure, a temporary limit).
+
+        ``lane_ok`` (lanes, cells) and ``obstacle_next`` (lanes, cells + 2) as
+        :meth:`RoadLayout.lane_ok` and :meth:`RoadLayout.obstacle_next` give them, with the
+        closed cells out of ``lane_ok`` and the first cell of each closed stretch an
+        obstacle; ``vlimit`` (cells,) the cell limits in force (cells/step). Vehicles
+        already on a newly closed cell are left where they are: they see no obstacle
+        behind them and drive out (docs/events.md).
+        """
+        shape = (self.layout.lanes, self.layout.cells)
+        if lane_ok.shape != shape or obstacle_next.shape != (shape[0], shape[1] + 2):
+            msg = f"road arrays of shape {lane_ok.shape}, {obstacle_next.shape}; road is {shape}"
+            raise ValueError(msg)
+        if vlimit.shape != (shape[1],):
+            msg = f"vlimit of shape {vlimit.shape}; the road has {shape[1]} cells"
+            raise ValueError(msg)
+        self._lane_ok = lane_ok.astype(np.uint8)
+        self._obstacle = np.minimum(obstacle_next, _kernel.FAR_CELL).astype(np.int32)
+        self._vlimit = np.asarray(vlimit, np.int64)
 
     def _size_trip_log(self, steps: int) -> None:
         """Make room in the trip log for every event ``steps`` steps can produce.

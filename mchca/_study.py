@@ -15,14 +15,17 @@ from tqdm import tqdm
 
 from mchca import _kernel, _units
 from mchca._errors import OptionError, TopologyError
+from mchca._events import describe_event, event_timeline
 from mchca._model import ModelParams, RoadLayout, Simulation
 from mchca._output import package_versions
 from mchca._record import RunMetadata, RunRecord, SpaceTime
 from mchca._toll import CALIBRATION_SEED, calibrate_q_out
+from mchca._travel import TRAVEL_CSV, ca_trips_from_events, run_metrics, travel_times_table
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
 
+    from mchca._events import RoadState
     from mchca._topology import Topology
 
 SPACETIME_BIN_M = 100.0
@@ -78,24 +81,43 @@ class _Recorder:
         self.det_steps = 0
         self.st_steps = 0
         self.exits_per_interval: list[int] = []
+        self.road_changes: list[dict[str, Any]] = []
+        on_ramps, off_ramps = layout.on_ramps.shape[0], layout.off_ramps.shape[0]
+        self.on_open = np.ones(on_ramps, np.int64)
+        self.off_open = np.ones(off_ramps, np.int64)
 
     def run_schedule(self, topology: Topology, bar: tqdm[Any]) -> None:
-        """Every demand period in turn, closing detector intervals and 1-min frames."""
+        """Every demand period in turn, closing detector intervals and 1-min frames.
+
+        Chunks also end at every step where an event changes the road (docs/events.md).
+        """
         sim = self.sim
         positions = {d.id: d.position_m for d in topology.detectors}
         det_steps = _units.s_to_steps(topology.detection.interval_s)
         st_steps = _units.s_to_steps(SPACETIME_INTERVAL_S)
         t = det_t0 = st_t0 = period_end = 0
         exits_before = sim.counter("EXITED_END")
+        timeline = event_timeline(topology, sim.layout) if topology.events else None
+        next_change: int | None = 0 if timeline is not None else None
         for period in topology.demand.periods:
             period_end += _units.min_to_steps(period.duration_min)
             q_in = _units.veh_h_to_veh_per_step(period.inflow_veh_h) / topology.entry_lanes
             q_on, q_off = _ramp_probabilities(topology, period.inflow_veh_h)
             while t < period_end:
+                if timeline is not None and t == next_change:
+                    self.change_road(topology, timeline.state_at(t))
+                    next_change = timeline.next_change(t)
                 next_det = det_t0 + det_steps
                 next_st = st_t0 + st_steps
-                chunk = min(period_end, next_det, next_st) - t
-                sim.advance(chunk, q_in=q_in, q_on=q_on, q_off=q_off, record=True)
+                ends = (period_end, next_det, next_st)
+                chunk = min(*ends, period_end if next_change is None else next_change) - t
+                sim.advance(
+                    chunk,
+                    q_in=q_in,
+                    q_on=np.where(self.on_open == 1, q_on, _kernel.RAMP_CLOSED),
+                    q_off=q_off * self.off_open,
+                    record=True,
+                )
                 t += chunk
                 self.det_steps += chunk
                 self.st_steps += chunk
@@ -114,6 +136,21 @@ class _Recorder:
             self.detector_interval(_units.steps_to_min(det_t0), _units.steps_to_min(t), positions)
         if self.st_steps > 0:
             self.spacetime_interval(_units.steps_to_min(st_t0))
+
+    def change_road(self, topology: Topology, state: RoadState) -> None:
+        """Hand the kernel the road of ``state`` (closed cells, limits, ramps) from now on."""
+        layout = self.sim.layout
+        self.sim.set_road(state.lane_ok(layout), state.obstacle_next(layout), state.vlimit)
+        self.on_open = state.on_ramp_open
+        self.off_open = state.off_ramp_open
+        self.road_changes.append(
+            {
+                "step": state.step,
+                "t_min": _units.steps_to_min(state.step),
+                "active": [describe_event(topology.events[i]) for i in state.active],
+                "closed_cells": int(state.closed.sum()),
+            }
+        )
 
     def detector_interval(
         self, t_start_min: float, t_end_min: float, positions: Mapping[str, float]
@@ -232,6 +269,10 @@ def run_study(
     wall = time.perf_counter() - wall0
     cpu = time.process_time() - cpu0
     detectors = pd.DataFrame.from_records(recorder.rows)
+    grid = recorder.spacetime()
+    trips = ca_trips_from_events(
+        sim.trip_events(), schedule_start_step=warmup, end_step=total, topology=topology
+    )
     metadata = _metadata(
         topology=topology,
         sim=sim,
@@ -246,8 +287,10 @@ def run_study(
         warmup_counts=warmup_counts,
         exits_per_interval=recorder.exits_per_interval,
         det_steps=det_steps,
+        road_changes=recorder.road_changes,
+        travel=run_metrics(trips, grid.arrays(), topology),
     )
-    return RunRecord(detectors, metadata, recorder.spacetime())
+    return RunRecord(detectors, metadata, grid, tables={TRAVEL_CSV: travel_times_table(trips)})
 
 
 def _metadata(
@@ -265,6 +308,8 @@ def _metadata(
     warmup_counts: np.ndarray,
     exits_per_interval: list[int],
     det_steps: int,
+    road_changes: list[dict[str, Any]],
+    travel: dict[str, Any],
 ) -> RunMetadata:
     c = sim.counter
     saturated = sim.saturated_outflow_veh_h()
@@ -300,6 +345,8 @@ def _metadata(
         "overtaking_ban_interventions": c("BAN_INTERVENTIONS"),
         "toll_capacity_veh_h": topology.toll.capacity_veh_h if topology.toll else None,
         "max_interval_outflow_veh_h": max_interval_outflow,
+        "road_changes": road_changes,
+        "travel": travel,
     }
     return RunMetadata(
         source="ca",

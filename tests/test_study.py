@@ -88,7 +88,12 @@ def test_spacetime_grid_is_consistent_with_the_road(result):
 
 def test_written_record_holds_all_files_and_reads_back_equal(tmp_path: Path, result):
     out = result.write(tmp_path / "run")
-    assert sorted(p.name for p in out.iterdir()) == ["detectors.csv", "run.json", "spacetime.npz"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "detectors.csv",
+        "run.json",
+        "spacetime.npz",
+        "travel_times.csv",
+    ]
     table = read_detectors_csv(out / "detectors.csv")
     assert len(table) == len(result.detectors)
     meta = json.loads((out / "run.json").read_text())
