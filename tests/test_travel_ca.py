@@ -1,11 +1,13 @@
-"""The CA's trips (kernel trip events -> mchca._travel): a lone vehicle's travel time, and
-every inserted vehicle either left once or is still on the road."""
+"""The CA's trips (kernel trip events -> mchca._travel): a lone vehicle's travel time,
+every inserted vehicle either left once or is still on the road, and the run directory's
+travel_times.csv and run.json travel figures."""
 
 from __future__ import annotations
 
 import tomllib
 
 import numpy as np
+import pytest
 from conftest import SMALL_TOLL_TOML
 
 from mchca import ModelParams, RoadLayout, Simulation, topology_from_dict
@@ -60,3 +62,36 @@ def test_every_inserted_vehicle_left_once_or_is_still_on_the_road() -> None:
     assert (trips["travel_time_min"] > 0).all()
     assert set(trips.loc[left, "exit"]) <= {"end", "out"}
     assert set(trips["entry"]) <= {"entrance", "in"}
+
+
+def test_a_ca_run_directory_has_a_travel_row_for_every_vehicle_that_left(tmp_path) -> None:
+    from mchca import read_run, run_study  # noqa: PLC0415 - the whole study only here
+    from mchca._travel import TRAVEL_COLUMNS, TRAVEL_CSV, free_flow_table, read_travel_times  # noqa: PLC0415
+
+    record = run_study(TOPOLOGY, seed=5)
+    out = record.write(tmp_path / "run")
+    meta = read_run(out).metadata
+    trips = read_travel_times(out / TRAVEL_CSV)
+    assert list(trips.columns[: len(TRAVEL_COLUMNS)]) == list(TRAVEL_COLUMNS)
+    assert meta.inserted == meta.exited + meta.present_at_end
+    assert len(trips) == meta.exited  # a row for every vehicle that left
+    assert trips["vehicle"].is_unique
+    assert (trips["exit"] == "out").sum() == meta.exited_off_ramps
+    assert (trips["entry"] == "in").sum() <= meta.inserted_on_ramps
+    travel = meta["travel"]
+    assert travel["still_on_road"] == meta.present_at_end
+    assert travel["vehicles_counted"] + travel["entered_during_warmup_exited"] == meta.exited
+    scheduled = trips[trips["entry_min"] >= 0]
+    assert travel["total_travel_time_veh_h"] == pytest.approx(
+        scheduled["travel_time_min"].sum() / 60.0
+    )
+    assert np.allclose(trips["exit_min"] - trips["entry_min"], trips["travel_time_min"])
+    # nobody beats its free-flow time (one step of slack: entry and exit mid-cell)
+    free = free_flow_table(TOPOLOGY)
+    floor = [free[key] for key in zip(trips["type"], trips["entry"], trips["exit"], strict=True)]
+    assert (trips["travel_time_min"].to_numpy() >= np.array(floor) - 1.0 / 60.0).all()
+    assert travel["total_delay_veh_h"] >= 0.0
+    assert [p["period"] for p in travel["periods"]] == [1, 2]
+    assert travel["longest_queue_km"] >= 0.0
+    back = read_run(out).tables[TRAVEL_CSV]
+    assert len(back) == len(trips)
