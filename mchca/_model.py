@@ -282,9 +282,7 @@ class Simulation:
         self._lane_scratch = np.zeros((_kernel.LANE_ROWS, lanes), np.int64)
         # Narrow types for the per-cell tables the kernel reads per vehicle: the default
         # road's 14 plaza lanes make them (lanes x cells); uint8/int32 keep them in cache.
-        self._lane_ok = layout.lane_ok().astype(np.uint8)
-        self._obstacle = np.minimum(layout.obstacle_next(), _kernel.FAR_CELL).astype(np.int32)
-        self._vlimit = layout.vlimit
+        self.set_road(layout.lane_ok(), layout.obstacle_next(), layout.vlimit)
         self._exit = layout.exit_lanes()
         self._keep_lane = (
             np.zeros(layout.cells, np.uint8)
@@ -438,6 +436,8 @@ class Simulation:
         if vlimit.shape != (shape[1],):
             msg = f"vlimit of shape {vlimit.shape}; the road has {shape[1]} cells"
             raise ValueError(msg)
+        # Narrow types for the per-cell tables the kernel reads per vehicle: the default
+        # road's 14 plaza lanes make them (lanes x cells); uint8/int32 keep them in cache.
         self._lane_ok = lane_ok.astype(np.uint8)
         self._obstacle = np.minimum(obstacle_next, _kernel.FAR_CELL).astype(np.int32)
         self._vlimit = np.asarray(vlimit, np.int64)

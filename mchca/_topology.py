@@ -36,8 +36,8 @@ from pydantic import (
 
 from mchca import _units
 from mchca._errors import TopologyError
-from mchca._expectations import Expectation, check_expectations
 from mchca._events import Event, check_events
+from mchca._expectations import Expectation, check_expectations
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
