@@ -13,6 +13,7 @@ from matplotlib.patches import Rectangle
 from comparison._align import align
 from comparison._jams import JamCriteria, detector_jams, fit_front
 from comparison._shockwave import queue_checks
+from comparison._variants import apply_variant
 from mchca import RoadLayout, TopologyError, topology_from_dict
 from mchca._events import (
     LaneClosure,
@@ -26,7 +27,7 @@ from mchca._plot import spacetime_figure
 from mchca._record import SpaceTime
 from mchca._schematic import schematic_figure
 from mchca._summary import topology_summary
-from mchca._topology import apply_overrides
+from mchca._topology import apply_overrides, read_topology_dict
 from mchca._units import CELL_M, km_h_to_cells_per_step, min_to_steps
 
 
@@ -416,3 +417,19 @@ def test_event_numbers_must_be_numbers() -> None:
     message = _error([_closure(start_min="5")])
     assert message.startswith("road.toml: events[0].start_min: ")
     assert _error([_closure(lanes=[1.0])]).startswith("road.toml: events[0].lanes[0]: ")
+
+
+def test_the_incident_variant_closes_the_three_lane_stretch_before_d13_in_period_4() -> None:
+    data, source = read_topology_dict(None)
+    topo = topology_from_dict(apply_variant(data, "incident"), source)
+    (event,) = topo.events
+    assert isinstance(event, LaneClosure)
+    assert topo.lanes_at(event.from_m) == topo.lanes_at(event.to_m - 1.0) == 3
+    assert len(event.lanes) < topo.lanes_at(event.from_m)
+    d13 = next(d.position_m for d in topo.detectors if d.id == "D13")
+    assert 0 < d13 - event.to_m < 5000.0
+    edges, _ = topo.demand.schedule()
+    assert edges[3] <= event.start_min < event.end_min <= edges[4]
+    assert event.end_min - event.start_min == 30.0
+    added = [d for d in topo.detectors if d.id.startswith("I")]
+    assert all(d.position_m < event.from_m for d in added)
