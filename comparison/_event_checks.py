@@ -39,6 +39,10 @@ class EventCheck:
     detail: str
 
 
+def _failed(expectation: str, detail: str, measured: float = math.nan) -> EventCheck:
+    return EventCheck(expectation, passed=False, measured=measured, detail=detail)
+
+
 def event_queue(
     jams: pd.DataFrame,
     *,
@@ -68,9 +72,7 @@ def queue_forms(
     queue = event_queue(jams, from_m=from_m, start_min=start_min, reach_m=reach_m)
     expectation = f"a queue forms upstream of {from_m:g} m within {within_min:g} min"
     if queue.empty:
-        return EventCheck(
-            expectation, passed=False, measured=math.nan, detail="no detector upstream jams"
-        )
+        return _failed(expectation, "no detector upstream jams")
     first = float(queue["onset_min"].min()) - start_min
     detector = str(queue.loc[queue["onset_min"].idxmin(), "detector"])
     detail = f"first jam at {detector}, {first:g} min after the start"
@@ -90,17 +92,14 @@ def queue_clears(
     queue = event_queue(jams, from_m=from_m, start_min=start_min, reach_m=reach_m)
     expectation = f"the queue clears within {within_min:g} min of the end ({end_min:g} min)"
     if queue.empty:
-        return EventCheck(expectation, passed=False, measured=math.nan, detail="no queue formed")
+        return _failed(expectation, "no queue formed")
     dissolution = queue["dissolution_min"].to_numpy(dtype=float)
     if not np.isfinite(dissolution).all():
         stuck = ", ".join(queue.loc[~np.isfinite(dissolution), "detector"].astype(str))
-        return EventCheck(
-            expectation, passed=False, measured=math.inf, detail=f"still jammed at the end: {stuck}"
-        )
+        return _failed(expectation, f"still jammed at the end: {stuck}", math.inf)
     last = float(dissolution.max()) - end_min
-    return EventCheck(
-        expectation, last <= within_min, last, f"last clears {last:g} min after the end"
-    )
+    detail = f"last clears {last:g} min after the end"
+    return EventCheck(expectation, passed=last <= within_min, measured=last, detail=detail)
 
 
 def tail_reaches(
@@ -115,7 +114,7 @@ def tail_reaches(
     queue = event_queue(jams, from_m=from_m, start_min=start_min, reach_m=reach_m)
     expectation = f"the queue's tail reaches {position_m:g} m"
     if queue.empty:
-        return EventCheck(expectation, passed=False, measured=math.nan, detail="no queue formed")
+        return _failed(expectation, "no queue formed")
     tail = float(queue["position_m"].min())
     detail = f"furthest jammed detector at {tail:g} m ({from_m - tail:g} m upstream)"
     return EventCheck(expectation, passed=tail <= position_m, measured=tail, detail=detail)
