@@ -4,15 +4,27 @@ travel_times.csv and run.json travel figures."""
 
 from __future__ import annotations
 
+import shutil
 import tomllib
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 from conftest import SMALL_TOLL_TOML
 
-from mchca import ModelParams, RoadLayout, Simulation, topology_from_dict
+from mchca import ModelParams, RoadLayout, Simulation, read_run, run_study, topology_from_dict
+from mchca._errors import RunDirError
 from mchca._study import toll_q_out
-from mchca._travel import ca_trips_from_events
+from mchca._travel import (
+    TRAVEL_COLUMNS,
+    TRAVEL_CSV,
+    ca_trips_from_events,
+    free_flow_table,
+    read_travel_times,
+)
+
+if TYPE_CHECKING:
+    from pathlib import Path
 
 TOPOLOGY = topology_from_dict(tomllib.loads(SMALL_TOLL_TOML))
 
@@ -64,12 +76,15 @@ def test_every_inserted_vehicle_left_once_or_is_still_on_the_road() -> None:
     assert set(trips["entry"]) <= {"entrance", "in"}
 
 
-def test_a_ca_run_directory_has_a_travel_row_for_every_vehicle_that_left(tmp_path) -> None:
-    from mchca import read_run, run_study  # noqa: PLC0415 - the whole study only here
-    from mchca._travel import TRAVEL_COLUMNS, TRAVEL_CSV, free_flow_table, read_travel_times  # noqa: PLC0415
+@pytest.fixture(scope="module")
+def ca_run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return run_study(TOPOLOGY, seed=5).write(tmp_path_factory.mktemp("ca") / "run")
 
-    record = run_study(TOPOLOGY, seed=5)
-    out = record.write(tmp_path / "run")
+
+def test_a_ca_run_directory_has_a_travel_row_for_every_vehicle_that_left(
+    ca_run_dir: Path,
+) -> None:
+    out = ca_run_dir
     meta = read_run(out).metadata
     trips = read_travel_times(out / TRAVEL_CSV)
     assert list(trips.columns[: len(TRAVEL_COLUMNS)]) == list(TRAVEL_COLUMNS)
@@ -95,3 +110,16 @@ def test_a_ca_run_directory_has_a_travel_row_for_every_vehicle_that_left(tmp_pat
     assert travel["longest_queue_km"] >= 0.0
     back = read_run(out).tables[TRAVEL_CSV]
     assert len(back) == len(trips)
+
+
+def test_a_missing_or_altered_travel_table_makes_the_run_directory_unreadable(
+    ca_run_dir: Path, tmp_path: Path
+) -> None:
+    damaged = shutil.copytree(ca_run_dir, tmp_path / "damaged")
+    with (damaged / TRAVEL_CSV).open("a") as table:
+        table.write("1,fast,entrance,0,1,1,end\n")
+    with pytest.raises(RunDirError, match=r"travel_times\.csv: damaged"):
+        read_run(damaged)
+    (damaged / TRAVEL_CSV).unlink()
+    with pytest.raises(RunDirError, match=r"travel_times\.csv: missing"):
+        read_run(damaged)
