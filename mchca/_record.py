@@ -60,7 +60,6 @@ METADATA_FILE: Final = "run.json"
 SOURCES: Final = ("ca", "sumo", "synthetic")
 """Producers of run directories (``observed`` data are bare CSV files, not records)."""
 
-_RESERVED = (DETECTORS_FILE, SPACETIME_FILE, METADATA_FILE)
 _SPACETIME_REQUIRED = ("position_m", "t_start_min", "density_veh_km_lane", "speed_km_h")
 _SPACETIME_LANES = ("lane_density_veh_km", "lane_speed_km_h")
 
@@ -248,8 +247,8 @@ class RunRecord:
         """Refuse a detector table that breaks the column contract, or a clashing table name."""
         check_detector_table(self.detectors, "detector table")
         for name in self.tables:
-            if not name.endswith(".csv") or "/" in name or name in _RESERVED:
-                msg = f"extra table {name!r}: must be a plain .csv file name, not {_RESERVED}"
+            if not name.endswith(".csv") or "/" in name or name == DETECTORS_FILE:
+                msg = f"extra table {name!r}: must be a .csv file name other than {DETECTORS_FILE}"
                 raise ValueError(msg)
 
     def topology(self) -> Topology | None:

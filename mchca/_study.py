@@ -109,8 +109,8 @@ class _Recorder:
                     next_change = timeline.next_change(t)
                 next_det = det_t0 + det_steps
                 next_st = st_t0 + st_steps
-                ends = (period_end, next_det, next_st)
-                chunk = min(*ends, period_end if next_change is None else next_change) - t
+                next_road = period_end if next_change is None else next_change
+                chunk = min(period_end, next_det, next_st, next_road) - t
                 sim.advance(
                     chunk,
                     q_in=q_in,
