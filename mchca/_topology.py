@@ -18,9 +18,8 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from mchca import _units
+from mchca import _events, _units
 from mchca._errors import TopologyError
-from mchca._events import Event, check_events
 
 if TYPE_CHECKING:
     from collections.abc import Iterable, Mapping
@@ -196,8 +195,8 @@ class Topology(_Frozen):
     detection: Detection = Detection()
     vehicles: Vehicles = Vehicles()
     model: Model = Model()
+    events: tuple[_events.Event, ...] = ()
     demand: Demand
-    events: tuple[Event, ...] = ()
 
     @model_validator(mode="after")
     def _consistent(self) -> Topology:
@@ -211,7 +210,7 @@ class Topology(_Frozen):
 
     @model_validator(mode="after")
     def _events_fit(self) -> Topology:
-        check_events(self)  # after the road itself is known to be whole
+        _events.check_events(self)  # after the road itself is known to be whole
         return self
 
     # -- derived figures ---------------------------------------------------------------
