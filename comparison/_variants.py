@@ -8,11 +8,6 @@ topology file.
 - ``extra_lane``: every section gets one more lane, except the toll plaza (the last
   section when there is a toll), which keeps its booths and their capacity: the paper's
   question is whether a wider road helps while the toll stays as it is.
-- ``incident``: on the default road, a crash closes the two left lanes (1 and 2) of the
-  three-lane stretch at 45.5-45.8 km, 1.5 km before D13, for 30 min (100-130 min, in
-  the 3500 veh/h period); detectors I1-I7 every 500 m upstream of it measure its queue.
-  One closed lane is not enough there: the flow is capped upstream by the two-lane
-  Tres Marias stretch, and two lanes carry it (docs/mch.md).
 """
 
 from __future__ import annotations
@@ -52,7 +47,13 @@ INCIDENT: dict[str, Any] = {
     "start_min": 100.0,
     "end_min": 130.0,
 }
-"""The incident variant's closure (default road: lanes 1 and 2 of 3, 1.5 km before D13)."""
+"""The ``incident`` variant's closure, on the default road (docs/mch.md).
+
+A crash closes the two left lanes (1 and 2) of the three-lane stretch at 45.5-45.8 km,
+1.5 km before D13, for 30 min (100-130 min, in the 3500 veh/h period). One closed lane
+is not enough there: the flow is capped upstream by the two-lane Tres Marias stretch, and
+two lanes carry it.
+"""
 
 INCIDENT_DETECTORS = tuple(
     {"id": f"I{k}", "position_m": INCIDENT_FROM_M - 500.0 * k} for k in range(1, 8)
