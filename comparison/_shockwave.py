@@ -12,7 +12,7 @@ the discharge after each detector's dissolution. Each state is the mean of the d
 intervals around the front (``samples`` intervals on each side, skipping the interval
 next to the front, which mixes both states), over every detector of the chain; its
 uncertainty the standard error of that mean. The measured speed is the straight-line fit
-of the crossing times against position (:func:`comparison._jams.fit_front` for the tail).
+of the crossing times against position (the jam finder's front fit for the tail).
 
 The module depends on the jam finder only through :class:`MeasuredFront`: detector
 positions, crossing times, the fitted speed and its standard error.
@@ -22,22 +22,20 @@ from __future__ import annotations
 
 import html
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
 
-from comparison._jams import fit_front
+from mchca._units import km_h_to_m_s
 
 if TYPE_CHECKING:
-    from collections.abc import Callable, Sequence
+    from collections.abc import Callable, Mapping, Sequence
 
     import pandas as pd
 
     from comparison._align import Aligned
-    from comparison._jams import FrontFit
     from mchca._topology import Topology
 
 FloatArray = npt.NDArray[np.float64]
@@ -67,33 +65,86 @@ class MeasuredFront:
     speed_se_km_h: float
 
     @classmethod
-    def tail_of(cls, fit: FrontFit, jams: pd.DataFrame) -> MeasuredFront:
-        """A queue tail from a jam-front fit and its per-detector onsets."""
-        rows = jams.set_index("detector").loc[list(fit.detectors)]
+    def of_chain(
+        cls,
+        jams: pd.DataFrame,
+        detectors: Sequence[str],
+        speed_km_h: float,
+        speed_se_km_h: float,
+    ) -> MeasuredFront:
+        """A queue tail: its chain's detectors, their onsets in ``jams``, its fitted speed."""
+        rows = jams.set_index("detector").loc[list(detectors)]
         return cls(
-            tuple(fit.detectors),
+            tuple(str(d) for d in detectors),
             rows["position_m"].to_numpy(dtype=float),
             rows["onset_min"].to_numpy(dtype=float),
-            fit.speed_km_h,
-            fit.speed_se_km_h,
+            speed_km_h,
+            speed_se_km_h,
         )
 
     @classmethod
-    def recovery_of(
-        cls, fit: FrontFit, jams: pd.DataFrame, interval_min: float
-    ) -> MeasuredFront | None:
-        """The recovery wave of a fitted queue: its detectors' dissolutions, fitted.
+    def of_queue(cls, queue: QueueLike) -> MeasuredFront:
+        """A queue tail from a queue of the jam finder (chain, onsets and fitted front)."""
+        front = queue.front
+        return cls(
+            tuple(queue.detectors),
+            np.asarray(queue.positions_m, dtype=float),
+            np.asarray(queue.onsets_min, dtype=float),
+            front.speed_km_h if front is not None else math.nan,
+            front.speed_se_km_h if front is not None else math.nan,
+        )
 
-        The jam-front fit on the dissolution times (so the same error model): a wave
-        clearing the queue upstream, as after an event ends. None when fewer than two of
-        the queue's detectors dissolve in such a wave.
+    def recovery(self, jams: pd.DataFrame, interval_min: float) -> MeasuredFront | None:
+        """The wave that clears this queue: its detectors' dissolutions, fitted by a line.
+
+        None when fewer than two of them dissolve.
         """
-        rows = jams.set_index("detector").loc[list(fit.detectors)].reset_index()
-        rows = rows.assign(onset_min=rows["dissolution_min"], jammed_from_start=False)
-        recovery = fit_front(rows, interval_min)
-        if len(recovery.detectors) < 2:  # noqa: PLR2004 - a line needs two points
+        rows = jams.set_index("detector").loc[list(self.detectors)]
+        rows = rows[np.isfinite(rows["dissolution_min"].to_numpy(dtype=float))]
+        if len(rows) < 2:  # noqa: PLR2004 - a line needs two points
             return None
-        return cls.tail_of(recovery, rows)
+        x = rows["position_m"].to_numpy(dtype=float)
+        t = rows["dissolution_min"].to_numpy(dtype=float)
+        speed, speed_se = line_speed(x, t, interval_min)
+        return MeasuredFront(tuple(str(d) for d in rows.index), x, t, speed, speed_se)
+
+
+class _FrontLike(Protocol):
+    speed_km_h: float
+    speed_se_km_h: float
+
+
+class QueueLike(Protocol):
+    """What :meth:`MeasuredFront.of_queue` reads of a queue (``comparison._jams.Queue``)."""
+
+    @property
+    def detectors(self) -> Sequence[str]: ...
+    @property
+    def positions_m(self) -> Sequence[float]: ...
+    @property
+    def onsets_min(self) -> Sequence[float]: ...
+    @property
+    def front(self) -> _FrontLike | None: ...
+
+
+def line_speed(x_m: FloatArray, t_min: FloatArray, interval_min: float) -> tuple[float, float]:
+    """Speed (km/h, positive upstream) and standard error of a front crossing x at t(x).
+
+    Least squares t = a + b x, speed = -1/b; each time's error is the residual scatter but
+    never less than reading it off intervals of ``interval_min`` (interval / sqrt(12)), the
+    jam-front fit's error model. Kept here so that dissolutions (which the jam finder's
+    chain rules are not written for) are fitted the same way.
+    """
+    slope, intercept = np.polyfit(x_m, t_min, 1)
+    residual = t_min - (intercept + slope * x_m)
+    dof = x_m.size - 2
+    scatter = float(residual @ residual) / dof if dof > 0 else 0.0
+    timing_var = max(scatter, interval_min**2 / 12.0)
+    slope_se = math.sqrt(timing_var / float(((x_m - x_m.mean()) ** 2).sum()))
+    if slope == 0:
+        return math.inf, math.inf
+    per_min = 1.0 / (60.0 * km_h_to_m_s(1.0))  # 1 m/min in km/h
+    return -per_min / float(slope), per_min * slope_se / float(slope) ** 2
 
 
 @dataclass(frozen=True)
@@ -248,16 +299,18 @@ def check_front(
 def queue_checks(
     table: pd.DataFrame,
     jams: pd.DataFrame,
-    fit: FrontFit,
+    tail: MeasuredFront,
     lanes_at: Callable[[float], float],
     *,
     interval_min: float,
     samples: int = STATE_SAMPLES,
 ) -> list[ShockwaveCheck]:
-    """The tail check of a fitted queue and, where it dissolves, its recovery check."""
-    if len(fit.detectors) < 2:  # noqa: PLR2004 - a front needs two detectors
+    """The tail check of a queue and, where it dissolves, its recovery check.
+
+    ``jams`` is the source's per-detector jam table (onsets and dissolutions).
+    """
+    if len(tail.detectors) < 2:  # noqa: PLR2004 - a front needs two detectors
         return []
-    tail = MeasuredFront.tail_of(fit, jams)
     dissolution = dict(
         zip(jams["detector"].astype(str), jams["dissolution_min"].astype(float), strict=True)
     )
@@ -272,7 +325,7 @@ def queue_checks(
             until_min=dissolution,
         )
     ]
-    recovery = MeasuredFront.recovery_of(fit, jams, interval_min)
+    recovery = tail.recovery(jams, interval_min)
     if recovery is not None:
         checks.append(
             check_front(
@@ -388,25 +441,27 @@ def rows_html(rows: Sequence[Mapping[str, Any]]) -> str:
 def report_rows(
     aligned: Aligned,
     jams: Mapping[str, pd.DataFrame],
-    fronts: Mapping[str, Mapping[str, FrontFit] | FrontFit],
+    tails: Mapping[str, Mapping[str, MeasuredFront]],
     topology: Topology | None,
     *,
     samples: int = STATE_SAMPLES,
 ) -> list[dict[str, Any]]:
     """The report section's rows in one call: every source's queues, tail and recovery.
 
-    ``fronts[source]`` is the source's front fit, or a mapping of queue name to fit once
-    a source has several queues. Lanes come from ``topology``, else from the table.
+    ``tails[source][queue name]`` is each queue's measured tail
+    (:meth:`MeasuredFront.of_queue`). Lanes come from ``topology``, else from the table.
     """
     checks: dict[tuple[str, str], list[ShockwaveCheck]] = {}
     for source in aligned.sources:
         table = aligned.table(source)
         lanes_at = topology.lanes_at if topology is not None else lanes_from_table(table)
-        fits = fronts[source]
-        queues = {"main queue": fits} if not isinstance(fits, Mapping) else dict(fits)
-        for name, fit in queues.items():
+        for name, tail in tails.get(source, {}).items():
             checks[(source, name)] = queue_checks(
-                table, jams[source], fit, lanes_at, interval_min=aligned.interval_min,
+                table,
+                jams[source],
+                tail,
+                lanes_at,
+                interval_min=aligned.interval_min,
                 samples=samples,
-            )  # fmt: skip
+            )
     return shockwave_rows(checks)

@@ -33,12 +33,21 @@ ARRIVING, QUEUED, DISCHARGE = (1500.0, 20.0), (1000.0, 70.0), (1800.0, 28.0)
 LANES = 2
 
 
+def _tail(jams: pd.DataFrame, interval_min: float) -> MeasuredFront:
+    """The main queue's tail as measured: the one call into the jam finder's front fit."""
+    fit = fit_front(jams, interval_min)
+    return MeasuredFront.of_chain(jams, fit.detectors, fit.speed_km_h, fit.speed_se_km_h)
+
+
 def _checks(table: pd.DataFrame, lanes: int = LANES) -> list[Any]:
     aligned = align({"s": table})
     jams = detector_jams(aligned, "s", JamCriteria())
-    fit = fit_front(jams, aligned.interval_min)
     return queue_checks(
-        aligned.table("s"), jams, fit, lambda _x: float(lanes), interval_min=aligned.interval_min
+        aligned.table("s"),
+        jams,
+        _tail(jams, aligned.interval_min),
+        lambda _x: float(lanes),
+        interval_min=aligned.interval_min,
     )
 
 
@@ -98,8 +107,7 @@ def test_a_front_that_does_not_match_its_states_is_flagged() -> None:
     table = _table()
     aligned = align({"s": table})
     jams = detector_jams(aligned, "s", JamCriteria())
-    fit = fit_front(jams, aligned.interval_min)
-    front = MeasuredFront.tail_of(fit, jams)
+    front = _tail(jams, aligned.interval_min)
     wrong = MeasuredFront(
         front.detectors, front.positions_m, front.times_min, 2 * front.speed_km_h, 0.1
     )
@@ -171,8 +179,8 @@ def test_no_queue_fails_every_event_expectation() -> None:
 def test_report_rows_come_in_one_call_for_every_source() -> None:
     aligned = align({"CA": _table(), "SUMO": _table(onset_min=12.0)})
     jams = {s: detector_jams(aligned, s, JamCriteria()) for s in aligned.sources}
-    fronts = {s: fit_front(jams[s], aligned.interval_min) for s in aligned.sources}
-    rows = report_rows(aligned, jams, fronts, None)
+    tails = {s: {"main queue": _tail(jams[s], aligned.interval_min)} for s in aligned.sources}
+    rows = report_rows(aligned, jams, tails, None)
     assert [(r["source"], r["wave"]) for r in rows] == [
         ("CA", "queue tail"),
         ("CA", "recovery"),

@@ -12,7 +12,7 @@ from matplotlib.patches import Rectangle
 
 from comparison._align import align
 from comparison._jams import JamCriteria, detector_jams, fit_front
-from comparison._shockwave import queue_checks
+from comparison._shockwave import MeasuredFront, queue_checks
 from comparison._variants import apply_variant
 from mchca import RoadLayout, TopologyError, topology_from_dict
 from mchca._events import (
@@ -367,7 +367,8 @@ def test_a_ca_queue_forms_behind_the_closure_and_clears_after_it(
 ) -> None:
     aligned = align({"ca": ca_closure["table"]})
     jams = detector_jams(aligned, "ca", JamCriteria())
-    fit = fit_front(jams, aligned.interval_min)
+    found = fit_front(jams, aligned.interval_min)  # the one call into the front fit
+    fit = MeasuredFront.of_chain(jams, found.detectors, found.speed_km_h, found.speed_se_km_h)
     assert jams.loc[jams["position_m"] >= CA_CLOSURE["from_m"], "onset_min"].isna().all()
     chain = jams.set_index("detector").loc[list(fit.detectors)]
     assert len(chain) >= 3

@@ -10,7 +10,7 @@ import pytest
 
 from comparison._align import align
 from comparison._jams import JamCriteria, detector_jams, fit_front
-from comparison._shockwave import queue_checks
+from comparison._shockwave import MeasuredFront, queue_checks
 from mchca import read_run, topology_from_dict
 from mchca._units import min_to_steps
 from sumo_net import road_layout, run_sumo_study
@@ -91,10 +91,13 @@ def test_metadata_say_what_was_applied_when(closure_run: RunRecord) -> None:
     assert applied[1]["vehicles_on_them"] == 0
 
 
-def _jams(record: RunRecord) -> tuple[Any, Any, Any]:
+def _jams(record: RunRecord) -> tuple[Any, Any, MeasuredFront]:
+    """Aligned table, jams and the main queue's tail (the one call into the front fit)."""
     aligned = align({"sumo": record.detectors})
     jams = detector_jams(aligned, "sumo", JamCriteria())
-    return aligned, jams, fit_front(jams, aligned.interval_min)
+    fit = fit_front(jams, aligned.interval_min)
+    tail = MeasuredFront.of_chain(jams, fit.detectors, fit.speed_km_h, fit.speed_se_km_h)
+    return aligned, jams, tail
 
 
 def test_a_queue_forms_behind_the_closure_and_clears_after_it(closure_run: RunRecord) -> None:
