@@ -34,9 +34,8 @@ from pydantic import (
     model_validator,
 )
 
-from mchca import _units
+from mchca import _events, _units
 from mchca._errors import TopologyError
-from mchca._events import Event, check_events
 from mchca._expectations import Expectation, check_expectations
 
 if TYPE_CHECKING:
@@ -294,10 +293,10 @@ class Topology(_Frozen):
     detection: Detection = Detection()
     vehicles: Vehicles = Vehicles()
     model: Model = Model()
+    events: tuple[_events.Event, ...] = ()
     demand: Demand
     expectations: tuple[Expectation, ...] = ()
     """What the study should show (mchca/_expectations.py); it does not change a run."""
-    events: tuple[Event, ...] = ()
 
     @model_validator(mode="after")
     def _consistent(self) -> Topology:
@@ -317,7 +316,7 @@ class Topology(_Frozen):
 
     @model_validator(mode="after")
     def _events_fit(self) -> Topology:
-        check_events(self)  # after the road itself is known to be whole
+        _events.check_events(self)  # after the road itself is known to be whole
         return self
 
     # -- derived figures ---------------------------------------------------------------
