@@ -16,6 +16,16 @@ from comparison._capacity import (
     write_capacities,
 )
 from comparison._claims import claims_table
+from comparison._ensemble import (
+    EnsembleResult,
+    Expectation,
+    RunTables,
+    TopologyExpectation,
+    default_expectations,
+    run_ensemble,
+    wilson_interval,
+)
+from comparison._event_checks import queue_clears, queue_forms, tail_reaches
 from comparison._jams import (
     FrontFit,
     JamCriteria,
@@ -28,18 +38,26 @@ from comparison._jams import (
 from comparison._metrics import PairResult, best_lag, compare_pair, geh, hourly_flows, rmse, theil_u
 from comparison._pair import pair_topology, report_from_sources, run_pair
 from comparison._report import Section, write_report
+from comparison._shockwave import ShockwaveCheck, queue_checks, shockwave_rows
+from comparison._sweep import SweepResult, run_sweep
 from comparison._variants import VARIANTS, applicable_variants, apply_variant
 
 __all__ = [
     "VARIANTS",
     "Aligned",
     "Analysis",
+    "EnsembleResult",
+    "Expectation",
     "FrontFit",
     "JamCriteria",
     "PairResult",
     "Queue",
+    "RunTables",
     "Section",
+    "ShockwaveCheck",
     "Source",
+    "SweepResult",
+    "TopologyExpectation",
     "align",
     "analyse",
     "applicable_variants",
@@ -49,6 +67,7 @@ __all__ = [
     "claims_table",
     "compare_pair",
     "comparison_table",
+    "default_expectations",
     "detector_jams",
     "find_queues",
     "fit_front",
@@ -58,10 +77,18 @@ __all__ = [
     "main_queue",
     "measure_capacities",
     "pair_topology",
+    "queue_checks",
+    "queue_clears",
+    "queue_forms",
     "report_from_sources",
     "rmse",
+    "run_ensemble",
     "run_pair",
+    "run_sweep",
+    "shockwave_rows",
+    "tail_reaches",
     "theil_u",
+    "wilson_interval",
     "write_capacities",
     "write_report",
 ]

@@ -24,6 +24,7 @@ from mchca._errors import (
     SumoError,
     TopologyError,
 )
+from mchca._events import LaneClosure, RampClosure, SpeedLimit, event_timeline
 from mchca._fd import fundamental_diagram, ring_flow
 from mchca._model import ModelParams, RoadLayout, Simulation
 from mchca._output import DETECTOR_COLUMNS, read_detectors_csv
@@ -34,22 +35,26 @@ from mchca._topology import Topology, load_topology, topology_from_dict
 __all__ = [
     "DETECTOR_COLUMNS",
     "Bottleneck",
+    "LaneClosure",
     "MchcaError",
     "ModelParams",
     "OptionError",
     "OutputError",
     "OutputExistsError",
+    "RampClosure",
     "RoadLayout",
     "RunDirError",
     "RunMetadata",
     "RunRecord",
     "Simulation",
     "SpaceTime",
+    "SpeedLimit",
     "SumoError",
     "Topology",
     "TopologyError",
     "ca_discharge",
     "cutout_topology",
+    "event_timeline",
     "find_bottlenecks",
     "fundamental_diagram",
     "load_topology",

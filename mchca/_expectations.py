@@ -39,7 +39,7 @@ from pydantic import (
 TOLERANCE_MIN = 5.0
 """Default tolerance of the time kinds (min): one 5-min detector interval."""
 
-VARIANT_NEEDS = {"no_toll": "a toll booth", "extra_lane": ""}
+VARIANT_NEEDS = {"no_toll": "a toll booth", "extra_lane": "", "incident": ""}
 """The what-ifs a study may name, and what a road needs for each to apply ('' = nothing)."""
 
 Minutes = Annotated[float, Field(ge=0)]

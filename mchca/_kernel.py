@@ -63,8 +63,19 @@ RECORDERS = (
     "st_speed_sum",  # their speed sum per (lane, bin)
     "sat_steps",  # per exit lane: steps with a vehicle waiting at the booth
     "sat_exits",  # per exit lane: exits during those steps
+    "trip_log",  # (rows, TRIP_FIELDS): entry and exit events, see TRIP_FIELDS
+    "n_trip_log",  # (1,): rows of trip_log in use
 )
 """Order of the accumulator arrays passed to :func:`movement` as one tuple."""
+
+TRIP_ENTRY = 0
+TRIP_EXIT = 1
+TRIP_FIELDS = 5
+"""A trip event, one row of ``trip_log``: (TRIP_ENTRY or TRIP_EXIT, vehicle id, step,
+point, type). The point is 0 (the entrance, or the end of the road) or 1 + the on- or
+off-ramp's index; the step is the ``STEPS`` counter when it happened. The caller sizes
+the log for every event a call can produce (entry lanes + lanes + ramps per step), so
+logging is one store per entry or exit, never a reallocation."""
 
 PHASES = ("ramps", "lane_changes", "entries", "movement")
 """Phases of one open-road step, in order: the slots of ``phase_cycles`` in
@@ -74,6 +85,9 @@ RECORD_SPACETIME = 1
 RECORD_DETECTORS = 2
 """Bits of the ``record`` argument of :func:`movement`: which accumulators to fill. The
 warm-up, whose sums are discarded, fills neither (5 % of the default study's time)."""
+
+RAMP_CLOSED = -1.0
+"""An on-ramp probability that closes the ramp: nothing arrives, its queue waits."""
 
 SATURATION_CELLS = 5
 """An exit lane counts as saturated while its leader is within this many cells of the end."""
@@ -318,6 +332,20 @@ def _draw_type(slow_share: float, rs: np.ndarray) -> int:
     return 1 if uniform(rs) < slow_share else 0
 
 
+@njit(cache=True, inline="always")
+def _log_trip(
+    log: np.ndarray, n_log: np.ndarray, kind: int, ident: int, step: int, point: int, t: int
+) -> None:
+    """Append one trip event to ``log`` (see TRIP_FIELDS)."""
+    row = n_log[0]
+    log[row, 0] = kind
+    log[row, 1] = ident
+    log[row, 2] = step
+    log[row, 3] = point
+    log[row, 4] = t
+    n_log[0] = row + 1
+
+
 @njit(cache=True)
 def _gap_ahead(
     pos: np.ndarray,
@@ -363,8 +391,10 @@ def ramps(
     next_id: np.ndarray,
     rs: np.ndarray,
     counters: np.ndarray,
+    trip_log: np.ndarray,
+    n_trip_log: np.ndarray,
 ) -> None:
-    """Off-ramps remove, then on-ramps insert (MODEL.md, "Ramps")."""
+    """Off-ramps remove, then on-ramps insert (MODEL.md, "Ramps"); both are logged."""
     for r in range(off_ramps.shape[0]):
         if uniform(rs) >= q_off[r]:
             continue
@@ -381,9 +411,15 @@ def ramps(
         if found < 0:
             counters[OFFRAMP_MISSED] += 1
         else:
+            _log_trip(
+                trip_log, n_trip_log, TRIP_EXIT, vid[lane, found], counters[STEPS], 1 + r,
+                typ[lane, found],
+            )  # fmt: skip
             _remove_at(pos, vel, typ, vid, n, lane, found)
             counters[EXITED_RAMPS] += 1
     for r in range(on_ramps.shape[0]):
+        if q_on[r] == RAMP_CLOSED:
+            continue  # closed (an event): no arrival, and its queue waits
         arrived = uniform(rs) < q_on[r]
         if arrived:
             counters[ARRIVED_RAMPS] += 1
@@ -411,6 +447,7 @@ def ramps(
         d = _gap_ahead(pos, n, lane, cell, obstacle, exit_lane, cells)
         v = min(vmax[t], d)
         _insert_at(pos, vel, typ, vid, n, lane, k_insert, cell, v, t, next_id[0])
+        _log_trip(trip_log, n_trip_log, TRIP_ENTRY, next_id[0], counters[STEPS], 1 + r, t)
         next_id[0] += 1
         on_backlog[r] -= 1
         counters[INSERTED_RAMPS] += 1
@@ -831,8 +868,11 @@ def movement(
         st_speed_sum,
         sat_steps,
         sat_exits,
+        trip_log,
+        n_trip_log,
     ) = recorders
     lanes = n.shape[0]
+    step = counters[STEPS]
     # Right boundary first (before the vehicle update).
     for lane in range(lanes):
         lane_scratch[BLOCKED, lane] = 0
@@ -956,6 +996,7 @@ def movement(
                 # reached the (empty) boundary cell: leaves the road
                 exited += 1
                 sat_exits[lane] += saturated
+                _log_trip(trip_log, n_trip_log, TRIP_EXIT, ident, step, 0, t)
                 continue
             if x_new < 0:
                 # still in the mini-system: cleared (queued demand waits; else lost)
@@ -966,6 +1007,7 @@ def movement(
             if x < 0:
                 backlog[lane] -= 1
                 inserted += 1
+                _log_trip(trip_log, n_trip_log, TRIP_ENTRY, ident, step, 0, t)
             if record & RECORD_DETECTORS:
                 # crossings of a detector's first cell, and presence in its stretch
                 # (next_det counts the detector starts up to a cell: the starts in
@@ -1071,7 +1113,7 @@ def advance_road(
         ramps(
             cur_pos, cur_vel, cur_typ, cur_vid, n, on_ramps, q_on, on_backlog, off_ramps, q_off,
             lane_ok, obstacle, exit_lane, vmax, slow_share, queue, cells, next_id, rs,
-            counters,
+            counters, recorders[-2], recorders[-1],
         )  # fmt: skip
         if timed:
             t1 = _cycle_counter()

@@ -282,8 +282,7 @@ class Simulation:
         self._lane_scratch = np.zeros((_kernel.LANE_ROWS, lanes), np.int64)
         # Narrow types for the per-cell tables the kernel reads per vehicle: the default
         # road's 14 plaza lanes make them (lanes x cells); uint8/int32 keep them in cache.
-        self._lane_ok = layout.lane_ok().astype(np.uint8)
-        self._obstacle = np.minimum(layout.obstacle_next(), _kernel.FAR_CELL).astype(np.int32)
+        self.set_road(layout.lane_ok(), layout.obstacle_next(), layout.vlimit)
         self._exit = layout.exit_lanes()
         self._keep_lane = (
             np.zeros(layout.cells, np.uint8)
@@ -327,8 +326,11 @@ class Simulation:
             "st_speed_sum": self.st_speed_sum,
             "sat_steps": self.sat_steps,
             "sat_exits": self.sat_exits,
+            "trip_log": np.zeros((0, _kernel.TRIP_FIELDS), np.int64),
+            "n_trip_log": np.zeros(1, np.int64),
         }
         self._recorders = tuple(named[name] for name in _kernel.RECORDERS)
+        self._trip_events: list[np.ndarray] = []
 
     # -- state ---------------------------------------------------------------------------
     @property
@@ -389,17 +391,19 @@ class Simulation:
         """Advance ``steps`` steps.
 
         ``q_in`` is the entrance probability per entry lane and ``q_on``/``q_off`` the
-        ramp probabilities per ramp (veh/step); ``record`` accumulates the space-time grid,
+        ramp probabilities per ramp (veh/step; an on-ramp's ``RAMP_CLOSED`` closes it:
+        nothing arrives and its queue waits); ``record`` accumulates the space-time grid,
         ``detectors`` the detector sums (off where they would be discarded: the warm-up);
         ``lane_changes=False`` skips sub-step 1 (see :meth:`lane_change_substep`).
         """
         update, queue, ban, ban_min, overtaker_first = self._flags()
+        self._size_trip_log(steps)
         q_on_arr = np.zeros(self.layout.on_ramps.shape[0]) if q_on is None else q_on
         q_off_arr = np.zeros(self.layout.off_ramps.shape[0]) if q_off is None else q_off
         _advance_road(
             steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._target,
             self._newv, self._mpos, self._arrivals, self._n_arrivals, self._lane_scratch,
-            self._lane_ok, self._obstacle, self.layout.vlimit,
+            self._lane_ok, self._obstacle, self._vlimit,
             self._exit, self._keep_lane, self.layout.entry_lanes, self.layout.on_ramps,
             self.layout.off_ramps,
             float(q_in), np.asarray(q_on_arr, np.float64), np.asarray(q_off_arr, np.float64),
@@ -413,6 +417,60 @@ class Simulation:
             self._recorders, self._next_id, self._stream,
             self.counters, PHASE_CYCLES,
         )  # fmt: skip
+        self._drain_trip_log()
+
+    def set_road(self, lane_ok: np.ndarray, obstacle_next: np.ndarray, vlimit: np.ndarray) -> None:
+        """Change the road for the next steps (an event: a closure, a temporary limit).
+
+        ``lane_ok`` (lanes, cells) and ``obstacle_next`` (lanes, cells + 2) as
+        :meth:`RoadLayout.lane_ok` and :meth:`RoadLayout.obstacle_next` give them, with the
+        closed cells out of ``lane_ok`` and the first cell of each closed stretch an
+        obstacle; ``vlimit`` (cells,) the cell limits in force (cells/step). Vehicles
+        already on a newly closed cell are left where they are: they see no obstacle
+        behind them and drive out (docs/events.md).
+        """
+        shape = (self.layout.lanes, self.layout.cells)
+        if lane_ok.shape != shape or obstacle_next.shape != (shape[0], shape[1] + 2):
+            msg = f"road arrays of shape {lane_ok.shape}, {obstacle_next.shape}; road is {shape}"
+            raise ValueError(msg)
+        if vlimit.shape != (shape[1],):
+            msg = f"vlimit of shape {vlimit.shape}; the road has {shape[1]} cells"
+            raise ValueError(msg)
+        # Narrow types for the per-cell tables the kernel reads per vehicle: the default
+        # road's 14 plaza lanes make them (lanes x cells); uint8/int32 keep them in cache.
+        self._lane_ok = lane_ok.astype(np.uint8)
+        self._obstacle = np.minimum(obstacle_next, _kernel.FAR_CELL).astype(np.int32)
+        self._vlimit = np.asarray(vlimit, np.int64)
+
+    def _size_trip_log(self, steps: int) -> None:
+        """Make room in the trip log for every event ``steps`` steps can produce.
+
+        Per step: one entry per entry lane and on-ramp, one exit per off-ramp, and at most
+        vmax + 1 exits per lane at the road's end (no more vehicles fit in its last cells).
+        """
+        layout = self.layout
+        ramps = layout.on_ramps.shape[0] + layout.off_ramps.shape[0]
+        per_step = layout.entry_lanes + ramps + layout.lanes * (self.params.vmax_all + 1)
+        rows = steps * per_step
+        if self._recorders[-2].shape[0] < rows:
+            log = np.zeros((rows, _kernel.TRIP_FIELDS), np.int64)
+            self._recorders = (*self._recorders[:-2], log, self._recorders[-1])
+
+    def _drain_trip_log(self) -> None:
+        """Move the events of the last call out of the kernel's log (which is reused)."""
+        used = int(self._recorders[-1][0])
+        if used:
+            self._trip_events.append(self._recorders[-2][:used].copy())
+            self._recorders[-1][0] = 0
+
+    def trip_events(self) -> np.ndarray:
+        """Every entry and exit so far, one row each: (kind, id, step, point, type).
+
+        See :data:`mchca._kernel.TRIP_FIELDS`; ``step`` counts from the first step.
+        """
+        if not self._trip_events:
+            return np.zeros((0, _kernel.TRIP_FIELDS), np.int64)
+        return np.concatenate(self._trip_events)
 
     def lane_change_substep(self) -> None:
         """Only sub-step 1 (lane changes) on the current state: for tests and inspection."""

@@ -9,6 +9,8 @@ calls :meth:`RunRecord.write`; every consumer (plots, the comparison, ensembles)
 - ``run.json``: the :class:`RunMetadata` (the keys every producer shares, then each
   producer's extras), the record's format version and the SHA-256 of every file above, so a
   damaged or partial directory is refused on reading instead of half-read;
+- extra tables a producer adds (``tables``: name -> DataFrame, e.g. ``travel_times.csv``),
+  written as CSV with their checksums in ``run.json`` and read back by :func:`read_run`;
 - attachments a producer adds (SUMO's input and output files in ``sumo/``).
 
 Writing is staged (:func:`mchca._output.publish_dir`): the directory appears whole or not
@@ -34,6 +36,7 @@ from mchca._output import (
     DETECTOR_COLUMNS,
     check_detector_table,
     publish_dir,
+    read_csv_file,
     read_detectors_csv,
     write_detectors_csv,
     write_json,
@@ -230,15 +233,23 @@ class RunMetadata(Mapping[str, Any]):
 
 @dataclass(frozen=True)
 class RunRecord:
-    """One run: its detector table, its space-time grid and its metadata."""
+    """One run: its detector table, its space-time grid, its metadata and extra tables.
+
+    ``tables`` maps a CSV file name (``travel_times.csv``) to the table written there.
+    """
 
     detectors: pd.DataFrame
     metadata: RunMetadata
     spacetime: SpaceTime | None = None
+    tables: Mapping[str, pd.DataFrame] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        """Refuse a detector table that breaks the column contract."""
+        """Refuse a detector table that breaks the column contract, or a clashing table name."""
         check_detector_table(self.detectors, "detector table")
+        for name in self.tables:
+            if not name.endswith(".csv") or "/" in name or name == DETECTORS_FILE:
+                msg = f"extra table {name!r}: must be a .csv file name other than {DETECTORS_FILE}"
+                raise ValueError(msg)
 
     def topology(self) -> Topology | None:
         """The topology the run used, from its metadata (None if absent or not valid now)."""
@@ -272,6 +283,9 @@ class RunRecord:
                 np.savez_compressed(buffer, **self.spacetime.arrays())  # type: ignore[arg-type]
                 (staging / SPACETIME_FILE).write_bytes(buffer.getvalue())
                 digests[SPACETIME_FILE] = _sha256(staging / SPACETIME_FILE)
+            for name, table in self.tables.items():
+                table.to_csv(staging / name, index=False, float_format="%.9g")
+                digests[name] = _sha256(staging / name)
             content = {"record_version": RECORD_VERSION, **self.metadata.to_dict()}
             content["files"] = digests
             write_json(staging / METADATA_FILE, content)
@@ -326,7 +340,12 @@ def read_run(run_dir: str | Path) -> RunRecord:
     spacetime = None
     if SPACETIME_FILE in digests:
         spacetime = read_spacetime(directory / SPACETIME_FILE)
-    return RunRecord(detectors, metadata, spacetime)
+    tables = {
+        str(name): read_csv_file(directory / str(name), "run table (CSV)")
+        for name in digests
+        if str(name).endswith(".csv") and name != DETECTORS_FILE
+    }
+    return RunRecord(detectors, metadata, spacetime, tables)
 
 
 def read_spacetime(path: Path) -> SpaceTime:

@@ -34,7 +34,7 @@ from pydantic import (
     model_validator,
 )
 
-from mchca import _units
+from mchca import _events, _units
 from mchca._errors import TopologyError
 from mchca._expectations import Expectation, check_expectations
 
@@ -293,6 +293,7 @@ class Topology(_Frozen):
     detection: Detection = Detection()
     vehicles: Vehicles = Vehicles()
     model: Model = Model()
+    events: tuple[_events.Event, ...] = ()
     demand: Demand
     expectations: tuple[Expectation, ...] = ()
     """What the study should show (mchca/_expectations.py); it does not change a run."""
@@ -311,6 +312,11 @@ class Topology(_Frozen):
         check_expectations(
             self.expectations, {d.id for d in self.detectors}, has_toll=self.toll is not None
         )
+        return self
+
+    @model_validator(mode="after")
+    def _events_fit(self) -> Topology:
+        _events.check_events(self)  # after the road itself is known to be whole
         return self
 
     # -- derived figures ---------------------------------------------------------------

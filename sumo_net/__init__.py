@@ -18,12 +18,14 @@ from sumo_net._demand import (
     write_routes,
 )
 from sumo_net._detectors import detector_plans, detector_table
+from sumo_net._events import EventPlan, event_plan
 from sumo_net._network import Layout, TollGate, build_network, road_layout, toll_gate
 from sumo_net._run import SumoFiles, run_sumo_study, write_sumo_files
 
 __all__ = [
     "CAR_FOLLOWING_MODELS",
     "CapacityMatch",
+    "EventPlan",
     "Layout",
     "SumoFiles",
     "TollGate",
@@ -34,6 +36,7 @@ __all__ = [
     "dawdle_sigma",
     "detector_plans",
     "detector_table",
+    "event_plan",
     "road_layout",
     "run_sumo_study",
     "run_sumo_twin",

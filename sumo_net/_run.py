@@ -12,6 +12,7 @@ import sys
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
+from dataclasses import replace as replace_fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -23,6 +24,7 @@ from mchca import _units
 from mchca._errors import OptionError, SumoError
 from mchca._output import check_output_dir, package_versions, scratch_beside
 from mchca._record import RunMetadata, RunRecord, SpaceTime
+from mchca._travel import TRAVEL_CSV, run_metrics, travel_times_table
 from sumo_net._binaries import ensure_sumo_home, sumo_binary
 from sumo_net._demand import (
     LITERAL_TWIN,
@@ -44,7 +46,9 @@ from sumo_net._detectors import (
     lane_count_per_bin,
     write_additional,
 )
-from sumo_net._network import Layout, build_network, road_layout
+from sumo_net._events import EventApplier, EventPlan, event_plan
+from sumo_net._network import EXIT_EDGE_ID, Layout, build_network, road_layout
+from sumo_net._trips import TRIPINFO_FILE, read_trips, tripinfo_options
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping
@@ -80,6 +84,7 @@ class SumoFiles:
     begin_s: int
     schedule_start_s: int
     end_s: int
+    events: EventPlan = field(default_factory=EventPlan)
 
 
 def sumo_options(
@@ -101,6 +106,7 @@ def sumo_options(
     ]
     if topology.model.blocked_inflow == "drop":
         options.append(("max-depart-delay", "0"))
+    options.extend(tripinfo_options(OUTPUT_DIR))
     return options
 
 
@@ -151,9 +157,10 @@ def write_sumo_files(
     config = target / "road.sumocfg"
     ET.indent(root)
     ET.ElementTree(root).write(config, encoding="UTF-8", xml_declaration=True)
-    return SumoFiles(
+    files = SumoFiles(
         target, config, net, routes, additional, layout, plans, gate, begin, schedule_start, end
     )
+    return replace_fields(files, events=event_plan(topology, layout, schedule_start))
 
 
 @dataclass
@@ -169,6 +176,7 @@ class _Counters:
     sumo_wall_s: float = 0.0
     backlog_by_interval: list[dict[str, float]] = field(default_factory=list)
     leaving_by_ramp: set[str] = field(default_factory=set)
+    events: dict[str, Any] = field(default_factory=dict)
 
     def count_step(
         self, sim: ModuleType, off_ramps: set[str], *, warming_up: bool, whole_second: bool = True
@@ -236,6 +244,7 @@ def _simulate(
 
     counters = _Counters()
     off_ramps = {ramp.id for ramp in files.layout.off_ramps}
+    events = EventApplier(files.events, EXIT_EDGE_ID)
     started = time.perf_counter()
     try:
         libsumo.start(_sumo_command(files, fcd))
@@ -264,6 +273,8 @@ def _simulate(
                     warming_up=t <= files.schedule_start_s,
                     whole_second=sub == substeps - 1,
                 )
+                if events.active:  # every sub-step: a closed ramp's departures are removed
+                    events.step(libsumo, t, counters)
             since = t - files.schedule_start_s
             if since >= 0 and since % interval_s == 0:
                 pending = len(libsumo.simulation.getPendingVehicles())
@@ -278,6 +289,7 @@ def _simulate(
         if on_progress is not None:
             on_progress(total, total)
         counters.backlog_at_end = len(libsumo.simulation.getPendingVehicles())
+        counters.events = events.summary() if events.active else {}
     finally:
         bar.close()
         libsumo.close()
@@ -354,7 +366,9 @@ def _run_json(
     calibration: Mapping[str, Any] | None = None,
 ) -> RunMetadata:
     vehicles = stats.get("vehicles", {})
-    inserted = int(vehicles.get("inserted", 0))
+    inserted = int(vehicles.get("inserted", 0)) - counters.events.get(
+        "removed_at_closed_on_ramps", 0
+    )
     running = int(vehicles.get("running", 0))
     sim_seconds = files.end_s - files.begin_s
     toll: dict[str, Any] | None = None
@@ -404,6 +418,7 @@ def _run_json(
         },
         "blocked_inflow": topology.model.blocked_inflow,
         "sumo_files": "sumo/road.sumocfg",
+        "events": counters.events,
     }
     return RunMetadata(
         source="sumo",
@@ -501,5 +516,14 @@ def run_sumo_study(
             tuning=tuning,
             calibration=calibration,
         )
-        record = RunRecord(table, metadata, grid)
+        trips = read_trips(
+            output / TRIPINFO_FILE,
+            topology,
+            files.layout,
+            schedule_start_s=files.schedule_start_s,
+            end_s=files.end_s,
+        )
+        travel = run_metrics(trips, grid.arrays(), topology)
+        metadata = replace_fields(metadata, extras={**metadata.extras, "travel": travel})
+        record = RunRecord(table, metadata, grid, tables={TRAVEL_CSV: travel_times_table(trips)})
         return record.write(out_dir, replace=replace, attachments={"sumo": files.directory})

@@ -40,11 +40,15 @@ def test_extra_lane_without_a_toll_widens_everything():
 
 
 def test_no_toll_is_offered_only_on_a_road_with_a_toll():
-    assert applicable_variants(load_topology()) == ("no_toll", "extra_lane")
+    assert applicable_variants(load_topology()) == ("no_toll", "extra_lane", "incident")
     data, _ = read_topology_dict()
     data.pop("toll")
     data.pop("expectations")
-    assert applicable_variants(topology_from_dict(data)) == ("extra_lane",)
+    assert applicable_variants(topology_from_dict(data)) == ("extra_lane", "incident")
+    # the incident closes lanes at 45.5 km: it has no place on the 5 km example
+    assert "incident" not in applicable_variants(
+        load_topology(packaged_topology_path("example_toll.toml"))
+    )
     with pytest.raises(OptionError, match="'no_toll' does not apply: the road has no toll"):
         apply_variant(data, "no_toll")
     example = load_topology(packaged_topology_path("example_toll.toml"))
@@ -63,7 +67,7 @@ def test_unknown_variant_lists_the_known_ones():
     data, _ = read_topology_dict()
     with pytest.raises(OptionError, match="known ones: no_toll, extra_lane"):
         apply_variant(data, "tunnel")
-    assert set(VARIANTS) == {"no_toll", "extra_lane"}
+    assert set(VARIANTS) == {"no_toll", "extra_lane", "incident"}
 
 
 def test_pair_topology_applies_the_variant_after_the_overrides():

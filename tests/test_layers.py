@@ -92,6 +92,7 @@ def test_importing_the_library_leaves_matplotlibs_backend_alone() -> None:
     code = (
         "import matplotlib; matplotlib.use('svg');"
         "import mchca, mchca._plot, mchca._schematic, sumo_net, comparison;"
+        "import comparison._ensemble_report, comparison._capacity;"
         "print(matplotlib.get_backend())"
     )
     result = subprocess.run(
