@@ -331,7 +331,9 @@ def _add_ensemble_options(parser: argparse.ArgumentParser, default_out: str) -> 
         default=[],
         help="override a topology or model entry for every run, e.g. model.R=0.3",
     )
-    parser.add_argument("--variant", default=None, help="no_toll or extra_lane")
+    parser.add_argument(
+        "--variant", default=None, help="no_toll, extra_lane or incident (where they apply)"
+    )
     _add_car_following(parser)
     parser.add_argument(
         "--scheduler",
@@ -600,7 +602,8 @@ def build_parser() -> argparse.ArgumentParser:
     pair.add_argument(
         "--variant",
         default=None,
-        help="a ready what-if of the topology: no_toll or extra_lane",
+        help="a ready what-if of the topology: no_toll, extra_lane or incident (where they "
+        "apply; docs/report.md, docs/events.md)",
     )
     pair.set_defaults(func=_cmd_pair)
 
