@@ -78,26 +78,32 @@ def _seed(text: str) -> int:
     return seed
 
 
-def _add_study_options(parser: argparse.ArgumentParser, default_out: str) -> None:
+def _add_topology_options(parser: argparse.ArgumentParser, set_help: str) -> None:
+    """``--topology FILE`` and ``--set KEY=VALUE`` (repeatable)."""
     parser.add_argument(
         "--topology",
         metavar="FILE",
         type=Path,
         help="topology TOML file (default: the packaged Mexico City-Cuernavaca highway)",
     )
-    parser.add_argument("--seed", type=_seed, default=1, help="random seed (default: 1)")
+    parser.add_argument(
+        "--set", dest="sets", metavar="KEY=VALUE", action="append", default=[], help=set_help
+    )
+
+
+def _add_out_and_quiet(parser: argparse.ArgumentParser, default_out: str) -> None:
     parser.add_argument(
         "--out", type=_out_dir, default=Path(default_out), help=f"output directory ({default_out})"
     )
-    parser.add_argument(
-        "--set",
-        dest="sets",
-        metavar="KEY=VALUE",
-        action="append",
-        default=[],
-        help="override a topology or model entry, e.g. model.R=0.3 or demand.warmup=5000",
-    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+
+
+def _add_study_options(parser: argparse.ArgumentParser, default_out: str) -> None:
+    _add_topology_options(
+        parser, "override a topology or model entry, e.g. model.R=0.3 or demand.warmup=5000"
+    )
+    parser.add_argument("--seed", type=_seed, default=1, help="random seed (default: 1)")
+    _add_out_and_quiet(parser, default_out)
     _add_force(parser)
 
 
@@ -317,19 +323,8 @@ def _add_ensemble_options(parser: argparse.ArgumentParser, default_out: str) -> 
         "--model", default="ca", help="ca, sumo or pair (both models per seed; default: ca)"
     )
     parser.add_argument("--seeds", default="1-20", help="seeds, e.g. 1-20 or 1,3,5 (1-20)")
-    parser.add_argument(
-        "--topology",
-        metavar="FILE",
-        type=Path,
-        help="topology TOML file (default: the packaged Mexico City-Cuernavaca highway)",
-    )
-    parser.add_argument(
-        "--set",
-        dest="sets",
-        metavar="KEY=VALUE",
-        action="append",
-        default=[],
-        help="override a topology or model entry for every run, e.g. model.R=0.3",
+    _add_topology_options(
+        parser, "override a topology or model entry for every run, e.g. model.R=0.3"
     )
     parser.add_argument(
         "--variant", default=None, help="no_toll, extra_lane or incident (where they apply)"
@@ -347,10 +342,7 @@ def _add_ensemble_options(parser: argparse.ArgumentParser, default_out: str) -> 
         default=None,
         help="worker processes of the local cluster (default: one per core)",
     )
-    parser.add_argument(
-        "--out", type=_out_dir, default=Path(default_out), help=f"output directory ({default_out})"
-    )
-    parser.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    _add_out_and_quiet(parser, default_out)
 
 
 def _cmd_report(args: argparse.Namespace) -> None:
