@@ -202,7 +202,7 @@ def ring_advance(
     ``pos`` is in cyclic order: pos[i + 1] (pos[0] for the last) is vehicle i's predecessor.
     ``ordered`` takes the largest velocities consistent with the anticipation rule, found by
     a sweep upstream from the vehicle behind the largest gap, repeated until the start
-    vehicle's assumed predecessor speed is confirmed (MODEL.md, "On a ring").
+    vehicle's assumed predecessor speed is confirmed (docs/model.md, "One lane").
     """
     n = pos.shape[0]
     if n == 0:
@@ -394,7 +394,7 @@ def ramps(
     trip_log: np.ndarray,
     n_trip_log: np.ndarray,
 ) -> None:
-    """Off-ramps remove, then on-ramps insert (MODEL.md, "Ramps"); both are logged."""
+    """Off-ramps remove, then on-ramps insert (docs/model.md, "Boundaries and ramps"), logged."""
     for r in range(off_ramps.shape[0]):
         if uniform(rs) >= q_off[r]:
             continue

@@ -1,6 +1,6 @@
 """The toll booth: from a capacity in veh/h to the right boundary's q_out per booth lane.
 
-MODEL.md leaves the mechanism to each model. The CA closes each booth lane with a
+The paper leaves the mechanism to each model (docs/model.md). The CA closes each booth lane with a
 boundary cell that is occupied with probability q_out every step. The saturated outflow of
 one lane is a decreasing function of q_out that also depends on R, the speeds and the mix,
 so q_out is found by a short calibration (recorded as ``toll_calibration = "simulated"``):

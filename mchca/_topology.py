@@ -236,7 +236,7 @@ class Vehicles(_Frozen):
 
 
 class Model(_Frozen):
-    """Model parameters and the named options of MODEL.md."""
+    """Model parameters and the named options of docs/model.md."""
 
     R: Share = 0.2
     update: Literal["ordered", "parallel"] = "ordered"
