@@ -106,3 +106,16 @@ def test_test_modules_import_siblings_as_plain_pytest_does(path: Path) -> None:
     """``pytest`` and ``python -m pytest`` both collect: no import through a ``tests`` package."""
     imports = _imports(ast.parse(path.read_text("utf-8")))
     assert not [n for n in imports if n == "tests" or n.startswith("tests.")]
+
+
+def test_no_file_points_outside_the_repository() -> None:
+    """A clone has no ../shared: code, data and docs cite docs/model.md, never MODEL.md."""
+    found = []
+    for pattern in ("mchca/**/*.py", "mchca/data/*.toml", "sumo_net/*.py", "comparison/*.py"):
+        found += [p for p in ROOT.glob(pattern) if "MODEL.md" in p.read_text("utf-8")]
+    found += [
+        p
+        for p in [*ROOT.glob("docs/*.md"), ROOT / "README.md"]
+        if "MODEL.md" in p.read_text("utf-8") or "shared/reference" in p.read_text("utf-8")
+    ]
+    assert found == []
