@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/mchca pair --out $(DEMO)
+	$(VENV)/bin/mchca pair --out $(DEMO) --force
 
 test: $(STAMP)
 	$(PY) -m pytest
