@@ -32,6 +32,7 @@ import pandas as pd
 
 from mchca import _units
 from mchca._errors import OptionError
+from mchca._output import read_csv_file
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -247,14 +248,8 @@ def write_travel_times(trips: pd.DataFrame, path: Path) -> None:
 
 def read_travel_times(path: str | Path) -> pd.DataFrame:
     """Read a ``travel_times.csv``; a missing or malformed file is an :class:`OptionError`."""
-    try:
-        table = pd.read_csv(path, dtype={"vehicle": str, "type": str, "entry": str, "exit": str})
-    except FileNotFoundError:
-        msg = f"{path}: no such file"
-        raise OptionError(msg) from None
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        msg = f"{path}: not a travel-time CSV ({err})"
-        raise OptionError(msg) from None
+    dtype = {"vehicle": str, "type": str, "entry": str, "exit": str}
+    table = read_csv_file(path, "travel-time CSV", error=OptionError, dtype=dtype)
     check_trips(table, str(path))
     return table
 
