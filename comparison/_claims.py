@@ -11,14 +11,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from comparison._event_checks import queue_clears, queue_forms, tail_reaches
 from comparison._jams import censoring_note
+from mchca._events import LaneClosure, SpeedLimit
 from mchca._expectations import (
+    EventQueueClears,
+    EventQueueForms,
+    EventTailReaches,
     JamReaches,
     NeverJams,
     OnsetWindow,
@@ -28,7 +33,7 @@ from mchca._expectations import (
 )
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Callable, Sequence
 
     from comparison._align import Aligned
     from mchca._expectations import Expectation
@@ -260,32 +265,63 @@ def _road_jams(view: SourceView) -> tuple[str, int, int]:
     return "; ".join(parts) or "no detector jams", len(queues), int(standing.sum())
 
 
-def _variant_free(view: SourceView) -> Check:
+def _variant_free(_entry: VariantFree, view: SourceView) -> Check:
     words, queues, standing = _road_jams(view)
     return words, queues + standing == 0, float(queues + standing)
 
 
-def _jam_remains(view: SourceView) -> Check:
+def _jam_remains(_entry: VariantJamRemains, view: SourceView) -> Check:
     words, queues, _ = _road_jams(view)
     return words, queues > 0, float(queues)
 
 
+def _event(view: SourceView, name: str) -> LaneClosure | SpeedLimit | None:
+    """The lane closure or speed limit called ``name`` on the source's road (None: none)."""
+    if view.topology is None:
+        return None
+    for event in view.topology.events:
+        if event.name == name and isinstance(event, LaneClosure | SpeedLimit):
+            return event
+    return None
+
+
+def _about_event(
+    entry: EventQueueForms | EventQueueClears | EventTailReaches, view: SourceView
+) -> Check:
+    """Judge an event expectation on the source's jams (comparison/_event_checks.py).
+
+    Not measurable on a road without the event: another variant, or observed data.
+    """
+    event = _event(view, entry.event)
+    if event is None:
+        return f"no event {entry.event!r} on this road", None, math.nan
+    place = {"from_m": event.from_m, "start_min": event.start_min}
+    if isinstance(entry, EventQueueForms):
+        check = queue_forms(view.jams, within_min=entry.within_min, **place)
+    elif isinstance(entry, EventQueueClears):
+        check = queue_clears(view.jams, end_min=event.end_min, within_min=entry.within_min, **place)
+    else:
+        check = tail_reaches(view.jams, position_m=entry.position_m, **place)
+    return check.detail, check.passed, check.measured
+
+
+_MEASURES: dict[type, Callable[[Any, SourceView], Check]] = {
+    NeverJams: _never_jams,
+    OnsetWindow: _onset_window,
+    JamReaches: _jam_reaches,
+    RiseReaches: _rise_reaches,
+    VariantFree: _variant_free,
+    VariantJamRemains: _jam_remains,
+    EventQueueForms: _about_event,
+    EventQueueClears: _about_event,
+    EventTailReaches: _about_event,
+}
+"""The measurement of each kind of expectation (a test checks every kind has one)."""
+
+
 def measure(entry: Expectation, view: SourceView) -> Check:
     """Measure the expectation's figure in ``view``: (words, holds?, value)."""
-    if isinstance(entry, NeverJams):
-        return _never_jams(entry, view)
-    if isinstance(entry, OnsetWindow):
-        return _onset_window(entry, view)
-    if isinstance(entry, JamReaches):
-        return _jam_reaches(entry, view)
-    if isinstance(entry, RiseReaches):
-        return _rise_reaches(entry, view)
-    if isinstance(entry, VariantFree):
-        return _variant_free(view)
-    if isinstance(entry, VariantJamRemains):
-        return _jam_remains(view)
-    msg = f"no check for expectations of kind {entry.kind!r}"  # pragma: no cover
-    raise AssertionError(msg)  # pragma: no cover
+    return _MEASURES[type(entry)](entry, view)
 
 
 def evaluate(entry: Expectation, view: SourceView) -> Verdict:

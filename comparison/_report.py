@@ -26,7 +26,15 @@ from comparison._analysis import Analysis, comparison_table, summary
 from comparison._capacity import FD_FIGURE, capacities_parts
 from comparison._claims import AS_GIVEN, FAILS, HOLDS, NOT_APPLICABLE, NOT_MEASURABLE
 from comparison._jams import censoring_note
+from comparison._shockwave import (
+    AGREE_RELATIVE,
+    AGREE_SIGMAS,
+    ROW_COLUMNS,
+    MeasuredFront,
+    report_rows,
+)
 from comparison._variants import describe_variant
+from mchca._events import event_boxes
 from mchca._expectations import TOLERANCE_MIN
 from mchca._output import write_json
 from mchca._plot import (
@@ -277,7 +285,10 @@ def _spacetime_figure(analysis: Analysis) -> ReportFigure:
             f" {', '.join(coarse)} carry no space-time grid: drawn from the detectors, each "
             "detector's speed filling the stretch up to the next one."
         )
-    fig = spacetime_figure(spacetimes)
+    boxes = event_boxes(analysis.topology)
+    if boxes:
+        caption += " Dashed boxes: the road's events, over their stretch and time."
+    fig = spacetime_figure(spacetimes, boxes)
     if fig.get_figwidth() < FIGURE_WIDTH_IN:
         fig.set_size_inches(FIGURE_WIDTH_IN, fig.get_figheight())
     return ReportFigure("spacetime.png", caption, _png(fig))
@@ -739,6 +750,56 @@ def _agreement_section(analysis: Analysis) -> Section | None:
     return None if table is None else Section("Agreement", tables=(table,))
 
 
+def shockwave_table(analysis: Analysis) -> Table | None:
+    """Every queue's tail and recovery: predicted from its states against measured.
+
+    None when no source has a queue over two or more detectors.
+    """
+    tails = {
+        source: {
+            f"queue {number} ({queue.detectors[0]}..{queue.detectors[-1]})": (
+                MeasuredFront.of_queue(queue)
+            )
+            for number, queue in enumerate(analysis.queues[source], start=1)
+        }
+        for source in analysis.aligned.sources
+    }
+    rows = report_rows(analysis.aligned, analysis.jams, tails, analysis.topology)
+    if not rows:
+        return None
+    note = (
+        "For each queue, the states on the two sides of its front (mean flow per lane and "
+        "density over the intervals before and after each detector's crossing, one interval "
+        "next to the front skipped, ± their standard errors) predict the front's speed, "
+        "w = (q2 - q1) / (k2 - k1), shown positive upstream. Measured: the line fitted "
+        "to the crossing times (onsets for the tail, dissolutions for the recovery). They "
+        f"agree within errors when they differ by at most {AGREE_SIGMAS:g} combined standard "
+        f"errors, or within {AGREE_RELATIVE:.0%} of the measurement; DISAGREE rows differ "
+        "by more than both. A tail of fewer than three detectors has no fitted speed."
+    )
+    return Table(
+        "Front speeds: shock-wave prediction against measurement",
+        ROW_COLUMNS,
+        tuple(tuple(row[c] for c in ROW_COLUMNS) for row in rows),
+        note,
+    )
+
+
+def _shockwave_section(analysis: Analysis) -> Section | None:
+    table = shockwave_table(analysis)
+    if table is None:
+        return None
+    disagree = [
+        f"{row[0]} {row[1]} ({row[2]})" for row in table.rows if str(row[-1]).startswith("DISAGREE")
+    ]
+    lines = (
+        ("Prediction and measurement disagree beyond their errors for: " + "; ".join(disagree))
+        if disagree
+        else "Every front with enough data agrees with its shock-wave prediction.",
+    )
+    return Section("Shock waves", lines=lines, tables=(table,))
+
+
 def _capacities_section(analysis: Analysis) -> Section | None:
     parts = capacities_parts(analysis)
     if parts is None:
@@ -758,6 +819,7 @@ SECTION_BUILDERS: tuple[Callable[[Analysis], Section | None], ...] = (
     _density_section,
     _spacetime_section,
     _jams_section,
+    _shockwave_section,
     _capacities_section,
     _claims_section,
     _agreement_section,

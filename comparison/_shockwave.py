@@ -110,8 +110,10 @@ class MeasuredFront:
 
 
 class _FrontLike(Protocol):
-    speed_km_h: float
-    speed_se_km_h: float
+    @property
+    def speed_km_h(self) -> float: ...
+    @property
+    def speed_se_km_h(self) -> float: ...
 
 
 class QueueLike(Protocol):

@@ -163,12 +163,18 @@ def check_events(topology: Topology) -> None:
 
     Ranges inside the road and outside the toll plaza, times inside the schedule, closed
     lanes existing over the whole range and never closing the ramp lane of a ramp's
-    stretch, at least one lane open everywhere at all times, ramps that exist, and no two
-    events of one kind overlapping (in time, space and lanes).
+    stretch, at least one lane open everywhere at all times, ramps that exist, no two
+    events of one kind overlapping (in time, space and lanes), and no name given twice
+    (expectations name events).
     """
     duration = topology.demand.duration_min
+    named: dict[str, int] = {}
     for i, event in enumerate(topology.events):
         entry = f"events[{i}]"
+        if event.name and event.name in named:
+            msg = f"{entry}.name: {event.name!r} is already the name of events[{named[event.name]}]"
+            raise ValueError(msg)
+        named.setdefault(event.name, i)
         if event.end_min > duration + 1e-9:
             msg = (
                 f"{entry}.end_min: {event.end_min:g} min is after the end of the demand "

@@ -15,7 +15,15 @@ Kinds (times in minutes from the start of the first demand period):
 - ``rise_reaches``: the demand rise reaches ``to_detector`` ``after_min`` +-
   ``tolerance_min`` after ``from_detector`` (delay of the inflow schedule);
 - ``variant_free``: under the what-if ``variant``, no detector jams;
-- ``variant_jam_remains``: under the what-if ``variant``, a queue still arrives somewhere.
+- ``variant_jam_remains``: under the what-if ``variant``, a queue still arrives somewhere;
+- ``event_queue_forms``: a queue forms upstream of the named ``event`` within
+  ``within_min`` of its start;
+- ``event_queue_clears``: that queue clears within ``within_min`` of the event's end;
+- ``event_tail_reaches``: that queue's tail reaches ``position_m`` (a detector at or
+  upstream of it jams).
+
+The three event kinds name a lane closure or speed limit of ``[[events]]`` by its
+``name``; with ``variant`` they are about an event the what-if adds (``incident``).
 
 A variant's entries are judged only on runs of that variant; every other entry only on
 runs of the topology as given. Faults are reported as ``expectations[i].field: ...`` by
@@ -24,7 +32,7 @@ the topology loader (one line, naming the file).
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -35,6 +43,9 @@ from pydantic import (
     PlainValidator,
     SerializationInfo,
 )
+
+if TYPE_CHECKING:
+    from collections.abc import Mapping
 
 TOLERANCE_MIN = 5.0
 """Default tolerance of the time kinds (min): one 5-min detector interval."""
@@ -203,6 +214,65 @@ class VariantJamRemains(_UnderVariant):
         return "the jam remains"
 
 
+class _AboutEvent(_Entry):
+    """An expectation about the queue of one event (a lane closure or a speed limit)."""
+
+    event: Text
+    """The event's ``name`` in ``[[events]]`` (or in the road the ``variant`` makes)."""
+    variant: str | None = None
+    """The what-if that adds the event (None: the event is in the topology as given)."""
+
+    @property
+    def under_variant(self) -> str | None:
+        """The what-if the entry is about (None: the topology as given)."""
+        return self.variant
+
+
+class EventQueueForms(_AboutEvent):
+    """A queue forms upstream of ``event`` within ``within_min`` of its start."""
+
+    kind: Literal["event_queue_forms"]
+    within_min: Minutes
+
+    def default_text(self) -> str:
+        """E.g. ``A queue forms behind incident within 15 min``."""
+        return f"A queue forms behind {self.event} within {self.within_min:g} min"
+
+    def expected(self) -> str:
+        """E.g. ``first jam <= 15 min after the start``."""
+        return f"first jam <= {self.within_min:g} min after the start"
+
+
+class EventQueueClears(_AboutEvent):
+    """The queue of ``event`` clears within ``within_min`` of the event's end."""
+
+    kind: Literal["event_queue_clears"]
+    within_min: Minutes
+
+    def default_text(self) -> str:
+        """E.g. ``The queue behind incident clears within 30 min of its end``."""
+        return f"The queue behind {self.event} clears within {self.within_min:g} min of its end"
+
+    def expected(self) -> str:
+        """E.g. ``cleared <= 30 min after the end``."""
+        return f"cleared <= {self.within_min:g} min after the end"
+
+
+class EventTailReaches(_AboutEvent):
+    """The queue of ``event`` reaches back to ``position_m`` (m from the entrance)."""
+
+    kind: Literal["event_tail_reaches"]
+    position_m: Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+    def default_text(self) -> str:
+        """E.g. ``The queue behind incident reaches back to 44.0 km``."""
+        return f"The queue behind {self.event} reaches back to {self.position_m / 1e3:.1f} km"
+
+    def expected(self) -> str:
+        """E.g. ``tail at or upstream of 44.0 km``."""
+        return f"tail at or upstream of {self.position_m / 1e3:.1f} km"
+
+
 KINDS: dict[str, type[_Entry]] = {
     "never_jams": NeverJams,
     "onset_window": OnsetWindow,
@@ -210,6 +280,9 @@ KINDS: dict[str, type[_Entry]] = {
     "rise_reaches": RiseReaches,
     "variant_free": VariantFree,
     "variant_jam_remains": VariantJamRemains,
+    "event_queue_forms": EventQueueForms,
+    "event_queue_clears": EventQueueClears,
+    "event_tail_reaches": EventTailReaches,
 }
 """Every kind by its ``kind`` value."""
 
@@ -235,7 +308,15 @@ def _dump(entry: _Entry, info: SerializationInfo) -> dict[str, Any]:
 
 
 Expectation = Annotated[
-    NeverJams | OnsetWindow | JamReaches | RiseReaches | VariantFree | VariantJamRemains,
+    NeverJams
+    | OnsetWindow
+    | JamReaches
+    | RiseReaches
+    | VariantFree
+    | VariantJamRemains
+    | EventQueueForms
+    | EventQueueClears
+    | EventTailReaches,
     PlainValidator(_parse),
     PlainSerializer(_dump),
 ]
@@ -251,10 +332,22 @@ def variant_fault(variant: str, *, has_toll: bool) -> str:
     return ""
 
 
+QUEUE_EVENT_KINDS = ("lane_closure", "speed_limit")
+"""The event kinds whose queue the event expectations judge (a ramp closure has none)."""
+
+
 def check_expectations(
-    expectations: tuple[_Entry, ...], detector_ids: set[str], *, has_toll: bool
+    expectations: tuple[_Entry, ...],
+    detector_ids: set[str],
+    *,
+    has_toll: bool,
+    event_kinds: Mapping[str, str] | None = None,
 ) -> None:
-    """Cross-check against the road: ValueError("expectations[i].field: what is wrong")."""
+    """Cross-check against the road: ValueError("expectations[i].field: what is wrong").
+
+    ``event_kinds`` maps each named event of the road to its kind.
+    """
+    events = event_kinds or {}
     for index, entry in enumerate(expectations):
         where = f"expectations[{index}]"
         for name in entry.detectors_named():
@@ -268,11 +361,32 @@ def check_expectations(
         if isinstance(entry, _Reaches) and entry.from_detector == entry.to_detector:
             msg = f"{where}.to_detector: the same detector as from_detector"
             raise ValueError(msg)
-        if isinstance(entry, _UnderVariant):
-            fault = variant_fault(entry.variant, has_toll=has_toll)
+        if isinstance(entry, _UnderVariant | _AboutEvent) and entry.under_variant is not None:
+            fault = variant_fault(entry.under_variant, has_toll=has_toll)
             if fault:
                 msg = f"{where}.variant: {fault}"
                 raise ValueError(msg)
+        if isinstance(entry, _AboutEvent):
+            fault = event_fault(entry, events)
+            if fault:
+                msg = f"{where}.event: {fault}"
+                raise ValueError(msg)
+
+
+def event_fault(entry: _AboutEvent, event_kinds: Mapping[str, str]) -> str:
+    """Why ``entry.event`` names no event with a queue in a road of ``event_kinds`` ('' if ok).
+
+    An event a variant adds is not in the file: it is looked up on the variant's runs.
+    """
+    kind = event_kinds.get(entry.event)
+    if kind is None:
+        if entry.variant is not None:
+            return ""
+        named = ", ".join(repr(n) for n in event_kinds) or "none"
+        return f"no event named {entry.event!r} in this topology (named events: {named})"
+    if kind not in QUEUE_EVENT_KINDS:
+        return f"event {entry.event!r} is a {kind}: only a lane closure or speed limit has a queue"
+    return ""
 
 
 def _field_naming(entry: _Entry, detector: str) -> str:

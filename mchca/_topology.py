@@ -309,14 +309,17 @@ class Topology(_Frozen):
         _check_detection(self)
         _check_detectors(self)
         _check_sizes(self)
-        check_expectations(
-            self.expectations, {d.id for d in self.detectors}, has_toll=self.toll is not None
-        )
         return self
 
     @model_validator(mode="after")
     def _events_fit(self) -> Topology:
         _events.check_events(self)  # after the road itself is known to be whole
+        check_expectations(
+            self.expectations,
+            {d.id for d in self.detectors},
+            has_toll=self.toll is not None,
+            event_kinds={e.name: e.kind for e in self.events if e.name},
+        )
         return self
 
     # -- derived figures ---------------------------------------------------------------

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import pytest
 
+from mchca import topology_from_dict
+
 if TYPE_CHECKING:
+    from collections.abc import Sequence
     from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -73,6 +76,39 @@ inflow_veh_h = 900.0
 duration_min = 10.0
 inflow_veh_h = 1600.0
 """
+
+
+UPSTREAM = ("U1", "U2", "U3")
+"""The closure road's detectors 125, 375 and 625 m before its closure at 3000 m."""
+
+
+def closure_road(events: list[dict[str, Any]], expectations: Sequence[dict[str, Any]] = ()) -> Any:
+    """A 4 km two-lane road with a ramp each way, detectors before and after 3000 m, and
+    ``events``: 15 min at 3600 veh/h (what one lane cannot carry), then 20 at 1000."""
+    length = 4000.0
+    upstream = [2875.0, 2625.0, 2375.0]
+    return topology_from_dict(
+        {
+            "road": {"name": "CA closure", "length_m": length},
+            "sections": [{"start_m": 0.0, "end_m": length, "lanes": 2}],
+            "on_ramps": [{"id": "in", "position_m": 500.0, "share": 0.05}],
+            "off_ramps": [{"id": "out", "position_m": 2000.0, "share": 0.05}],
+            "detection": {"interval_s": 60.0},
+            "detectors": [
+                *({"id": i, "position_m": x} for i, x in zip(UPSTREAM, upstream, strict=True)),
+                {"id": "DOWN", "position_m": 3600.0},
+            ],
+            "demand": {
+                "warmup": 300,
+                "periods": [
+                    {"duration_min": 15.0, "inflow_veh_h": 3600.0},
+                    {"duration_min": 20.0, "inflow_veh_h": 1000.0},
+                ],
+            },
+            "events": events,
+            "expectations": list(expectations),
+        }
+    )
 
 
 def write_topology(directory: Path, text: str, name: str = "topology.toml") -> Path:

@@ -5,18 +5,22 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import closure_road
 
 from comparison import JamCriteria, analyse
-from comparison._align import Source, check_table
+from comparison._align import Source, check_table, source_from_record
 from comparison._claims import (
+    _MEASURES,
     FAILS,
     HOLDS,
     NOT_APPLICABLE,
+    NOT_MEASURABLE,
     demand_delay_min,
     scheduled_inflow,
 )
 from comparison._synthetic import queue_table
-from mchca import load_topology, topology_from_dict
+from mchca import load_topology, run_study, topology_from_dict
+from mchca._expectations import KINDS
 from mchca._topology import read_topology_dict
 
 TODAYS_CLAIMS = (
@@ -239,3 +243,53 @@ def test_slowing_at_the_booths_alone_is_not_a_jam_that_remains(topology):
     row = claims.loc[TODAYS_CLAIMS[6]]
     assert row["wide_verdict"] == FAILS
     assert row["wide_measured"] == "D18 slow from the start"
+
+
+CRASH = {
+    "kind": "lane_closure",
+    "name": "crash",
+    "lanes": [1],
+    "from_m": 3000.0,
+    "to_m": 3200.0,
+    "start_min": 5.0,
+    "end_min": 15.0,
+}
+EVENT_EXPECTATIONS = (
+    {"kind": "event_queue_forms", "event": "crash", "within_min": 5.0, "source": "s"},
+    {"kind": "event_queue_clears", "event": "crash", "within_min": 10.0, "source": "s"},
+    {"kind": "event_tail_reaches", "event": "crash", "position_m": 2400.0, "source": "s"},
+    {"kind": "event_tail_reaches", "event": "crash", "position_m": 2000.0, "source": "s"},
+    {"kind": "event_queue_forms", "event": "incident", "variant": "incident",
+     "within_min": 5.0, "source": "s"},
+)  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def closure_claims():
+    """A real CA run of a one-lane closure, judged on the event expectations."""
+    topology = closure_road([CRASH], EVENT_EXPECTATIONS)
+    record = run_study(topology, seed=3)
+    return analyse([source_from_record(record)]).claims
+
+
+def test_a_closure_queue_forms_reaches_back_and_clears_as_its_expectations_say(closure_claims):
+    # 3600 veh/h into the one lane left (it passes about 2700): U1, 125 m upstream, jams
+    # within minutes; by the end (15 min) the queue reaches U3 at 2375 m, not 2000 m; the
+    # demand falls to 1000 veh/h then and the queue is gone within 10 min
+    verdicts = list(closure_claims["ca_verdict"])
+    assert verdicts[:4] == [HOLDS, HOLDS, HOLDS, FAILS]
+    measured = list(closure_claims["ca_measured"])
+    assert measured[0].startswith("first jam at U1")
+    assert "furthest jammed detector at 2375 m" in measured[3]
+
+
+def test_an_event_the_road_lacks_is_not_measurable_there(closure_claims):
+    # the incident is what the variant adds: this road (as given) does not have it
+    last = closure_claims.iloc[-1]
+    assert last["scenario"] == "variant incident"
+    assert last["ca_verdict"] == NOT_MEASURABLE
+    assert last["ca_measured"] == "no event 'incident' on this road"
+
+
+def test_every_kind_of_expectation_has_a_measurement():
+    assert set(_MEASURES) == set(KINDS.values())

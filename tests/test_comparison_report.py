@@ -11,9 +11,12 @@ from typing import TYPE_CHECKING
 
 import pandas as pd
 import pytest
+from conftest import closure_road
 
-from comparison import report_from_sources
-from comparison._synthetic import queue_table, write_run_dir
+from comparison import analyse, report_from_sources
+from comparison._align import Source, check_table
+from comparison._report import build_sections, shockwave_table
+from comparison._synthetic import lwr_queue_table, queue_table, write_run_dir
 from mchca import OptionError, load_topology, topology_from_dict
 from mchca._cli import main
 from mchca._topology import packaged_topology_path
@@ -217,3 +220,69 @@ def test_the_report_page_loads_nothing_and_fits_a_1280_px_window(runs, tmp_path)
     assert result["page_px"] <= 1280
     assert result["narrow_figures"] == []
     assert (tmp_path / "shot" / "report.png").read_bytes()[:8] == PNG_SIGNATURE
+
+
+SHOCK_POSITIONS = {f"D{i:02d}": 250.0 * i for i in range(1, 20)}
+
+
+def _lwr_source(name: str, onset_min: float, topology=None) -> Source:
+    """A queue whose tail and recovery obey shock-wave theory exactly (2 lanes)."""
+    table = lwr_queue_table(
+        SHOCK_POSITIONS,
+        bottleneck_m=4500.0,
+        onset_min=onset_min,
+        end_min=40.0,
+        arriving=(1500.0, 20.0),
+        queued=(1000.0, 70.0),
+        discharge=(1800.0, 28.0),
+    )
+    return Source(name, check_table(table, name), topology=topology)
+
+
+def test_the_report_sets_each_queue_front_beside_its_shock_wave_prediction():
+    analysis = analyse([_lwr_source("ca", 10.0), _lwr_source("sumo", 12.0)])
+    table = shockwave_table(analysis)
+    assert table is not None
+    rows = [dict(zip(table.header, row, strict=True)) for row in table.rows]
+    assert [(r["source"], r["wave"]) for r in rows] == [
+        ("ca", "queue tail"),
+        ("ca", "recovery"),
+        ("sumo", "queue tail"),
+        ("sumo", "recovery"),
+    ]
+    # theory: tail (1500 - 1000) / (70 - 20) = 10 km/h, recovery (1800 - 1000) / (70 - 28)
+    tail, recovery = 10.0, 800.0 / 42.0
+    for row in rows:
+        predicted = float(str(row["predicted (km/h)"]).split(" ± ")[0])
+        assert predicted == pytest.approx(
+            tail if row["wave"] == "queue tail" else recovery, rel=0.1
+        )
+        assert row["verdict"] == "agree within errors"
+    section = next(s for s in build_sections(analysis) if s.title == "Shock waves")
+    assert section.lines == ("Every front with enough data agrees with its shock-wave prediction.",)
+
+
+def test_a_source_without_queues_has_no_shock_wave_section():
+    free = queue_table(SHOCK_POSITIONS, bottleneck_m=0.0, onset_min=1e9, front_speed_km_h=12.0)
+    analysis = analyse([Source("ca", check_table(free, "ca"))])
+    assert shockwave_table(analysis) is None
+    assert "Shock waves" not in [s.title for s in build_sections(analysis)]
+
+
+def test_the_space_time_figure_boxes_the_roads_events():
+    crash = {
+        "kind": "lane_closure",
+        "name": "crash",
+        "lanes": [1],
+        "from_m": 3000.0,
+        "to_m": 3200.0,
+        "start_min": 5.0,
+        "end_min": 15.0,
+    }
+    with_event = analyse([_lwr_source("ca", 10.0, closure_road([crash]))])
+    without = analyse([_lwr_source("ca", 10.0, closure_road([]))])
+    boxed = next(s for s in build_sections(with_event) if s.title == "Speed in space and time")
+    plain = next(s for s in build_sections(without) if s.title == "Speed in space and time")
+    assert "Dashed boxes: the road's events" in boxed.figures[0].caption
+    assert "Dashed boxes" not in plain.figures[0].caption
+    assert boxed.figures[0].png != plain.figures[0].png

@@ -115,6 +115,11 @@ def test_a_topology_without_events_has_none() -> None:
         ),
         ([_closure(), _closure(from_m=2400.0, to_m=2800.0)], "events[1]", "overlaps events[0]"),
         (
+            [_closure(name="crash"), _closure(name="crash", start_min=15.0, end_min=20.0)],
+            "events[1].name",
+            "'crash' is already the name of events[0]",
+        ),
+        (
             [{"kind": "ramp_closure", "ramp": "R", "start_min": 1, "end_min": 2}],
             "events[0].ramp",
             'set ramp_type = "on" or "off"',

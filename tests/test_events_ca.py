@@ -8,8 +8,9 @@ from typing import Any
 
 import numpy as np
 import pytest
+from conftest import UPSTREAM, closure_road
 
-from mchca import ModelParams, RoadLayout, Simulation, run_study, topology_from_dict
+from mchca import ModelParams, RoadLayout, Simulation, run_study
 from mchca._events import event_timeline
 from mchca._study import _Recorder
 from mchca._travel import TRAVEL_CSV
@@ -25,36 +26,7 @@ CLOSURE = {
 }
 ON_CLOSED = {"kind": "ramp_closure", "ramp": "in", "start_min": 2.0, "end_min": 8.0}
 OFF_CLOSED = {"kind": "ramp_closure", "ramp": "out", "start_min": 10.0, "end_min": 20.0}
-UPSTREAM = ("U1", "U2", "U3")  # 125, 375, 625 m before the closure
-
-
-def _topology(events: list[dict[str, Any]]) -> Any:
-    length = 4000.0
-    upstream = [2875.0, 2625.0, 2375.0]
-    return topology_from_dict(
-        {
-            "road": {"name": "CA closure", "length_m": length},
-            "sections": [{"start_m": 0.0, "end_m": length, "lanes": 2}],
-            "on_ramps": [{"id": "in", "position_m": 500.0, "share": 0.05}],
-            "off_ramps": [{"id": "out", "position_m": 2000.0, "share": 0.05}],
-            "detection": {"interval_s": 60.0},
-            "detectors": [
-                *({"id": i, "position_m": x} for i, x in zip(UPSTREAM, upstream, strict=True)),
-                {"id": "DOWN", "position_m": 3600.0},
-            ],
-            "demand": {
-                "warmup": 300,
-                "periods": [
-                    {"duration_min": 15.0, "inflow_veh_h": 3600.0},
-                    {"duration_min": 20.0, "inflow_veh_h": 1000.0},
-                ],
-            },
-            "events": events,
-        }
-    )
-
-
-TOPOLOGY = _topology([CLOSURE, ON_CLOSED, OFF_CLOSED])
+TOPOLOGY = closure_road([CLOSURE, ON_CLOSED, OFF_CLOSED])
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +87,7 @@ def test_closed_ramps_take_and_give_no_vehicles(study: Any) -> None:
 def test_no_vehicle_ever_enters_a_closed_cell() -> None:
     """Step by step, with the study's own road change: the vehicles on a closed cell are
     only those that stood in the stretch when it closed; they drive out, none comes in."""
-    topology = _topology([CLOSURE])
+    topology = closure_road([CLOSURE])
     layout = RoadLayout.from_topology(topology)
     timeline = event_timeline(topology, layout)
     sim = Simulation(layout, ModelParams.from_topology(topology), 7)

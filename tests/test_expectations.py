@@ -52,6 +52,43 @@ source = "planning note"
 kind = "variant_jam_remains"
 variant = "extra_lane"
 source = "planning note"
+
+[[expectations]]
+kind = "event_queue_forms"
+event = "works"
+within_min = 5.0
+source = "works plan"
+
+[[expectations]]
+kind = "event_queue_clears"
+event = "incident"
+variant = "incident"
+within_min = 20.0
+source = "incident review"
+
+[[expectations]]
+kind = "event_tail_reaches"
+event = "works"
+position_m = 100.0
+source = "works plan"
+"""
+
+EVENTS = """
+[[events]]
+kind = "speed_limit"
+name = "works"
+from_m = 200.0
+to_m = 1000.0
+speed_limit_km_h = 40.0
+start_min = 5.0
+end_min = 15.0
+
+[[events]]
+kind = "ramp_closure"
+name = "ramp works"
+ramp = "in"
+start_min = 5.0
+end_min = 15.0
 """
 
 
@@ -63,7 +100,7 @@ def _with(entry: dict) -> dict:
 
 
 def test_every_kind_loads_from_a_file_and_survives_a_run_record(tmp_path):
-    path = write_topology(tmp_path, SMALL_TOLL_TOML + ONE_OF_EACH)
+    path = write_topology(tmp_path, SMALL_TOLL_TOML + EVENTS + ONE_OF_EACH)
     topology = load_topology(path)
     assert [e.kind for e in topology.expectations] == list(KINDS)
     assert topology.expectations[0] == NeverJams(
@@ -73,13 +110,16 @@ def test_every_kind_loads_from_a_file_and_survives_a_run_record(tmp_path):
     assert topology.expectations[3].expected() == "2 ± 1 min"
     assert topology.expectations[4].statement() == "Without the booth nothing jams"
     assert topology.expectations[5].under_variant == "extra_lane"
+    assert topology.expectations[6].statement() == "A queue forms behind works within 5 min"
+    assert topology.expectations[7].under_variant == "incident"
+    assert topology.expectations[8].expected() == "tail at or upstream of 0.1 km"
     # run.json keeps the topology as JSON; reading it back gives the same expectations
     assert topology_from_dict(topology.model_dump(mode="json")) == topology
 
 
 def test_expectations_do_not_change_the_topology_hash(tmp_path):
-    plain = load_topology(write_topology(tmp_path, SMALL_TOLL_TOML, "plain.toml"))
-    expecting = load_topology(write_topology(tmp_path, SMALL_TOLL_TOML + ONE_OF_EACH))
+    plain = load_topology(write_topology(tmp_path, SMALL_TOLL_TOML + EVENTS, "plain.toml"))
+    expecting = load_topology(write_topology(tmp_path, SMALL_TOLL_TOML + EVENTS + ONE_OF_EACH))
     assert plain.sha256() == expecting.sha256()
     assert plain != expecting
 
@@ -152,6 +192,21 @@ def test_a_faulty_entry_is_named_in_one_line(entry, where, message):
     assert text.startswith(f"road.toml: expectations[0].{where}: ")
     assert message in text
     assert "\n" not in text
+
+
+@pytest.mark.parametrize(
+    ("event", "message"),
+    [
+        ("crash", "no event named 'crash' in this topology (named events: 'ramp works')"),
+        ("ramp works", "event 'ramp works' is a ramp_closure: only a lane closure or speed"),
+    ],
+)
+def test_an_event_expectation_must_name_an_event_with_a_queue(tmp_path, event, message):
+    entries = ONE_OF_EACH.replace('event = "works"', f'event = "{event}"', 1)
+    text = SMALL_TOLL_TOML + EVENTS.replace('name = "works"', 'name = ""') + entries
+    with pytest.raises(TopologyError) as caught:
+        load_topology(write_topology(tmp_path, text))
+    assert f"expectations[6].event: {message}" in str(caught.value)
 
 
 def test_a_variant_that_cannot_apply_is_refused():
