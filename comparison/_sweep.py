@@ -34,7 +34,7 @@ from comparison._ensemble import (
 from comparison._jams import JamCriteria
 from mchca._errors import OptionError
 from mchca._output import package_versions, staged_files, write_json
-from mchca._topology import _parse_value
+from mchca._topology import parse_value
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -83,7 +83,7 @@ def combination_name(combination: Mapping[str, str]) -> str:
 
 def _number(raw: str) -> float | str:
     """A varied value as a number where it is one (for the sweep's axes), else text."""
-    value = _parse_value(raw)
+    value = parse_value(raw)
     if isinstance(value, bool) or not isinstance(value, int | float):
         return str(value)
     return float(value)

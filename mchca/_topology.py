@@ -685,29 +685,28 @@ def _sumo_ramp_faults(topo: Topology) -> list[tuple[str, str]]:
     return faults
 
 
-def _sumo_toll_faults(topo: Topology) -> list[tuple[str, str]]:
-    if topo.toll is None:
-        return []
-    capacity, booths = topo.toll.capacity_veh_h, topo.toll.booths
-    if capacity / booths > SUMO_MAX_BOOTH_VEH_H + 1e-9:
-        msg = (
-            f"{capacity:g} veh/h over {booths} booth(s) is more than the SUMO gate's "
+def sumo_toll_fault(capacity_veh_h: float, booths: int) -> str:
+    """Why the SUMO gate cannot give ``capacity_veh_h`` over ``booths`` ('' when it can)."""
+    if capacity_veh_h / booths > SUMO_MAX_BOOTH_VEH_H + 1e-9:
+        return (
+            f"{capacity_veh_h:g} veh/h over {booths} booth(s) is more than the SUMO gate's "
             f"{SUMO_MAX_BOOTH_VEH_H:g} veh/h per booth (one 1 s green + 1 s yellow "
             "release every 2 s); add booths or lower the capacity"
         )
-        return [("toll.capacity_veh_h", msg)]
-    if sumo_gate_rate(capacity, booths) is None:
-        msg = (
-            f"{capacity:g} veh/h cannot be matched within {SUMO_CAPACITY_TOLERANCE:.1%} by a "
-            f"SUMO gate cycle of at most {SUMO_MAX_CYCLE_S} s"
+    if sumo_gate_rate(capacity_veh_h, booths) is None:
+        return (
+            f"{capacity_veh_h:g} veh/h cannot be matched within "
+            f"{SUMO_CAPACITY_TOLERANCE:.1%} by a SUMO gate cycle of at most "
+            f"{SUMO_MAX_CYCLE_S} s"
         )
-        return [("toll.capacity_veh_h", msg)]
-    return []
+    return ""
 
 
 def sumo_twin_faults(topology: Topology) -> list[tuple[str, str]]:
     """What the SUMO twin cannot build of a valid topology, as (entry, message) pairs."""
-    return _sumo_ramp_faults(topology) + _sumo_toll_faults(topology)
+    toll = topology.toll
+    fault = "" if toll is None else sumo_toll_fault(toll.capacity_veh_h, toll.booths)
+    return _sumo_ramp_faults(topology) + ([("toll.capacity_veh_h", fault)] if fault else [])
 
 
 def check_sumo_twin(topology: Topology, source: str = "<topology>") -> None:
@@ -858,7 +857,7 @@ def apply_overrides(
     """
     result: dict[str, Any] = copy.deepcopy(dict(data))
     for key, raw in overrides.items():
-        value = _parse_value(raw)
+        value = parse_value(raw)
         parts = key.split(".")
         node: Any = result
         for depth, part in enumerate(parts):
@@ -912,7 +911,8 @@ def _model_of(annotation: object) -> type[BaseModel] | None:
     return None
 
 
-def _parse_value(raw: str) -> object:
+def parse_value(raw: str) -> object:
+    """A ``--set`` value as TOML reads it (a number, boolean, list...), else the text."""
     try:
         return tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:

@@ -189,10 +189,7 @@ def _fmt(value: float) -> str:
 
 def _routes(root: ET.Element, topology: Topology, layout: Layout) -> None:
     """Add the entrance's route choice (off-ramps by share, else the end), on-ramp routes."""
-    off_total = sum(r.share for r in topology.off_ramps)
-    if off_total > 1 + 1e-9:
-        msg = f"off_ramps: the shares add up to {off_total:g} > 1 of the main inflow"
-        raise OptionError(msg)
+    off_total = sum(r.share for r in topology.off_ramps)  # <= 1: checked by road_layout
     routes = ET.SubElement(root, "routeDistribution", {"id": "from_entrance"})
     choices = [("entrance_to_end", layout.main_route(), max(0.0, 1.0 - off_total))]
     for ramp in layout.off_ramps:

@@ -24,12 +24,12 @@ import itertools
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from fractions import Fraction
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 from mchca import _units
 from mchca._errors import OptionError
+from mchca._topology import check_sumo_twin, sumo_gate_rate, sumo_toll_fault
 from sumo_net._binaries import run_tool
 from sumo_net._events import event_split_points
 
@@ -49,12 +49,6 @@ MAX_EDGE_M = 1000.0
 """Longest main edge (m). Longer stretches are split: SUMO looks for leaders and followers
 on the neighbouring lanes by scanning a lane's vehicles, so long, crowded edges cost time
 that grows with the square of their vehicles."""
-
-MAX_CYCLE_S = 3600
-"""Longest toll-gate cycle tried when matching the capacity with whole-second phases (s)."""
-
-CAPACITY_TOLERANCE = 1e-3
-"""Largest relative error allowed between the gate's capacity and the topology's."""
 
 TOLL_TLS_ID = "toll"
 EXIT_EDGE_ID = "exit"
@@ -182,25 +176,17 @@ def toll_gate(capacity_veh_h: float, booths: int) -> TollGate:
     """Build the static gate program whose capacity is ``capacity_veh_h`` (veh/h, all booths).
 
     Releases per second per booth lane, rho = capacity / (3600 booths), is approximated by
-    a fraction k / C with whole seconds C <= MAX_CYCLE_S; each release takes 2 s (green
-    and yellow), so rho may be at most 1/2 (1800 veh/h per booth).
+    a fraction k / C with whole seconds C <= 3600 (:func:`mchca._topology.sumo_gate_rate`);
+    each release takes 2 s (green and yellow), so rho may be at most 1/2 (1800 veh/h per
+    booth). The topology's SUMO-twin check refuses what cannot be matched, with this
+    function's message.
     """
-    per_lane_per_s = capacity_veh_h / (3600.0 * booths)
-    if per_lane_per_s > 0.5 + 1e-12:
-        msg = (
-            f"toll.capacity_veh_h: {capacity_veh_h:g} veh/h over {booths} booth(s) is more "
-            "than the SUMO gate's 1800 veh/h per booth (one 1 s green + 1 s yellow release "
-            "every 2 s); add booths or lower the capacity"
-        )
+    rate = sumo_gate_rate(capacity_veh_h, booths)
+    fault = sumo_toll_fault(capacity_veh_h, booths)
+    if rate is None or fault:
+        msg = f"toll.capacity_veh_h: {fault}"
         raise OptionError(msg)
-    rate = Fraction(per_lane_per_s).limit_denominator(MAX_CYCLE_S)
     releases, cycle = rate.numerator, rate.denominator
-    if releases == 0 or abs(float(rate) / per_lane_per_s - 1) > CAPACITY_TOLERANCE:
-        msg = (
-            f"toll.capacity_veh_h: {capacity_veh_h:g} veh/h cannot be matched within "
-            f"{CAPACITY_TOLERANCE:.1%} by a gate cycle of at most {MAX_CYCLE_S} s"
-        )
-        raise OptionError(msg)
     red_total = cycle - 2 * releases
     # Spread the red time as evenly as possible over the releases (Bresenham).
     reds = tuple(
@@ -229,41 +215,18 @@ def _section_speed_m_s(topology: Topology, position_m: float) -> tuple[float, st
 
 
 def _aux_stretches(topology: Topology) -> list[tuple[float, float, AuxKind, int]]:
-    """List the auxiliary-lane stretches (start m, end m, kind, ramp index), checked."""
+    """List the auxiliary-lane stretches (start m, end m, kind, ramp index), sorted.
+
+    The topology's SUMO-twin check (:func:`mchca._topology.check_sumo_twin`, run by
+    :func:`road_layout`) has made sure they are on lane 0, end before the plaza and the
+    road end, and do not overlap.
+    """
     stretches: list[tuple[float, float, AuxKind, int]] = []
     for kind, ramps in (("on", topology.on_ramps), ("off", topology.off_ramps)):
         for i, ramp in enumerate(ramps):
-            entry = f"{kind}_ramps[{i}] ({ramp.id!r})"
-            if ramp.lane != 0:
-                msg = (
-                    f"{entry}: lane = {ramp.lane}: the SUMO twin builds ramps only on the "
-                    "rightmost lane; set lane = 0 or leave this study to the CA"
-                )
-                raise OptionError(msg)
             end = ramp.position_m + ramp.length_m
-            if end > topology.road.length_m - 1e-6:
-                msg = (
-                    f"{entry}: the ramp ends at the road end ({topology.road.length_m:g} m); "
-                    "the SUMO twin needs some road after it: move it upstream"
-                )
-                raise OptionError(msg)
-            plaza = topology.sections[-1].start_m
-            if topology.toll is not None and end > plaza + 1e-6:
-                msg = (
-                    f"{entry}: the ramp reaches into the toll plaza (the last section, from "
-                    f"{plaza:g} m); the SUMO twin needs it to end before the plaza"
-                )
-                raise OptionError(msg)
             stretches.append((ramp.position_m, end, kind, i))  # type: ignore[arg-type]
-    stretches.sort()
-    for (s0, e0, k0, i0), (s1, _e1, k1, i1) in itertools.pairwise(stretches):
-        if s1 < e0 - 1e-6:
-            msg = (
-                f"{k0}_ramps[{i0}] and {k1}_ramps[{i1}]: their auxiliary lanes overlap "
-                f"({s0:g}-{e0:g} m and from {s1:g} m); the SUMO twin needs them apart"
-            )
-            raise OptionError(msg)
-    return stretches
+    return sorted(stretches)
 
 
 def _split_long(points: list[float], max_edge_m: float) -> list[float]:
@@ -281,7 +244,10 @@ def road_layout(topology: Topology, max_edge_m: float = MAX_EDGE_M) -> Layout:
 
     Edges break at every section boundary, at both ends of every auxiliary lane and of
     every event's range, and wherever else an edge would be longer than ``max_edge_m``.
+    A topology the SUMO twin cannot build raises a :class:`~mchca.TopologyError` first
+    (the check of ``load_topology(..., sumo_twin=True)``, for topologies made in code).
     """
+    check_sumo_twin(topology)
     stretches = _aux_stretches(topology)
     cuts = {0.0, topology.road.length_m}
     cuts.update(s.start_m for s in topology.sections)

@@ -11,7 +11,7 @@ import sumolib
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mchca import OptionError, SumoError, Topology, topology_from_dict
+from mchca import OptionError, SumoError, Topology, TopologyError, topology_from_dict
 from sumo_net import build_network, detector_plans, road_layout, sumo_binary, toll_gate
 from sumo_net._binaries import run_tool
 from sumo_net._network import EXIT_EDGE_ID, MAX_EDGE_M, TOLL_TLS_ID
@@ -219,14 +219,15 @@ def test_gate_refuses_more_than_one_release_per_two_seconds() -> None:
 def test_a_ramp_on_another_lane_is_refused_clearly(tmp_path: Path) -> None:
     data = _road()
     data["on_ramps"][0]["lane"] = 1
-    with pytest.raises(OptionError, match=r"lane = 1.*set lane = 0"):
+    with pytest.raises(TopologyError, match=r"on_ramps\[0\]\.lane: lane 1: .*set lane = 0"):
         build_network(topology_from_dict(data), tmp_path)
+    assert not list(tmp_path.iterdir())
 
 
 def test_overlapping_auxiliary_lanes_are_refused(tmp_path: Path) -> None:
     data = _road()
     data["off_ramps"][0]["position_m"] = 2150.0
-    with pytest.raises(OptionError, match="overlap"):
+    with pytest.raises(TopologyError, match=r"off_ramps\[0\]\.position_m: .*overlaps"):
         build_network(topology_from_dict(data), tmp_path)
     assert not list(tmp_path.iterdir())
 
