@@ -16,7 +16,15 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from comparison._ensemble import ensemble_table, quantile_band
-from comparison._report import ReportFigure, Section, Table, _png, render_html
+from comparison._report import (
+    FIGURE_WIDTH_IN,
+    ReportFigure,
+    Section,
+    Table,
+    _png,
+    km,
+    render_html,
+)
 from mchca._plot import source_colour
 
 if TYPE_CHECKING:
@@ -113,7 +121,7 @@ def density_bands_figure(bands: pd.DataFrame) -> Figure:
 def onsets_figure(ensemble: pd.DataFrame) -> Figure:
     """Jam onset per detector: every run as a dot, median and 5-95 % as a bar, per model."""
     order = ensemble.drop_duplicates("detector").sort_values("position_m")["detector"].tolist()
-    fig = Figure(figsize=(8, 0.35 * len(order) + 1.5))
+    fig = Figure(figsize=(FIGURE_WIDTH_IN, 0.35 * len(order) + 1.5))
     ax = fig.subplots()
     models = _models(ensemble)
     for index, model in enumerate(models):
@@ -141,8 +149,11 @@ def onsets_figure(ensemble: pd.DataFrame) -> Figure:
 
 
 def distributions_figure(outcomes: pd.DataFrame, names: Sequence[str]) -> Figure:
-    """Histograms over the runs of each of ``names``, one colour per model."""
-    fig = Figure(figsize=(4 * len(names), 3.2))
+    """Histograms over the runs of each of ``names``, one colour per model.
+
+    The page's width whatever the panels: a narrower figure would be scaled up on the page.
+    """
+    fig = Figure(figsize=(FIGURE_WIDTH_IN, 3.2))
     axes = fig.subplots(1, len(names), squeeze=False)
     for ax, name in zip(axes[0], names, strict=True):
         for model in _models(outcomes):
@@ -197,14 +208,17 @@ def _onset_rows(ensemble: pd.DataFrame) -> pd.DataFrame:
             {
                 "model": model,
                 "detector": detector,
-                "position_m": float(group["position_m"].iloc[0]),
+                "position (km)": km(float(group["position_m"].iloc[0])),
                 "runs jammed": f"{finite.size} of {onsets.size}",
                 "onset median (min)": float(median),
                 "onset p5 (min)": float(p5),
                 "onset p95 (min)": float(p95),
             }
         )
-    return pd.DataFrame(rows).sort_values(["model", "position_m"])
+    order = ensemble.drop_duplicates("detector").set_index("detector")["position_m"]
+    frame = pd.DataFrame(rows)
+    frame["_x"] = frame["detector"].map(order)
+    return frame.sort_values(["model", "_x"]).drop(columns="_x")
 
 
 def write_ensemble_report(
@@ -232,11 +246,6 @@ def write_ensemble_report(
                 "onsets.png", "Jam onset per detector over the seeds", _png(onsets_figure(ensemble))
             ),
             ReportFigure(
-                "front_speeds.png",
-                "Jam front speed over the seeds",
-                _png(distributions_figure(outcomes, ["front_speed_km_h"])),
-            ),
-            ReportFigure(
                 "travel.png",
                 "Travel time and delay over the seeds",
                 _png(
@@ -248,16 +257,25 @@ def write_ensemble_report(
             ),
             ReportFigure(
                 "queues.png",
-                "Longest queue and jam duration over the seeds",
-                _png(distributions_figure(outcomes, ["longest_queue_km", "jam_duration_min"])),
+                "Longest queue, jam duration and front speed over the seeds",
+                _png(
+                    distributions_figure(
+                        outcomes, ["longest_queue_km", "jam_duration_min", "front_speed_km_h"]
+                    )
+                ),
             ),
         ]
+        judged_note = (
+            "share: runs in which it holds among the runs where it can be judged; "
+            "interval: Wilson score, 95 %."
+        )
+        if expectations.empty:
+            judged_note = "The topology states no expectations, so nothing is judged."
         tables = [
             _frame_table(
                 "Expectations judged on the ensemble",
                 expectations.rename(columns={"ci95_low": "95 % low", "ci95_high": "95 % high"}),
-                "share: runs in which it holds among the runs where it can be judged; "
-                "interval: Wilson score, 95 %.",
+                judged_note,
             ),
             _frame_table("Jam onsets", _onset_rows(ensemble), str(summary.get("jam_criteria", ""))),
             _frame_table("Run-level figures", _band_rows(outcomes, list(OUTCOME_LABELS))),

@@ -903,7 +903,8 @@ def _table_html(table: Table, titled: bool) -> str:
         items = "".join(f"<li>{html.escape(f)}</li>" for f in table.footnotes)
         note += f'<ol class="note">{items}</ol>'
     head = f"<h3>{html.escape(table.title)}</h3>" if titled else ""
-    return f"{head}{_rows_html(table.header, table.rows)}{note}"
+    rows = _rows_html(table.header, table.rows) if table.rows else ""  # the note says why
+    return f"{head}{rows}{note}"
 
 
 def render_markdown(title: str, intro: Sequence[str], sections: Sequence[Section]) -> str:
