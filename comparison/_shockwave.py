@@ -48,6 +48,11 @@ AGREE_RELATIVE = 0.2
 measurement, or by at most :data:`AGREE_SIGMAS` combined standard errors."""
 
 AGREE_SIGMAS = 2.0
+TAIL = "queue tail"
+TAIL_SETTLED = "queue tail, settled queue"
+RECOVERY = "recovery"
+"""The waves checked: a tail against the state just behind it and against the settled
+queue, and the recovery."""
 """Combined standard errors allowed between prediction and measurement."""
 
 
@@ -177,7 +182,7 @@ class ShockwaveCheck:
     """One front: the two states, the predicted and the measured speed (km/h, + upstream)."""
 
     wave: str
-    """"queue tail" or "recovery"."""
+    """TAIL, TAIL_SETTLED or RECOVERY."""
     detectors: tuple[str, ...]
     before: TrafficState
     """The state each detector saw before the front passed it (upstream of a tail)."""
@@ -236,13 +241,17 @@ def front_states(
     interval_min: float,
     samples: int = STATE_SAMPLES,
     until_min: Mapping[str, float] | None = None,
+    settled: bool = False,
 ) -> tuple[TrafficState, TrafficState]:
     """(before, after) states at the front's detectors: flow per lane and density.
 
     Before: the ``samples`` intervals ending one interval before each crossing; after:
     the ``samples`` intervals from one interval after it, cut at ``until_min[detector]``
-    (the queue's dissolution, for the state inside it). ``lanes_at(x)`` gives the lanes
-    at a detector, to turn its flow (all lanes) into flow per lane.
+    (the queue's dissolution, for the state inside it). With ``settled``, after is every
+    interval from ``samples + 1`` intervals after the crossing to that cut (or the end of
+    the data): the queue once it has settled, not the state just behind the front.
+    ``lanes_at(x)`` gives the lanes at a detector, to turn its flow (all lanes) into flow
+    per lane.
     """
     before_q: list[float] = []
     before_k: list[float] = []
@@ -258,10 +267,11 @@ def front_states(
         k = rows["density_veh_km_lane"].to_numpy(dtype=float)
         lo, hi = t_cross - (samples + 1) * interval_min, t_cross - interval_min
         before = (t0 >= lo - 1e-9) & (t0 < hi - 1e-9)
-        end = t_cross + (samples + 1) * interval_min
+        start = t_cross + ((samples + 1) if settled else 1) * interval_min
+        end = math.inf if settled else t_cross + (samples + 1) * interval_min
         if until_min is not None and math.isfinite(until_min.get(detector, math.nan)):
             end = min(end, until_min[detector] - interval_min)
-        after = (t0 >= t_cross + interval_min - 1e-9) & (t0 < end - 1e-9)
+        after = (t0 >= start - 1e-9) & (t0 < end - 1e-9)
         before_q.extend(q[before])
         before_k.extend(k[before])
         after_q.extend(q[after])
@@ -281,6 +291,7 @@ def check_front(
     interval_min: float,
     samples: int = STATE_SAMPLES,
     until_min: Mapping[str, float] | None = None,
+    settled: bool = False,
 ) -> ShockwaveCheck:
     """Predict a front's speed from the states on its two sides; set it beside the fit.
 
@@ -290,7 +301,13 @@ def check_front(
     or downstream (a queue shrinking from its tail: "before" is the queue).
     """
     before, after = front_states(
-        table, front, lanes_at, interval_min=interval_min, samples=samples, until_min=until_min
+        table,
+        front,
+        lanes_at,
+        interval_min=interval_min,
+        samples=samples,
+        until_min=until_min,
+        settled=settled,
     )
     speed, speed_se = predicted_speed(before, after)
     return ShockwaveCheck(
@@ -307,9 +324,13 @@ def queue_checks(
     interval_min: float,
     samples: int = STATE_SAMPLES,
 ) -> list[ShockwaveCheck]:
-    """The tail check of a queue and, where it dissolves, its recovery check.
+    """The tail checks of a queue and, where it dissolves, its recovery check.
 
-    ``jams`` is the source's per-detector jam table (onsets and dissolutions).
+    Two tail checks: with the queue's state just behind the front (the jump condition
+    proper) and with the settled queue (:func:`front_states`, ``settled``). They differ
+    where a queue keeps compressing after its tail has passed: a model whose jam relaxes
+    slowly to its discharge state. ``jams`` is the source's per-detector jam table
+    (onsets and dissolutions).
     """
     if len(tail.detectors) < 2:  # noqa: PLR2004 - a front needs two detectors
         return []
@@ -321,11 +342,13 @@ def queue_checks(
             table,
             tail,
             lanes_at,
-            wave="queue tail",
+            wave=wave,
             interval_min=interval_min,
             samples=samples,
             until_min=dissolution,
+            settled=settled,
         )
+        for wave, settled in ((TAIL, False), (TAIL_SETTLED, True))
     ]
     recovery = tail.recovery(jams, interval_min)
     if recovery is not None:
@@ -334,7 +357,7 @@ def queue_checks(
                 table,
                 recovery,
                 lanes_at,
-                wave="recovery",
+                wave=RECOVERY,
                 interval_min=interval_min,
                 samples=samples,
             )

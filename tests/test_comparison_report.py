@@ -244,19 +244,15 @@ def test_the_report_sets_each_queue_front_beside_its_shock_wave_prediction():
     table = shockwave_table(analysis)
     assert table is not None
     rows = [dict(zip(table.header, row, strict=True)) for row in table.rows]
+    waves = ("queue tail", "queue tail, settled queue", "recovery")
     assert [(r["source"], r["wave"]) for r in rows] == [
-        ("ca", "queue tail"),
-        ("ca", "recovery"),
-        ("sumo", "queue tail"),
-        ("sumo", "recovery"),
+        (s, w) for s in ("ca", "sumo") for w in waves
     ]
     # theory: tail (1500 - 1000) / (70 - 20) = 10 km/h, recovery (1800 - 1000) / (70 - 28)
     tail, recovery = 10.0, 800.0 / 42.0
     for row in rows:
         predicted = float(str(row["predicted (km/h)"]).split(" ± ")[0])
-        assert predicted == pytest.approx(
-            tail if row["wave"] == "queue tail" else recovery, rel=0.1
-        )
+        assert predicted == pytest.approx(recovery if row["wave"] == "recovery" else tail, rel=0.1)
         assert row["verdict"] == "agree within errors"
     section = next(s for s in build_sections(analysis) if s.title == "Shock waves")
     assert section.lines == ("Every front with enough data agrees with its shock-wave prediction.",)

@@ -65,7 +65,10 @@ def _table(**kw: float) -> pd.DataFrame:
 
 
 def test_the_states_either_side_of_the_tail_are_the_queue_and_the_arriving_traffic() -> None:
-    tail, _ = _checks(_table())
+    tail, settled, _ = _checks(_table())
+    assert settled.wave == "queue tail, settled queue"
+    assert settled.after.flow_veh_h_lane == pytest.approx(QUEUED[0])
+    assert settled.after.samples > tail.after.samples  # the whole jammed period
     assert tail.before.flow_veh_h_lane == pytest.approx(ARRIVING[0])
     assert tail.before.density_veh_km_lane == pytest.approx(ARRIVING[1])
     assert tail.after.flow_veh_h_lane == pytest.approx(QUEUED[0])
@@ -73,7 +76,7 @@ def test_the_states_either_side_of_the_tail_are_the_queue_and_the_arriving_traff
 
 
 def test_the_predicted_tail_speed_is_the_theory_and_the_fit_finds_it() -> None:
-    tail, _ = _checks(_table())
+    tail, _, _ = _checks(_table())
     exact = _theory(ARRIVING, QUEUED)
     assert tail.predicted_km_h == pytest.approx(exact)
     assert tail.measured_km_h == pytest.approx(exact, rel=0.02)
@@ -82,7 +85,7 @@ def test_the_predicted_tail_speed_is_the_theory_and_the_fit_finds_it() -> None:
 
 
 def test_the_recovery_wave_after_the_bottleneck_goes_is_predicted_too() -> None:
-    _, recovery = _checks(_table())
+    _, _, recovery = _checks(_table())
     exact = _theory(QUEUED, DISCHARGE)
     assert recovery.wave == "recovery"
     assert recovery.before.density_veh_km_lane == pytest.approx(QUEUED[1])
@@ -93,7 +96,7 @@ def test_the_recovery_wave_after_the_bottleneck_goes_is_predicted_too() -> None:
 
 
 def test_flow_per_lane_uses_the_lanes_so_a_wrong_count_breaks_the_agreement() -> None:
-    tail, _ = _checks(_table(), lanes=1)  # flows read as twice what they are per lane
+    tail, _, _ = _checks(_table(), lanes=1)  # flows read as twice what they are per lane
     assert tail.predicted_km_h == pytest.approx(2 * _theory(ARRIVING, QUEUED))
     assert not tail.agrees
 
@@ -119,6 +122,23 @@ def test_a_front_that_does_not_match_its_states_is_flagged() -> None:
     assert "DISAGREE" in shockwave_rows({("s", "q"): [check]})[0]["verdict"]
 
 
+def test_a_queue_that_settles_slowly_fails_the_jump_condition_but_not_the_settled_one() -> None:
+    # behind the tail the queue first carries the arriving flow at the queue's density
+    # (it is still compressing), then settles: the front moves as the settled states say
+    table = _table()
+    aligned = align({"s": table})
+    onsets = detector_jams(aligned, "s", JamCriteria()).set_index("detector")["onset_min"]
+    crossing = table["detector"].map(onsets)
+    behind = (table["t_start_min"] >= crossing + 1.0) & (table["t_start_min"] < crossing + 4.0)
+    table.loc[behind, "flow_veh_h"] = ARRIVING[0] * LANES
+    table.loc[behind, "speed_km_h"] = ARRIVING[0] / QUEUED[1]
+    tail, settled, _ = _checks(table)
+    assert tail.predicted_km_h == pytest.approx(0.0, abs=0.5)
+    assert not tail.agrees
+    assert settled.predicted_km_h == pytest.approx(_theory(ARRIVING, QUEUED), rel=0.05)
+    assert settled.agrees
+
+
 def test_the_prediction_error_grows_with_noisy_states() -> None:
     up = TrafficState(1500.0, 30.0, 20.0, 1.0, 10)
     down = TrafficState(1000.0, 30.0, 70.0, 2.0, 10)
@@ -133,7 +153,7 @@ def test_the_prediction_error_grows_with_noisy_states() -> None:
 def test_report_rows_render_in_markdown_and_html() -> None:
     checks = _checks(_table())
     rows = shockwave_rows({("CA", "closure"): checks})
-    assert [r["wave"] for r in rows] == ["queue tail", "recovery"]
+    assert [r["wave"] for r in rows] == ["queue tail", "queue tail, settled queue", "recovery"]
     markdown = rows_markdown(rows)
     assert markdown.count("\n") == 2 + len(rows)
     assert "| CA | closure | queue tail |" in markdown
@@ -182,10 +202,8 @@ def test_report_rows_come_in_one_call_for_every_source() -> None:
     jams = {s: detector_jams(aligned, s, JamCriteria()) for s in aligned.sources}
     tails = {s: {"main queue": _tail(jams[s], aligned.interval_min)} for s in aligned.sources}
     rows = report_rows(aligned, jams, tails, None)
+    waves = ("queue tail", "queue tail, settled queue", "recovery")
     assert [(r["source"], r["wave"]) for r in rows] == [
-        ("CA", "queue tail"),
-        ("CA", "recovery"),
-        ("SUMO", "queue tail"),
-        ("SUMO", "recovery"),
+        (s, w) for s in ("CA", "SUMO") for w in waves
     ]
     assert all(r["verdict"] == "agree within errors" for r in rows)
