@@ -327,10 +327,10 @@ def measure(entry: Expectation, view: SourceView) -> Check:
 def evaluate(entry: Expectation, view: SourceView) -> Verdict:
     """Measure the expectation's figure in ``view`` and judge whether it holds there."""
     measured, holds, value = measure(entry, view)
+    if entry.under_variant != view.variant:  # about another road, measurable or not
+        return Verdict(measured, NOT_APPLICABLE, value)
     if holds is None:
         return Verdict(measured, NOT_MEASURABLE, value)
-    if entry.under_variant != view.variant:
-        return Verdict(measured, NOT_APPLICABLE, value)
     return Verdict(measured, HOLDS if holds else FAILS, value)
 
 

@@ -14,7 +14,6 @@ from comparison._claims import (
     FAILS,
     HOLDS,
     NOT_APPLICABLE,
-    NOT_MEASURABLE,
     demand_delay_min,
     scheduled_inflow,
 )
@@ -33,7 +32,16 @@ TODAYS_CLAIMS = (
     "Extra lanes do not remove the jam",
 )
 """The claims the suite checked in code before they moved into mexico_cuernavaca.toml."""
-VARIANT_CLAIMS = {TODAYS_CLAIMS[5]: "no_toll", TODAYS_CLAIMS[6]: "extra_lane"}
+INCIDENT_CLAIMS = (
+    "Under incident a queue forms behind the closure while it lasts",
+    "Under incident the closure's queue is gone within 30 min of the lanes reopening",
+)
+"""What the incident variant is built to show (the project's design, not the paper's)."""
+VARIANT_CLAIMS = {
+    TODAYS_CLAIMS[5]: "no_toll",
+    TODAYS_CLAIMS[6]: "extra_lane",
+    **dict.fromkeys(INCIDENT_CLAIMS, "incident"),
+}
 
 
 @pytest.fixture(scope="module")
@@ -62,11 +70,14 @@ def _source(name, table, topology, variant=None):
 
 
 def test_the_default_topology_carries_the_same_claims_as_before(topology):
-    assert tuple(e.statement() for e in topology.expectations) == TODAYS_CLAIMS
+    claims = (*TODAYS_CLAIMS, *INCIDENT_CLAIMS)
+    assert tuple(e.statement() for e in topology.expectations) == claims
     assert {e.statement(): e.under_variant for e in topology.expectations} == {
-        text: VARIANT_CLAIMS.get(text) for text in TODAYS_CLAIMS
+        text: VARIANT_CLAIMS.get(text) for text in claims
     }
-    assert all(e.source.startswith("[paper]") for e in topology.expectations)
+    sources = {e.statement(): e.source for e in topology.expectations}
+    assert all(sources[c].startswith("[paper]") for c in TODAYS_CLAIMS)
+    assert all(sources[c].startswith("[mchca]") for c in INCIDENT_CLAIMS)
 
 
 def test_paper_like_source_satisfies_the_default_claims(topology):
@@ -83,8 +94,8 @@ def test_paper_like_source_satisfies_the_default_claims(topology):
     verdicts = dict(
         zip(analysis.claims["claim"], analysis.claims["paperlike_verdict"], strict=True)
     )
-    assert list(analysis.claims["claim"]) == list(TODAYS_CLAIMS)
-    for text in TODAYS_CLAIMS:
+    assert list(analysis.claims["claim"]) == [*TODAYS_CLAIMS, *INCIDENT_CLAIMS]
+    for text in (*TODAYS_CLAIMS, *INCIDENT_CLAIMS):
         expected = NOT_APPLICABLE if text in VARIANT_CLAIMS else HOLDS
         assert verdicts[text] == expected, text
     measured = dict(
@@ -283,11 +294,11 @@ def test_a_closure_queue_forms_reaches_back_and_clears_as_its_expectations_say(c
     assert "furthest jammed detector at 2375 m" in measured[3]
 
 
-def test_an_event_the_road_lacks_is_not_measurable_there(closure_claims):
+def test_an_event_of_a_variant_is_not_judged_on_the_road_as_given(closure_claims):
     # the incident is what the variant adds: this road (as given) does not have it
     last = closure_claims.iloc[-1]
     assert last["scenario"] == "variant incident"
-    assert last["ca_verdict"] == NOT_MEASURABLE
+    assert last["ca_verdict"] == NOT_APPLICABLE
     assert last["ca_measured"] == "no event 'incident' on this road"
 
 

@@ -221,7 +221,7 @@ def test_a_variant_that_cannot_apply_is_refused():
 def test_topology_check_prints_the_expectations(capsys):
     assert main(["topology", "check", str(packaged_topology_path("mexico_cuernavaca.toml"))]) == 0
     out = capsys.readouterr().out
-    assert "expectations: 7" in out
+    assert "expectations: 9" in out
     assert (
         "D17 is free before minute 135 and jammed by minute 140 [onset_window, as given; "
         "expected: onset 130-140 min]" in out
