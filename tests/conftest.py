@@ -78,6 +78,15 @@ inflow_veh_h = 1600.0
 """
 
 
+CLOSURE = {
+    "kind": "lane_closure",
+    "lanes": [1],
+    "from_m": 3000.0,
+    "to_m": 3200.0,
+    "start_min": 5.0,
+    "end_min": 15.0,
+}
+"""The closure road's closure: lane 1 of 2 over 3000-3200 m from 5 to 15 min."""
 UPSTREAM = ("U1", "U2", "U3")
 """The closure road's detectors 125, 375 and 625 m before its closure at 3000 m."""
 

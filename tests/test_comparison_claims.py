@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import closure_road
+from conftest import CLOSURE, closure_road
 
 from comparison import JamCriteria, analyse
 from comparison._align import Source, check_table, source_from_record
@@ -256,15 +256,7 @@ def test_slowing_at_the_booths_alone_is_not_a_jam_that_remains(topology):
     assert row["wide_measured"] == "D18 slow from the start"
 
 
-CRASH = {
-    "kind": "lane_closure",
-    "name": "crash",
-    "lanes": [1],
-    "from_m": 3000.0,
-    "to_m": 3200.0,
-    "start_min": 5.0,
-    "end_min": 15.0,
-}
+CRASH = {**CLOSURE, "name": "crash"}
 EVENT_EXPECTATIONS = (
     {"kind": "event_queue_forms", "event": "crash", "within_min": 5.0, "source": "s"},
     {"kind": "event_queue_clears", "event": "crash", "within_min": 10.0, "source": "s"},

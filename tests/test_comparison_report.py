@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 
 import pandas as pd
 import pytest
-from conftest import closure_road
+from conftest import CLOSURE, closure_road
 
 from comparison import analyse, report_from_sources
 from comparison._align import Source, check_table
@@ -266,15 +266,7 @@ def test_a_source_without_queues_has_no_shock_wave_section():
 
 
 def test_the_space_time_figure_boxes_the_roads_events():
-    crash = {
-        "kind": "lane_closure",
-        "name": "crash",
-        "lanes": [1],
-        "from_m": 3000.0,
-        "to_m": 3200.0,
-        "start_min": 5.0,
-        "end_min": 15.0,
-    }
+    crash = {**CLOSURE, "name": "crash"}
     with_event = analyse([_lwr_source("ca", 10.0, closure_road([crash]))])
     without = analyse([_lwr_source("ca", 10.0, closure_road([]))])
     boxed = next(s for s in build_sections(with_event) if s.title == "Speed in space and time")

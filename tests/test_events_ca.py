@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import UPSTREAM, closure_road
+from conftest import CLOSURE, UPSTREAM, closure_road
 
 from mchca import ModelParams, RoadLayout, Simulation, run_study
 from mchca._events import event_timeline
@@ -16,14 +16,6 @@ from mchca._study import _Recorder
 from mchca._travel import TRAVEL_CSV
 from mchca._units import min_to_steps, veh_h_to_veh_per_step
 
-CLOSURE = {
-    "kind": "lane_closure",
-    "lanes": [1],
-    "from_m": 3000.0,
-    "to_m": 3200.0,
-    "start_min": 5.0,
-    "end_min": 15.0,
-}
 ON_CLOSED = {"kind": "ramp_closure", "ramp": "in", "start_min": 2.0, "end_min": 8.0}
 OFF_CLOSED = {"kind": "ramp_closure", "ramp": "out", "start_min": 10.0, "end_min": 20.0}
 TOPOLOGY = closure_road([CLOSURE, ON_CLOSED, OFF_CLOSED])
