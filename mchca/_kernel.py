@@ -276,9 +276,16 @@ def ring_advance(
 #
 # Vehicle state, per lane l, entries 0..n[l]-1 ordered downstream first: the arrays
 # pos, vel, typ and vid, each indexed by (lane, entry).
+#
+# The open-road functions are compiled with ``_nrt=False`` (numba's reference counting
+# off): they allocate nothing and only borrow the caller's arrays, and with counting on
+# every call increfs and decrefs each of its ~45 array arguments (an atomic operation
+# and a call each). That was 1.4 us of every step, empty road or not: 2/3 of the toll
+# calibration's time (one booth lane of 40 cells, 1.7 us -> 0.33 us per empty step).
+# A function here that must allocate (np.empty, a slice copy) fails to compile, loudly.
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _insert_at(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -306,7 +313,7 @@ def _insert_at(
     n[lane] = m + 1
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _remove_at(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -346,7 +353,7 @@ def _log_trip(
     n_log[0] = row + 1
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _gap_ahead(
     pos: np.ndarray,
     n: np.ndarray,
@@ -369,7 +376,7 @@ def _gap_ahead(
     return d
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def ramps(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -453,7 +460,7 @@ def ramps(
         counters[INSERTED_RAMPS] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def lane_changes(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -667,7 +674,7 @@ def _merge_start(
     )
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _merged_tail(
     pos: np.ndarray,
     n: np.ndarray,
@@ -751,7 +758,7 @@ ENTRY_ID = 7
 LANE_ROWS = 8
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def place_entries(
     pos: np.ndarray,
     n: np.ndarray,
@@ -803,7 +810,7 @@ def place_entries(
         next_id[0] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def movement(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -1043,7 +1050,7 @@ def movement(
     counters[STEPS] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def advance_road(
     steps: int,
     pos: np.ndarray,
@@ -1150,8 +1157,8 @@ def advance_road(
         cur_vid, nxt_vid = nxt_vid, cur_vid
     if steps % 2 == 1:  # the state is in the spare set: one copy per call, not per step
         for lane in range(n.shape[0]):
-            m = n[lane]
-            pos[lane, :m] = cur_pos[lane, :m]
-            vel[lane, :m] = cur_vel[lane, :m]
-            typ[lane, :m] = cur_typ[lane, :m]
-            vid[lane, :m] = cur_vid[lane, :m]
+            for k in range(n[lane]):
+                pos[lane, k] = cur_pos[lane, k]
+                vel[lane, k] = cur_vel[lane, k]
+                typ[lane, k] = cur_typ[lane, k]
+                vid[lane, k] = cur_vid[lane, k]
