@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from llvmlite import ir  # type: ignore[import-untyped]  # llvmlite ships no stubs
-from numba import njit, types, uint64
+from numba import njit, types, uint64, uintp
 from numba.core import cgutils
 from numba.extending import intrinsic
 
@@ -116,6 +116,20 @@ def _cycle_counter_intrinsic(typingctx: Any) -> Any:  # noqa: ARG001 - numba's i
 
 _cycle_counter = cast("Callable[[], int]", _cycle_counter_intrinsic)
 """The intrinsic as compiled code calls it (no arguments)."""
+
+
+@njit(cache=True, inline="always")
+def _u(i: Any) -> Any:
+    """An array index known to be >= 0, as numba's unsigned type.
+
+    numba wraps negative (signed) indices around, a compare and select per access that
+    also keeps the array's shape live (on the stack, reloaded per vehicle, in these
+    register-starved loops); an unsigned index skips it. Used in the per-vehicle loops of
+    the open road: movement 35 -> 29 ns and lane changes 17.7 -> 14.8 ns per update of
+    the default study. Every index so marked is >= 0 by construction (an x < 0 of the
+    mini-system is offset or guarded first); lane indices are left signed (no gain).
+    """
+    return uintp(i)
 
 
 @njit(cache=True, inline="always")
@@ -506,17 +520,17 @@ def lane_changes(
         jl = 0  # pointers: entries 0..j-1 of that lane lie at or ahead of x
         jr = 0
         for k in range(m):
-            target[lane, k] = lane
-            x = pos[lane, k]
+            target[lane, _u(k)] = lane
+            x = pos[lane, _u(k)]
             if x < 0:
                 continue
-            v = vel[lane, k]
-            t = typ[lane, k]
+            v = vel[lane, _u(k)]
+            t = typ[lane, _u(k)]
             if k > 0:
-                ds_own = pos[lane, k - 1] - x - 1 + antic[t, vel[lane, k - 1]]
+                ds_own = pos[lane, _u(k - 1)] - x - 1 + antic[_u(t), _u(vel[lane, _u(k - 1)])]
             else:
                 ds_own = FAR if exit_lane[lane] == 1 else cells - x - 1
-            ds_own = min(ds_own, obstacle[lane, x + 1] - x - 1)
+            ds_own = min(ds_own, obstacle[lane, _u(x + 1)] - x - 1)
             # side 0, right to left: pass a vehicle that makes me brake;
             # side 1, left to right: return when both gaps give three seconds (or stopped)
             for side in range(2):
@@ -528,7 +542,7 @@ def lane_changes(
                     needed = v
                     j = jl
                 else:
-                    if right < 0 or keep_lane[x] == 1:
+                    if right < 0 or keep_lane[_u(x)] == 1:
                         break
                     if v > 0 and ds_own < 3 * v and v <= ds_own:
                         break
@@ -536,29 +550,33 @@ def lane_changes(
                     m_other = m_right
                     needed = 3 * v
                     j = jr
-                if lane_ok[other, x] == 0:
+                if lane_ok[other, _u(x)] == 0:
                     continue
-                while j < m_other and pos[other, j] >= x:
+                while j < m_other and pos[other, _u(j)] >= x:
                     j += 1
                 if side == 0:
                     jl = j
                 else:
                     jr = j
-                if j > 0 and pos[other, j - 1] == x:
+                if j > 0 and pos[other, _u(j - 1)] == x:
                     continue  # the target cell is taken
                 if j > 0:
-                    ds_t = pos[other, j - 1] - x - 1 + antic[t, vel[other, j - 1]]
+                    ds_t = pos[other, _u(j - 1)] - x - 1 + antic[_u(t), _u(vel[other, _u(j - 1)])]
                 else:
                     ds_t = FAR if exit_lane[other] == 1 else cells - x - 1
-                ds_t = min(ds_t, obstacle[other, x + 1] - x - 1)
+                ds_t = min(ds_t, obstacle[other, _u(x + 1)] - x - 1)
                 if v > 0 and ds_t < needed:
                     continue
                 # the follower on the target lane must not have to brake: d_su^s >= v_su
-                if j < m_other and x - pos[other, j] - 1 + antic[typ[other, j], v] < vel[other, j]:
+                if (
+                    j < m_other
+                    and x - pos[other, _u(j)] - 1 + antic[_u(typ[other, _u(j)]), _u(v)]
+                    < vel[other, _u(j)]
+                ):
                     continue
-                target[lane, k] = other
+                target[lane, _u(k)] = other
                 slot = 2 * other + side
-                arrivals[slot, n_arr[slot]] = k
+                arrivals[slot, _u(n_arr[slot])] = k
                 n_arr[slot] += 1
                 break
     changes_left = 0
@@ -574,16 +592,16 @@ def lane_changes(
             continue
         ia = 0
         for ib in range(n_arr[b]):
-            xb = pos[lane + 1, arrivals[b, ib]]
-            while ia < n_arr[a] and pos[lane - 1, arrivals[a, ia]] > xb:
+            xb = pos[lane + 1, _u(arrivals[b, _u(ib)])]
+            while ia < n_arr[a] and pos[lane - 1, _u(arrivals[a, _u(ia)])] > xb:
                 ia += 1
-            if ia < n_arr[a] and pos[lane - 1, arrivals[a, ia]] == xb:
+            if ia < n_arr[a] and pos[lane - 1, _u(arrivals[a, _u(ia)])] == xb:
                 counters[CONFLICTS] += 1
                 if overtaker_first == 1:
-                    target[lane + 1, arrivals[b, ib]] = lane + 1
+                    target[lane + 1, _u(arrivals[b, _u(ib)])] = lane + 1
                     changes_right -= 1
                 else:
-                    target[lane - 1, arrivals[a, ia]] = lane - 1
+                    target[lane - 1, _u(arrivals[a, _u(ia)])] = lane - 1
                     changes_left -= 1
     counters[CHANGES_LEFT] += changes_left
     counters[CHANGES_RIGHT] += changes_right
@@ -605,7 +623,7 @@ def _next_arrival(
 ) -> int:
     """Index of the next arrival in ``slot`` from ``start`` that was not cancelled."""
     i = start
-    while i < n_arr[slot] and target[src, arrivals[slot, i]] != lane:
+    while i < n_arr[slot] and target[src, _u(arrivals[slot, _u(i)])] != lane:
         i += 1
     return i
 
@@ -641,18 +659,18 @@ def _merge_next(
     from the right (slot 2 lane, pointer ``ia``) and from the left (slot 2 lane + 1,
     ``ib``). Returns (source lane, index there, ks, ia, ib); source -1 when all are used.
     """
-    xs = pos[lane, ks] if ks < m else NONE
+    xs = pos[lane, _u(ks)] if ks < m else NONE
     a = 2 * lane
-    xa = pos[lane - 1, arrivals[a, ia]] if ia < n_arr[a] else NONE
-    xb = pos[lane + 1, arrivals[a + 1, ib]] if ib < n_arr[a + 1] else NONE
+    xa = pos[lane - 1, _u(arrivals[a, _u(ia)])] if ia < n_arr[a] else NONE
+    xb = pos[lane + 1, _u(arrivals[a + 1, _u(ib)])] if ib < n_arr[a + 1] else NONE
     if xs > xa and xs > xb:
         return lane, ks, _next_stayer(target, lane, ks + 1, m, changes), ia, ib
     if xa > xb:
         nxt = _next_arrival(arrivals, n_arr, target, a, ia + 1, lane - 1, lane)
-        return lane - 1, arrivals[a, ia], ks, nxt, ib
+        return lane - 1, arrivals[a, _u(ia)], ks, nxt, ib
     if xb > NONE:
         nxt = _next_arrival(arrivals, n_arr, target, a + 1, ib + 1, lane + 1, lane)
-        return lane + 1, arrivals[a + 1, ib], ks, ia, nxt
+        return lane + 1, arrivals[a + 1, _u(ib)], ks, ia, nxt
     return -1, 0, ks, ia, ib
 
 
@@ -811,6 +829,53 @@ def place_entries(
 
 
 @njit(cache=True, _nrt=False)
+def _accumulate(
+    out_pos: np.ndarray,
+    out_vel: np.ndarray,
+    lane: int,
+    m: int,
+    det_offset: int,
+    record: int,
+    recorders: tuple[np.ndarray, ...],
+) -> None:
+    """Detector and space-time sums of ``lane``'s ``m`` moved vehicles (see RECORDERS).
+
+    A pass of its own over the lane just written (in cache), not part of the movement
+    loop: there its ten arrays' pointers and shapes took registers the rules need
+    (spilled to the stack and reloaded per vehicle): 1 ns per update.
+    """
+    (
+        det_of_cell,
+        _det_start,  # crossings come from next_det alone
+        next_det,
+        det_occupancy,
+        det_speed_sum,
+        det_crossings,
+        bin_of_cell,
+        st_count,
+        st_speed_sum,
+    ) = recorders[:9]
+    for i in range(m):
+        x_new = out_pos[lane, i]
+        v = out_vel[lane, i]
+        x = x_new - v
+        if record & RECORD_DETECTORS:
+            # crossings of a detector's first cell, and presence in its stretch
+            # (next_det counts the detector starts up to a cell: the starts in
+            # (x, x_new] are those between the two counts, two loads from one line)
+            for dd in range(next_det[_u(x + det_offset)], next_det[_u(x_new + det_offset)]):
+                det_crossings[_u(dd)] += 1
+            dd = det_of_cell[_u(x_new)]
+            if dd >= 0:
+                det_occupancy[_u(dd)] += 1
+                det_speed_sum[_u(dd)] += v
+        if record & RECORD_SPACETIME:
+            b = bin_of_cell[_u(x_new)]
+            st_count[lane, _u(b)] += 1
+            st_speed_sum[lane, _u(b)] += v
+
+
+@njit(cache=True, _nrt=False)
 def movement(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -863,21 +928,7 @@ def movement(
     steps with a vehicle waiting within SATURATION_CELLS of the end and the exits in
     those steps (the saturated outflow).
     """
-    (
-        det_of_cell,
-        _det_start,  # crossings come from next_det alone
-        next_det,
-        det_occupancy,
-        det_speed_sum,
-        det_crossings,
-        bin_of_cell,
-        st_count,
-        st_speed_sum,
-        sat_steps,
-        sat_exits,
-        trip_log,
-        n_trip_log,
-    ) = recorders
+    sat_steps, sat_exits, trip_log, n_trip_log = recorders[-4:]
     lanes = n.shape[0]
     step = counters[STEPS]
     # Right boundary first (before the vehicle update).
@@ -891,7 +942,7 @@ def movement(
             src, k, _, _, _ = _merge_next(
                 pos, target, arrivals, n_arr, changes, lane, n[lane], ks, ia, ib
             )
-            if src >= 0 and pos[src, k] >= cells - SATURATION_CELLS:
+            if src >= 0 and pos[src, _u(k)] >= cells - SATURATION_CELLS:
                 lane_scratch[SATURATED, lane] = 1
                 sat_steps[lane] += 1
     s0, s1, s2, s3 = rs[0], rs[1], rs[2], rs[3]
@@ -913,9 +964,9 @@ def movement(
         a = 2 * lane
         na = n_arr[a]
         nb = n_arr[a + 1]
-        xs = pos[lane, ks] if ks < m else NONE
-        xa = pos[lane - 1, arrivals[a, ia]] if ia < na else NONE
-        xb = pos[lane + 1, arrivals[a + 1, ib]] if ib < nb else NONE
+        xs = pos[lane, _u(ks)] if ks < m else NONE
+        xa = pos[lane - 1, _u(arrivals[a, _u(ia)])] if ia < na else NONE
+        xb = pos[lane + 1, _u(arrivals[a + 1, _u(ib)])] if ib < nb else NONE
         j = 0  # pointer into the left lane (entries 0..j-1 at or ahead of x)
         idx = 0  # position in this lane's merged list
         out = 0
@@ -927,27 +978,27 @@ def movement(
                 src = lane
                 k = ks
                 ks += 1
-                while changes == 1 and ks < m and target[lane, ks] != lane:
+                while changes == 1 and ks < m and target[lane, _u(ks)] != lane:
                     ks += 1
-                xs = pos[lane, ks] if ks < m else NONE
+                xs = pos[lane, _u(ks)] if ks < m else NONE
             elif xa > xb:
                 src = lane - 1
-                k = arrivals[a, ia]
+                k = arrivals[a, _u(ia)]
                 ia = _next_arrival(arrivals, n_arr, target, a, ia + 1, lane - 1, lane)
-                xa = pos[lane - 1, arrivals[a, ia]] if ia < na else NONE
+                xa = pos[lane - 1, _u(arrivals[a, _u(ia)])] if ia < na else NONE
             elif xb > NONE:
                 src = lane + 1
-                k = arrivals[a + 1, ib]
+                k = arrivals[a + 1, _u(ib)]
                 ib = _next_arrival(arrivals, n_arr, target, a + 1, ib + 1, lane + 1, lane)
-                xb = pos[lane + 1, arrivals[a + 1, ib]] if ib < nb else NONE
+                xb = pos[lane + 1, _u(arrivals[a + 1, _u(ib)])] if ib < nb else NONE
             else:
                 src = -1
                 k = 0
             if src >= 0:
-                x = pos[src, k]
-                v_old = vel[src, k]
-                t = typ[src, k]
-                ident = vid[src, k]
+                x = pos[src, _u(k)]
+                v_old = vel[src, _u(k)]
+                t = typ[src, _u(k)]
+                ident = vid[src, _u(k)]
             elif entry == 1:
                 entry = 0
                 x = lane_scratch[ENTRY_X, lane]
@@ -956,44 +1007,44 @@ def movement(
                 ident = lane_scratch[ENTRY_ID, lane]
             else:
                 break
-            limit = vlimit[x] if x >= 0 else vlimit[0]
+            limit = vlimit[_u(x)] if x >= 0 else vlimit[0]
             u, s0, s1, s2, s3 = _accelerate_randomise_s(
-                v_old, min(vmax[t], limit), R, s0, s1, s2, s3
+                v_old, min(vmax[_u(t)], limit), R, s0, s1, s2, s3
             )
             if idx > 0:
                 d = x_pred - x - 1
                 if update == UPDATE_ORDERED:
-                    v = min(u, d + antic[t, v_pred_new])
+                    v = min(u, d + antic[_u(t), _u(v_pred_new)])
                 else:
-                    v = min(u, d + antic[t, v_pred_old])
+                    v = min(u, d + antic[_u(t), _u(v_pred_old)])
                     if v > d + v_pred_new:
                         v = d + v_pred_new
                         counters[CLAMPS] += 1
             else:
                 v = min(u, FAR if free_exit else cells - x - 1)
             if x >= 0:
-                v = min(v, obstacle[lane, x + 1] - x - 1)
+                v = min(v, obstacle[lane, _u(x + 1)] - x - 1)
             else:
                 v = min(v, obstacle[lane, 0] - x - 1)
             if ban_here:
-                while j < m_left and mpos[left, j] >= x:
+                while j < m_left and mpos[left, _u(j)] >= x:
                     j += 1
                 # Every left-lane vehicle at or ahead within reach counts, not only the
                 # nearest: a slow one level with me must not hide a banned one ahead of it
                 # (the issue-12 audit's two violations). New positions keep the lane's
                 # order, so the nearest banned one binds.
                 i = j - 1
-                while i >= 0 and mpos[left, i] <= x + v:
-                    vl = newv[left, i]
+                while i >= 0 and mpos[left, _u(i)] <= x + v:
+                    vl = newv[left, _u(i)]
                     if vl >= ban_min:
-                        allowed = mpos[left, i] + vl - x
+                        allowed = mpos[left, _u(i)] + vl - x
                         if v > allowed:
                             v = allowed
                             counters[BAN_INTERVENTIONS] += 1
                         break
                     i -= 1
-            newv[lane, idx] = v
-            mpos[lane, idx] = x
+            newv[lane, _u(idx)] = v
+            mpos[lane, _u(idx)] = x
             idx += 1
             x_pred = x
             v_pred_old = v_old
@@ -1015,29 +1066,17 @@ def movement(
                 backlog[lane] -= 1
                 inserted += 1
                 _log_trip(trip_log, n_trip_log, TRIP_ENTRY, ident, step, 0, t)
-            if record & RECORD_DETECTORS:
-                # crossings of a detector's first cell, and presence in its stretch
-                # (next_det counts the detector starts up to a cell: the starts in
-                # (x, x_new] are those between the two counts, two loads from one line)
-                for dd in range(next_det[x + det_offset], next_det[x_new + det_offset]):
-                    det_crossings[dd] += 1
-                dd = det_of_cell[x_new]
-                if dd >= 0:
-                    det_occupancy[dd] += 1
-                    det_speed_sum[dd] += v
-            if record & RECORD_SPACETIME:
-                b = bin_of_cell[x_new]
-                st_count[lane, b] += 1
-                st_speed_sum[lane, b] += v
-            out_pos[lane, out] = x_new
-            out_vel[lane, out] = v
-            out_typ[lane, out] = t
-            out_vid[lane, out] = ident
+            out_pos[lane, _u(out)] = x_new
+            out_vel[lane, _u(out)] = v
+            out_typ[lane, _u(out)] = t
+            out_vid[lane, _u(out)] = ident
             out += 1
         # the lane to the right still reads this lane's entries (its arrivals from here)
         # from ``pos``..; only the count moves on
         n[lane] = out
         lane_scratch[MERGED, lane] = idx
+        if record != 0:
+            _accumulate(out_pos, out_vel, lane, out, det_offset, record, recorders)
         updates += idx
     rs[0] = s0
     rs[1] = s1
