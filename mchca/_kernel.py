@@ -767,13 +767,12 @@ def apply_lane_changes(
 # Rows of ``lane_scratch`` (int64, (LANE_ROWS, lanes)).
 BLOCKED = 0  # the exit lane's boundary cell is occupied this step
 SATURATED = 1  # a vehicle waits within SATURATION_CELLS of the end
-MERGED = 2  # vehicles in the lane's movement-time list (newv/mpos rows)
-ENTRY = 3  # 1 if a vehicle enters the lane's mini-system this step; then:
-ENTRY_X = 4
-ENTRY_V = 5
-ENTRY_TYPE = 6
-ENTRY_ID = 7
-LANE_ROWS = 8
+ENTRY = 2  # 1 if a vehicle enters the lane's mini-system this step; then:
+ENTRY_X = 3
+ENTRY_V = 4
+ENTRY_TYPE = 5
+ENTRY_ID = 6
+LANE_ROWS = 7
 
 
 @njit(cache=True, _nrt=False)
@@ -920,8 +919,10 @@ def movement(
     The right boundary cell of each exit lane is occupied with probability q_out; a
     vehicle that can reach it while it is empty leaves. With the overtaking ban, a vehicle
     may not end the step ahead of any vehicle at or ahead of it on the lane to its left
-    that moves at >= ``ban_min`` (their moves are known: lanes go left first; ``mpos`` and
-    ``newv`` keep each lane's start cells and new speeds in merged order).
+    that moves at >= ``ban_min`` (their moves are known: lanes go left first). Each lane
+    lists those of its vehicles, downstream first, for the lane to its right: their start
+    cells in ``mpos`` and new cells in ``newv``, entries 1.. (entry 0: new cell FAR, and
+    after the last a start cell NONE, so a walk along the list needs no bounds checks).
     ``recorders`` holds the accumulators (see RECORDERS): detector occupancy, speed sums
     and crossings (when ``record`` has RECORD_DETECTORS); the space-time grid (with
     RECORD_SPACETIME); and, per exit lane, always, the
@@ -949,6 +950,7 @@ def movement(
     # Counted in locals, stored once: an array element in the loop is a store and a
     # reload per vehicle.
     updates = 0
+    ban_count = 0
     exited = 0
     inserted = 0
     dropped = 0
@@ -956,7 +958,6 @@ def movement(
         m = n[lane]
         left = lane + 1
         ban_here = ban == 1 and left < lanes
-        m_left = lane_scratch[MERGED, left] if left < lanes else 0
         free_exit = exit_lane[lane] == 1 and lane_scratch[BLOCKED, lane] == 0
         saturated = lane_scratch[SATURATED, lane]
         entry = lane_scratch[ENTRY, lane]
@@ -967,7 +968,11 @@ def movement(
         xs = pos[lane, _u(ks)] if ks < m else NONE
         xa = pos[lane - 1, _u(arrivals[a, _u(ia)])] if ia < na else NONE
         xb = pos[lane + 1, _u(arrivals[a + 1, _u(ib)])] if ib < nb else NONE
-        j = 0  # pointer into the left lane (entries 0..j-1 at or ahead of x)
+        jb = 1  # the left lane's list: entries 1..jb-1 start at or ahead of x
+        listed = 0  # this lane's list, for the lane to its right
+        write_ban = ban == 1 and lane > 0
+        if write_ban:
+            newv[lane, 0] = FAR
         idx = 0  # position in this lane's merged list
         out = 0
         x_pred = 0  # the predecessor's cell, old and new speed (idx > 0)
@@ -1027,24 +1032,23 @@ def movement(
             else:
                 v = min(v, obstacle[lane, 0] - x - 1)
             if ban_here:
-                while j < m_left and mpos[left, _u(j)] >= x:
-                    j += 1
-                # Every left-lane vehicle at or ahead within reach counts, not only the
-                # nearest: a slow one level with me must not hide a banned one ahead of it
-                # (the issue-12 audit's two violations). New positions keep the lane's
-                # order, so the nearest banned one binds.
-                i = j - 1
-                while i >= 0 and mpos[left, _u(i)] <= x + v:
-                    vl = newv[left, _u(i)]
-                    if vl >= ban_min:
-                        allowed = mpos[left, _u(i)] + vl - x
-                        if v > allowed:
-                            v = allowed
-                            counters[BAN_INTERVENTIONS] += 1
-                        break
-                    i -= 1
-            newv[lane, _u(idx)] = v
-            mpos[lane, _u(idx)] = x
+                # Every banned left-lane vehicle at or ahead counts, not only the nearest
+                # left vehicle: a slow one level with me must not hide a banned one ahead
+                # of it (the issue-12 audit's two violations). New cells keep the lane's
+                # order, so the nearest banned one binds; one starting beyond x + v ends
+                # beyond it too and does not. Walking a list of the banned ones only,
+                # with sentinels, instead of every left vehicle and then a second walk
+                # for the nearest banned: 28.5 -> N ns per update.
+                while mpos[left, _u(jb)] >= x:
+                    jb += 1
+                allowed = newv[left, _u(jb - 1)] - x
+                if v > allowed:
+                    v = allowed
+                    ban_count += 1
+            if write_ban:  # branch-free append: the slot is kept only if it moves >= ban_min
+                mpos[lane, _u(listed + 1)] = x
+                newv[lane, _u(listed + 1)] = x + v
+                listed += v >= ban_min
             idx += 1
             x_pred = x
             v_pred_old = v_old
@@ -1074,7 +1078,8 @@ def movement(
         # the lane to the right still reads this lane's entries (its arrivals from here)
         # from ``pos``..; only the count moves on
         n[lane] = out
-        lane_scratch[MERGED, lane] = idx
+        if write_ban:
+            mpos[lane, _u(listed + 1)] = NONE
         if record != 0:
             _accumulate(out_pos, out_vel, lane, out, det_offset, record, recorders)
         updates += idx
@@ -1083,6 +1088,7 @@ def movement(
     rs[2] = s2
     rs[3] = s3
     counters[VEHICLE_UPDATES] += updates
+    counters[BAN_INTERVENTIONS] += ban_count
     counters[EXITED_END] += exited
     counters[INSERTED_ENTRANCE] += inserted
     counters[DROPPED_ENTRANCE] += dropped
