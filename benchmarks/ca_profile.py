@@ -11,8 +11,9 @@ How it is measured (one core, compilation cached outside the timing):
   difference between the movement phase of the study as run and of a second, identical
   run with accumulation switched off (no detectors, no space-time grid). Accumulation only
   observes, so both runs make the same moves: the script checks that their counters agree.
-* The toll calibration (runs of one booth lane, cached per capacity) is timed as a whole,
-  with its own vehicle-updates; it is also shown spread over the study's updates.
+* The toll calibration (runs of one booth lane, cached per capacity in memory and on disk)
+  is timed as a whole, from empty caches, with its own vehicle-updates; it is also shown
+  spread over the study's updates.
 * "driver" is the study's wall time outside the kernel (Python loop, detector rows,
   output building).
 
@@ -28,6 +29,7 @@ from __future__ import annotations
 import argparse
 import inspect
 import os
+import tempfile
 import time
 from typing import TYPE_CHECKING, Any
 
@@ -117,6 +119,7 @@ def profile_once(*, accumulate: bool) -> tuple[_Probe, float, dict[str, Any]]:
             probe.bucket = "study"
 
     calibrate_q_out.cache_clear()
+    os.environ["XDG_CACHE_HOME"] = tempfile.mkdtemp()  # the calibration's disk cache, empty
     _model._advance_road = probe  # noqa: SLF001
     _study.calibrate_q_out = calibrate  # type: ignore[assignment]
     try:

@@ -28,15 +28,32 @@ def cache_dir() -> Path | None:
     """The directory numba should cache in, or None where its own choice works."""
     if os.environ.get("NUMBA_CACHE_DIR") or _writable(_PACKAGE_DIR / "__pycache__"):
         return None
-    home_cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    for candidate in (home_cache / "mchca" / "numba", _temp_cache()):
+    return _first_writable(_user_cache() / "numba", _temp_cache())
+
+
+def _user_cache() -> Path:
+    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "mchca"
+
+
+def _temp_cache() -> Path:
+    return Path(tempfile.gettempdir()) / f"mchca-numba-{os.getuid()}"
+
+
+def _first_writable(*candidates: Path) -> Path | None:
+    for candidate in candidates:
         if _writable(candidate):
             return candidate
     return None
 
 
-def _temp_cache() -> Path:
-    return Path(tempfile.gettempdir()) / f"mchca-numba-{os.getuid()}"
+def results_cache_dir(what: str) -> Path | None:
+    """A writable directory for mchca's own cached results ``what`` (e.g. ``"toll"``).
+
+    Beside numba's fallback: ``$XDG_CACHE_HOME`` (or ``~/.cache``) ``/mchca/what``, else
+    one in the temporary directory; None where neither can be written.
+    """
+    temp = Path(tempfile.gettempdir()) / f"mchca-{what}-{os.getuid()}"
+    return _first_writable(_user_cache() / what, temp)
 
 
 def configure() -> None:

@@ -12,7 +12,7 @@ This module does no I/O. Its arrays are built and owned by :mod:`mchca._model`.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any, TypeVar, cast
 
 import numpy as np
 from llvmlite import ir  # type: ignore[import-untyped]  # llvmlite ships no stubs
@@ -298,8 +298,17 @@ def ring_advance(
 # calibration's time (one booth lane of 40 cells, 1.7 us -> 0.33 us per empty step).
 # A function here that must allocate (np.empty, a slice copy) fails to compile, loudly.
 
+_F = TypeVar("_F", bound="Callable[..., Any]")
 
-@njit(cache=True, _nrt=False)
+
+def _borrowing(function: _F) -> _F:
+    """``njit`` for the open-road functions: cached, reference counting off (see above)."""
+    # numba's own switch, missing from its type stubs
+    jit = njit(cache=True, _nrt=False)  # type: ignore[call-overload]
+    return cast("_F", jit(function))
+
+
+@_borrowing
 def _insert_at(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -327,7 +336,7 @@ def _insert_at(
     n[lane] = m + 1
 
 
-@njit(cache=True, _nrt=False)
+@_borrowing
 def _remove_at(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -367,7 +376,7 @@ def _log_trip(
     n_log[0] = row + 1
 
 
-@njit(cache=True, _nrt=False)
+@_borrowing
 def _gap_ahead(
     pos: np.ndarray,
     n: np.ndarray,
@@ -390,7 +399,7 @@ def _gap_ahead(
     return d
 
 
-@njit(cache=True, _nrt=False)
+@_borrowing
 def ramps(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -474,7 +483,7 @@ def ramps(
         counters[INSERTED_RAMPS] += 1
 
 
-@njit(cache=True, _nrt=False)
+@_borrowing
 def lane_changes(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -692,7 +701,7 @@ def _merge_start(
     )
 
 
-@njit(cache=True, _nrt=False)
+@_borrowing
 def _merged_tail(
     pos: np.ndarray,
     n: np.ndarray,
@@ -775,7 +784,7 @@ ENTRY_ID = 6
 LANE_ROWS = 7
 
 
-@njit(cache=True, _nrt=False)
+@_borrowing
 def place_entries(
     pos: np.ndarray,
     n: np.ndarray,
@@ -827,7 +836,7 @@ def place_entries(
         next_id[0] += 1
 
 
-@njit(cache=True, _nrt=False)
+@_borrowing
 def _accumulate(
     out_pos: np.ndarray,
     out_vel: np.ndarray,
@@ -874,7 +883,7 @@ def _accumulate(
             st_speed_sum[lane, _u(b)] += v
 
 
-@njit(cache=True, _nrt=False)
+@_borrowing
 def movement(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -1095,7 +1104,7 @@ def movement(
     counters[STEPS] += 1
 
 
-@njit(cache=True, _nrt=False)
+@_borrowing
 def advance_road(
     steps: int,
     pos: np.ndarray,

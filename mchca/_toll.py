@@ -13,17 +13,32 @@ queues spread over all booths. The right-lane preference would keep them in the 
 lanes, so by default vehicles in the plaza do not return right (option
 ``model.plaza_keep_right = false``); :func:`plaza_outflow` measures what a whole plaza
 discharges, and every run records the saturated outflow its toll actually allowed.
+
+The calibration is a deterministic function of its inputs (common random numbers), about
+0.3 s of every run, so its result is also kept on disk (:func:`_cached_q_out`), keyed by a
+digest of every input and of the code that computes it: a changed kernel, model or this
+module, or another numpy, is a new key. Entries are written atomically; an unreadable one
+is ignored and recomputed. This is a cache of a result, outside the CA core.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mchca import _units
+from mchca import _jit_cache, _kernel, _model, _units
 from mchca._model import ModelParams, RoadLayout, Simulation
+
+if TYPE_CHECKING:
+    from collections.abc import Callable
 
 CALIBRATION_CELLS = 40
 CALIBRATION_WARMUP = 2_000
@@ -52,8 +67,70 @@ def saturated_outflow_per_lane(
     return sim.saturated_outflow_veh_h()
 
 
+TOLL_CACHE = "toll"
+"""Subdirectory of the user's mchca cache (:func:`mchca._jit_cache.results_cache_dir`)."""
+
+
+def _cache_key(capacity_per_lane_veh_h: float, params: ModelParams, vlimit: int) -> str:
+    """Digest of the calibration's inputs, its constants and the code it runs."""
+    digest = hashlib.sha256()
+    inputs = (
+        repr(float(capacity_per_lane_veh_h)),
+        repr(params),
+        int(vlimit),
+        CALIBRATION_CELLS,
+        CALIBRATION_WARMUP,
+        CALIBRATION_STEPS,
+        CALIBRATION_SEED,
+        CALIBRATION_ROUNDS,
+        CALIBRATION_TOLERANCE,
+        np.__version__,
+    )
+    digest.update(repr(inputs).encode())
+    for module in (_kernel, _model, _units):
+        digest.update(Path(str(module.__file__)).read_bytes())
+    digest.update(Path(__file__).read_bytes())
+    return digest.hexdigest()
+
+
+def _cached_q_out(key: str, compute: Callable[[], float]) -> float:
+    """The stored q_out of ``key``, else ``compute()`` stored (where a cache is writable)."""
+    directory = _jit_cache.results_cache_dir(TOLL_CACHE)
+    path = directory / f"{key}.json" if directory is not None else None
+    if path is not None:
+        try:
+            q = json.loads(path.read_text("utf-8"))["q_out"]
+            if isinstance(q, float) and 0.0 <= q <= 1.0:
+                return q
+        except (OSError, ValueError, KeyError, TypeError):
+            pass  # absent or damaged: computed again and rewritten
+    q = compute()
+    if path is not None:
+        try:
+            fd, staging = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+            with os.fdopen(fd, "w", encoding="utf-8") as handle:
+                json.dump({"q_out": q}, handle)
+            Path(staging).replace(path)
+        except OSError:
+            pass  # a full or read-only cache costs the next run a calibration, no more
+    return q
+
+
 @functools.lru_cache(maxsize=64)
 def calibrate_q_out(capacity_per_lane_veh_h: float, params: ModelParams, vlimit: int) -> float:
+    """q_out whose saturated one-lane outflow is ``capacity_per_lane_veh_h`` (disk-cached).
+
+    See :func:`calibrate_q_out_uncached`; the result is kept in the user's cache.
+    """
+    key = _cache_key(capacity_per_lane_veh_h, params, vlimit)
+    return _cached_q_out(
+        key, lambda: calibrate_q_out_uncached(capacity_per_lane_veh_h, params, vlimit)
+    )
+
+
+def calibrate_q_out_uncached(
+    capacity_per_lane_veh_h: float, params: ModelParams, vlimit: int
+) -> float:
     """q_out whose saturated one-lane outflow is ``capacity_per_lane_veh_h``.
 
     The outflow falls smoothly from its free-exit value at q_out = 0 to 0 at q_out = 1, so

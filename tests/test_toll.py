@@ -1,12 +1,14 @@
 """The toll booth realises its capacity: one booth lane, and whole plazas."""
 
+import dataclasses
+import json
 import tomllib
 
 import numpy as np
 import pytest
 from conftest import SMALL_TOLL_TOML
 
-from mchca import ModelParams, RoadLayout, load_topology, topology_from_dict
+from mchca import ModelParams, RoadLayout, _toll, load_topology, topology_from_dict
 from mchca._study import toll_q_out
 from mchca._toll import calibrate_q_out, plaza_outflow, saturated_outflow_per_lane
 
@@ -57,3 +59,31 @@ def test_without_the_plaza_rule_right_lane_preference_starves_booths():
     measured = plaza_outflow(_plaza(topology, 120), params, q_out, seed=4242)
     assert measured < 0.9 * topology.toll.capacity_veh_h
     assert np.isfinite(measured)
+
+
+@pytest.fixture
+def toll_cache(monkeypatch: pytest.MonkeyPatch, tmp_path):
+    """The calibration's disk cache in a fresh directory, the in-memory cache emptied."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    calibrate_q_out.cache_clear()
+    yield tmp_path / "mchca" / _toll.TOLL_CACHE
+    calibrate_q_out.cache_clear()
+
+
+def test_a_stored_calibration_is_the_one_computed(toll_cache):
+    fresh = _toll.calibrate_q_out_uncached(600.0, PAPER, 3)
+    assert calibrate_q_out(600.0, PAPER, 3) == fresh
+    (entry,) = toll_cache.glob("*.json")
+    calibrate_q_out.cache_clear()
+    assert calibrate_q_out(600.0, PAPER, 3) == fresh  # read back, bit for bit
+    entry.write_text('{"q_out": 0.5')  # damaged: ignored, computed again and rewritten
+    calibrate_q_out.cache_clear()
+    assert calibrate_q_out(600.0, PAPER, 3) == fresh
+    assert json.loads(entry.read_text())["q_out"] == fresh
+
+
+def test_other_inputs_are_other_entries(toll_cache):
+    q_600 = calibrate_q_out(600.0, PAPER, 3)
+    q_slow = calibrate_q_out(600.0, dataclasses.replace(PAPER, R=0.3), 3)
+    assert len(list(toll_cache.glob("*.json"))) == 2
+    assert q_slow != q_600
