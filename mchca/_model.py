@@ -208,12 +208,8 @@ class RoadLayout:
         """obstacle[l, x]: first lane-end obstacle cell >= x on lane l (FAR if none)."""
         mask = self._obstacle_mask()
         out = np.full((self.lanes, self.cells + 2), _kernel.FAR, np.int64)
-        for lane in range(self.lanes):
-            nearest = _kernel.FAR
-            for x in range(self.cells - 1, -1, -1):
-                if mask[lane, x]:
-                    nearest = x
-                out[lane, x] = nearest
+        at = np.where(mask, np.arange(self.cells), _kernel.FAR)  # each obstacle's own cell
+        out[:, : self.cells] = np.minimum.accumulate(at[:, ::-1], axis=1)[:, ::-1]
         return out
 
     def detector_lanes(self) -> np.ndarray:
