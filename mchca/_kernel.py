@@ -1047,7 +1047,7 @@ def movement(
                 # order, so the nearest banned one binds; one starting beyond x + v ends
                 # beyond it too and does not. Walking a list of the banned ones only,
                 # with sentinels, instead of every left vehicle and then a second walk
-                # for the nearest banned: 28.5 -> N ns per update.
+                # for the nearest banned: movement 28.5 -> 26.5 ns per update.
                 while mpos[left, _u(jb)] >= x:
                     jb += 1
                 allowed = newv[left, _u(jb - 1)] - x
