@@ -18,6 +18,8 @@ import numpy as np
 from llvmlite import ir  # type: ignore[import-untyped]  # llvmlite ships no stubs
 from numba import njit, types, uint64, uintp
 from numba.core import cgutils
+from numba.cpython.unsafe.numbers import leading_zeros as _ctlz
+from numba.cpython.unsafe.numbers import trailing_zeros as _cttz
 from numba.extending import intrinsic
 
 if TYPE_CHECKING:
@@ -483,6 +485,112 @@ def ramps(
         counters[INSERTED_RAMPS] += 1
 
 
+_trailing_zeros = cast("Callable[[Any], int]", _cttz)
+_leading_zeros = cast("Callable[[Any], int]", _ctlz)
+"""numba's intrinsics (LLVM cttz, ctlz; 64 for a zero word) as compiled code calls them."""
+
+MARK_OFFSET = 128
+"""Cell x is bit x + MARK_OFFSET of a lane's ``occupied`` row: two words before cell 0, so
+look-ups 64 cells behind any cell >= -64 stay in the row."""
+MARK_REACH = 63
+"""Cells ahead of (behind) a vehicle that a look-up in ``occupied`` sees: a gap that wide
+passes every lane-change test whatever is beyond it (3 vmax <= 60, vmax <= 20)."""
+
+
+def lane_marks(lanes: int, cells: int, vmax: int) -> tuple[np.ndarray, np.ndarray]:
+    """Empty ``occupied`` and ``entry_at`` arrays for :func:`_mark_lanes` (per lane).
+
+    Raises ValueError for a top speed whose lane-change gaps (3 vmax) exceed MARK_REACH.
+    """
+    if 3 * vmax > MARK_REACH - 3:
+        msg = f"vmax of {vmax} cells/step: the kernel handles at most 20"
+        raise ValueError(msg)
+    words = (cells + MARK_OFFSET + 2 * 64) // 64 + 1
+    return np.zeros((lanes, words), np.uint64), np.zeros((lanes, cells + 2 * MARK_OFFSET), np.int32)
+
+
+@_borrowing
+def _mark_lanes(pos: np.ndarray, n: np.ndarray, occupied: np.ndarray, entry_at: np.ndarray) -> None:
+    """Mark every vehicle's cell for :func:`lane_changes`' look-ups.
+
+    Bit x + MARK_OFFSET of ``occupied[lane]`` is set, and ``entry_at[lane, x +
+    MARK_OFFSET]`` is its index in the lane's list (stale where the bit is clear).
+    """
+    occupied[:, :] = 0
+    for lane in range(n.shape[0]):
+        for k in range(n[lane]):
+            b = pos[lane, _u(k)] + MARK_OFFSET
+            occupied[lane, _u(b >> 6)] |= uint64(1) << uint64(b & 63)
+            entry_at[lane, _u(b)] = k
+
+
+@njit(cache=True, inline="always")
+def _first_ahead(occupied: np.ndarray, lane: int, b: int) -> int:
+    """Bits from b on: the distance to the first set one (64 if none among the next 64)."""
+    w = b >> 6
+    s = uint64(b & 63)
+    low = occupied[lane, _u(w)] >> s
+    high = (occupied[lane, _u(w + 1)] << uint64(1)) << (uint64(63) - s)  # no shift by 64
+    return int(_trailing_zeros(low | high))
+
+
+@njit(cache=True, inline="always")
+def _first_behind(occupied: np.ndarray, lane: int, b: int) -> int:
+    """Bits from b down: the distance to the first set one (64 if none among the 64)."""
+    w = b >> 6
+    s = uint64(b & 63)
+    high = occupied[lane, _u(w)] << (uint64(63) - s)
+    low = (occupied[lane, _u(w - 1)] >> uint64(1)) >> s
+    return int(_leading_zeros(high | low))
+
+
+@njit(cache=True, inline="always")
+def _fits(
+    vel: np.ndarray,
+    typ: np.ndarray,
+    occupied: np.ndarray,
+    entry_at: np.ndarray,
+    antic: np.ndarray,
+    obstacle: np.ndarray,
+    exit_lane: np.ndarray,
+    lane_ok: np.ndarray,
+    cells: int,
+    other: int,
+    x: int,
+    v: int,
+    t: int,
+    needed: int,
+) -> bool:
+    """Whether a vehicle (cell x, speed v, type t) may move to lane ``other``.
+
+    The target cell exists and is empty, ds(target) >= ``needed`` (or v = 0), and the
+    follower there need not brake (d_su^s >= v_su). Neighbours within MARK_REACH cells
+    are found in ``occupied``; a farther one, or none, gives the same answers.
+    """
+    if lane_ok[other, _u(x)] == 0:
+        return False
+    b = x + MARK_OFFSET
+    if (occupied[other, _u(b >> 6)] >> uint64(b & 63)) & uint64(1):
+        return False  # the target cell is taken
+    if v > 0:
+        d = _first_ahead(occupied, other, b + 1)
+        if d <= MARK_REACH:
+            k = entry_at[other, _u(b + 1 + d)]
+            ds_t = d + antic[_u(t), _u(vel[other, _u(k)])]
+        else:
+            ds_t = FAR if exit_lane[other] == 1 else cells - x - 1
+        ds_t = min(ds_t, obstacle[other, _u(x + 1)] - x - 1)
+        if ds_t < needed:
+            return False
+    # the follower on the target lane must not have to brake: d_su^s >= v_su
+    d = _first_behind(occupied, other, b - 1)
+    if d <= MARK_REACH:
+        k = entry_at[other, _u(b - 1 - d)]
+        brakes: bool = d + antic[_u(typ[other, _u(k)]), _u(v)] < vel[other, _u(k)]
+        return not brakes
+    return True
+
+
 @_borrowing
 def lane_changes(
     pos: np.ndarray,
@@ -492,6 +600,8 @@ def lane_changes(
     target: np.ndarray,
     arrivals: np.ndarray,
     n_arr: np.ndarray,
+    occupied: np.ndarray,
+    entry_at: np.ndarray,
     lane_ok: np.ndarray,
     obstacle: np.ndarray,
     exit_lane: np.ndarray,
@@ -516,18 +626,19 @@ def lane_changes(
     lane) of the vehicles moving into lane l from the right (s = 0) and from the left
     (s = 1). The lists are merged where they are next read (:func:`_merge_next`): a
     separate rebuild pass copied every vehicle twice, 10 to 12 % of the default study.
+
+    The neighbours on a target lane are found in ``occupied`` (see :func:`_mark_lanes`),
+    not by walking that lane's list: the walk's length varied from vehicle to vehicle and
+    the predictor missed its end, about once per vehicle that considered returning right
+    (40 % of those on lanes 1 and 2 of the default road): 14.8 -> 11.6 ns per update.
     """
     lanes = n.shape[0]
     n_arr[:] = 0
+    _mark_lanes(pos, n, occupied, entry_at)
     for lane in range(lanes):
         m = n[lane]
         left = lane + 1
         right = lane - 1
-        # counts of the neighbour lanes, read once (stores to target/arrivals could alias)
-        m_left = n[left] if left < lanes else 0
-        m_right = n[right] if right >= 0 else 0
-        jl = 0  # pointers: entries 0..j-1 of that lane lie at or ahead of x
-        jr = 0
         for k in range(m):
             target[lane, _u(k)] = lane
             x = pos[lane, _u(k)]
@@ -542,52 +653,28 @@ def lane_changes(
             ds_own = min(ds_own, obstacle[lane, _u(x + 1)] - x - 1)
             # side 0, right to left: pass a vehicle that makes me brake;
             # side 1, left to right: return when both gaps give three seconds (or stopped)
-            for side in range(2):
-                if side == 0:
-                    if v <= ds_own or left >= lanes:
-                        continue
-                    other = left
-                    m_other = m_left
-                    needed = v
-                    j = jl
-                else:
-                    if right < 0 or keep_lane[_u(x)] == 1:
-                        break
-                    if v > 0 and ds_own < 3 * v and v <= ds_own:
-                        break
-                    other = right
-                    m_other = m_right
-                    needed = 3 * v
-                    j = jr
-                if lane_ok[other, _u(x)] == 0:
-                    continue
-                while j < m_other and pos[other, _u(j)] >= x:
-                    j += 1
-                if side == 0:
-                    jl = j
-                else:
-                    jr = j
-                if j > 0 and pos[other, _u(j - 1)] == x:
-                    continue  # the target cell is taken
-                if j > 0:
-                    ds_t = pos[other, _u(j - 1)] - x - 1 + antic[_u(t), _u(vel[other, _u(j - 1)])]
-                else:
-                    ds_t = FAR if exit_lane[other] == 1 else cells - x - 1
-                ds_t = min(ds_t, obstacle[other, _u(x + 1)] - x - 1)
-                if v > 0 and ds_t < needed:
-                    continue
-                # the follower on the target lane must not have to brake: d_su^s >= v_su
-                if (
-                    j < m_other
-                    and x - pos[other, _u(j)] - 1 + antic[_u(typ[other, _u(j)]), _u(v)]
-                    < vel[other, _u(j)]
-                ):
-                    continue
+            side = -1
+            if v > ds_own and left < lanes and _fits(
+                vel, typ, occupied, entry_at, antic, obstacle, exit_lane, lane_ok, cells, left,
+                x, v, t, v,
+            ):  # fmt: skip
+                side = 0
+            elif (
+                right >= 0
+                and keep_lane[_u(x)] == 0
+                and (v == 0 or ds_own >= 3 * v or v > ds_own)
+                and _fits(
+                    vel, typ, occupied, entry_at, antic, obstacle, exit_lane, lane_ok, cells,
+                    right, x, v, t, 3 * v,
+                )
+            ):  # fmt: skip
+                side = 1
+            if side >= 0:
+                other = left if side == 0 else right
                 target[lane, _u(k)] = other
                 slot = 2 * other + side
                 arrivals[slot, _u(n_arr[slot])] = k
                 n_arr[slot] += 1
-                break
     changes_left = 0
     changes_right = 0
     for lane in range(lanes):
@@ -1121,6 +1208,8 @@ def advance_road(
     mpos: np.ndarray,
     arrivals: np.ndarray,
     n_arr: np.ndarray,
+    occupied: np.ndarray,
+    entry_at: np.ndarray,
     lane_scratch: np.ndarray,
     lane_ok: np.ndarray,
     obstacle: np.ndarray,
@@ -1182,7 +1271,8 @@ def advance_road(
             t0 = t1
         if multilane == 1:
             lane_changes(
-                cur_pos, cur_vel, cur_typ, n, target, arrivals, n_arr, lane_ok, obstacle,
+                cur_pos, cur_vel, cur_typ, n, target, arrivals, n_arr, occupied, entry_at,
+                lane_ok, obstacle,
                 exit_lane, keep_lane, antic, cells, overtaker_first, counters,
             )  # fmt: skip
         if timed:

@@ -275,6 +275,7 @@ class Simulation:
         self._mpos = np.zeros((lanes, cap), np.int64)
         self._arrivals = np.zeros((2 * lanes, cap), np.int64)
         self._n_arrivals = np.zeros(2 * lanes, np.int64)
+        self._occupied, self._entry_at = _kernel.lane_marks(lanes, layout.cells, params.vmax_all)
         self._lane_scratch = np.zeros((_kernel.LANE_ROWS, lanes), np.int64)
         # Narrow types for the per-cell tables the kernel reads per vehicle: the default
         # road's 14 plaza lanes make them (lanes x cells); uint8/int32 keep them in cache.
@@ -398,7 +399,8 @@ class Simulation:
         q_off_arr = np.zeros(self.layout.off_ramps.shape[0]) if q_off is None else q_off
         _advance_road(
             steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._target,
-            self._newv, self._mpos, self._arrivals, self._n_arrivals, self._lane_scratch,
+            self._newv, self._mpos, self._arrivals, self._n_arrivals, self._occupied,
+            self._entry_at, self._lane_scratch,
             self._lane_ok, self._obstacle, self._vlimit,
             self._exit, self._keep_lane, self.layout.entry_lanes, self.layout.on_ramps,
             self.layout.off_ramps,
@@ -473,8 +475,9 @@ class Simulation:
         _, _, _, _, overtaker_first = self._flags()
         _lane_changes(
             self.pos, self.vel, self.typ, self.n, self._target, self._arrivals,
-            self._n_arrivals, self._lane_ok, self._obstacle, self._exit, self._keep_lane,
-            self._antic, self.layout.cells, overtaker_first, self.counters,
+            self._n_arrivals, self._occupied, self._entry_at, self._lane_ok, self._obstacle,
+            self._exit, self._keep_lane, self._antic, self.layout.cells, overtaker_first,
+            self.counters,
         )  # fmt: skip
         _apply_lane_changes(
             self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._target,
