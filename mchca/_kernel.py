@@ -494,7 +494,8 @@ MARK_OFFSET = 128
 look-ups 64 cells behind any cell >= -64 stay in the row."""
 MARK_REACH = 63
 """Cells ahead of (behind) a vehicle that a look-up in ``occupied`` sees: a gap that wide
-passes every lane-change test whatever is beyond it (3 vmax <= 60, vmax <= 20)."""
+passes every lane-change test whatever is beyond it (3 vmax <= 60, vmax <= 20), and no
+vehicle starting farther ahead on the left lane can bind the overtaking ban."""
 
 
 def lane_marks(lanes: int, cells: int, vmax: int) -> tuple[np.ndarray, np.ndarray]:
@@ -985,8 +986,8 @@ def movement(
     arrivals: np.ndarray,
     n_arr: np.ndarray,
     changes: int,
-    newv: np.ndarray,
-    mpos: np.ndarray,
+    banned: np.ndarray,
+    ban_new_at: np.ndarray,
     lane_scratch: np.ndarray,
     obstacle: np.ndarray,
     vlimit: np.ndarray,
@@ -1016,9 +1017,10 @@ def movement(
     vehicle that can reach it while it is empty leaves. With the overtaking ban, a vehicle
     may not end the step ahead of any vehicle at or ahead of it on the lane to its left
     that moves at >= ``ban_min`` (their moves are known: lanes go left first). Each lane
-    lists those of its vehicles, downstream first, for the lane to its right: their start
-    cells in ``mpos`` and new cells in ``newv``, entries 1.. (entry 0: new cell FAR, and
-    after the last a start cell NONE, so a walk along the list needs no bounds checks).
+    marks those of its vehicles for the lane to its right, as :func:`_mark_lanes` marks
+    all (the same arrays, free once the lane changes are decided): bit x + MARK_OFFSET of
+    ``banned[lane]`` at such a vehicle's start cell x, ``ban_new_at[lane, x +
+    MARK_OFFSET]`` its new cell.
     ``recorders`` holds the accumulators (see RECORDERS): detector occupancy, speed sums
     and crossings (when ``record`` has RECORD_DETECTORS); the space-time grid (with
     RECORD_SPACETIME); and, per exit lane, always, the
@@ -1064,11 +1066,9 @@ def movement(
         xs = pos[lane, _u(ks)] if ks < m else NONE
         xa = pos[lane - 1, _u(arrivals[a, _u(ia)])] if ia < na else NONE
         xb = pos[lane + 1, _u(arrivals[a + 1, _u(ib)])] if ib < nb else NONE
-        jb = 1  # the left lane's list: entries 1..jb-1 start at or ahead of x
-        listed = 0  # this lane's list, for the lane to its right
         write_ban = ban == 1 and lane > 0
         if write_ban:
-            newv[lane, 0] = FAR
+            banned[lane, :] = 0
         idx = 0  # position in this lane's merged list
         out = 0
         x_pred = 0  # the predecessor's cell, old and new speed (idx > 0)
@@ -1132,19 +1132,20 @@ def movement(
                 # left vehicle: a slow one level with me must not hide a banned one ahead
                 # of it (the issue-12 audit's two violations). New cells keep the lane's
                 # order, so the nearest banned one binds; one starting beyond x + v ends
-                # beyond it too and does not. Walking a list of the banned ones only,
-                # with sentinels, instead of every left vehicle and then a second walk
-                # for the nearest banned: movement 28.5 -> 26.5 ns per update.
-                while mpos[left, _u(jb)] >= x:
-                    jb += 1
-                allowed = newv[left, _u(jb - 1)] - x
+                # beyond it too and does not (v <= vmax <= MARK_REACH). Found in the
+                # left lane's bits, not by walking its list (whose varying length the
+                # predictor missed): movement 28.5 -> 24 ns per update.
+                b = x + MARK_OFFSET
+                d = _first_ahead(banned, left, b)
+                ahead = ban_new_at[left, _u(b + d)] - x  # stale (unread) where d = 64
+                allowed = ahead if d <= MARK_REACH else FAR
                 if v > allowed:
                     v = allowed
                     ban_count += 1
-            if write_ban:  # branch-free append: the slot is kept only if it moves >= ban_min
-                mpos[lane, _u(listed + 1)] = x
-                newv[lane, _u(listed + 1)] = x + v
-                listed += v >= ban_min
+            if write_ban:  # branch-free: the bit is set only if it moves >= ban_min
+                b = x + MARK_OFFSET
+                banned[lane, _u(b >> 6)] |= uint64(v >= ban_min) << uint64(b & 63)
+                ban_new_at[lane, _u(b)] = x + v
             idx += 1
             x_pred = x
             v_pred_old = v_old
@@ -1174,8 +1175,6 @@ def movement(
         # the lane to the right still reads this lane's entries (its arrivals from here)
         # from ``pos``..; only the count moves on
         n[lane] = out
-        if write_ban:
-            mpos[lane, _u(listed + 1)] = NONE
         if record != 0:
             _accumulate(out_pos, out_vel, lane, out, det_offset, record, recorders)
         updates += idx
@@ -1204,8 +1203,6 @@ def advance_road(
     buf_typ: np.ndarray,
     buf_vid: np.ndarray,
     target: np.ndarray,
-    newv: np.ndarray,
-    mpos: np.ndarray,
     arrivals: np.ndarray,
     n_arr: np.ndarray,
     occupied: np.ndarray,
@@ -1289,8 +1286,8 @@ def advance_road(
             t0 = t1
         movement(
             cur_pos, cur_vel, cur_typ, cur_vid, n, nxt_pos, nxt_vel, nxt_typ, nxt_vid, target,
-            arrivals, n_arr, multilane, newv, mpos, lane_scratch, obstacle, vlimit, exit_lane,
-            q_out, vmax, antic, R, update, ban, ban_min, queue, entry_backlog, cells,
+            arrivals, n_arr, multilane, occupied, entry_at, lane_scratch, obstacle, vlimit,
+            exit_lane, q_out, vmax, antic, R, update, ban, ban_min, queue, entry_backlog, cells,
             det_offset, record, recorders, rs, counters,
         )  # fmt: skip
         if timed:

@@ -271,8 +271,6 @@ class Simulation:
         self.n = np.zeros(lanes, np.int64)
         self._buf = [np.zeros((lanes, cap), np.int64) for _ in range(4)]
         self._target = np.zeros((lanes, cap), np.int64)
-        self._newv = np.zeros((lanes, cap), np.int64)
-        self._mpos = np.zeros((lanes, cap), np.int64)
         self._arrivals = np.zeros((2 * lanes, cap), np.int64)
         self._n_arrivals = np.zeros(2 * lanes, np.int64)
         self._occupied, self._entry_at = _kernel.lane_marks(lanes, layout.cells, params.vmax_all)
@@ -399,7 +397,7 @@ class Simulation:
         q_off_arr = np.zeros(self.layout.off_ramps.shape[0]) if q_off is None else q_off
         _advance_road(
             steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._target,
-            self._newv, self._mpos, self._arrivals, self._n_arrivals, self._occupied,
+            self._arrivals, self._n_arrivals, self._occupied,
             self._entry_at, self._lane_scratch,
             self._lane_ok, self._obstacle, self._vlimit,
             self._exit, self._keep_lane, self.layout.entry_lanes, self.layout.on_ramps,
