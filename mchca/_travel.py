@@ -127,7 +127,8 @@ def delays_min(trips: pd.DataFrame, topology: Topology) -> pd.Series:
     """
     check_trips(trips, "delays")
     table = free_flow_table(topology)
-    keys = zip(trips["type"], trips["entry"], trips["exit"], strict=True)
+    # as lists: iterating the columns themselves boxes every cell (0.4 s of a default run)
+    keys = zip(trips["type"].tolist(), trips["entry"].tolist(), trips["exit"].tolist(), strict=True)
     free = np.array([table.get(key, math.nan) for key in keys], dtype=float)
     exited = np.isfinite(trips["exit_min"].to_numpy(dtype=float))
     delay = np.where(exited, trips["travel_time_min"].to_numpy(dtype=float) - free, np.nan)
