@@ -353,6 +353,15 @@ class Simulation:
         if existing:
             msg = "place() fills an empty lane"
             raise ValueError(msg)
+        # the kernel indexes its tables with these unchecked (mchca._kernel._u)
+        cells, speeds, types = np.asarray(x), np.asarray(v), np.asarray(vtype)
+        if m and not (
+            cells.min() >= 0 and cells.max() < self.layout.cells
+            and speeds.min() >= 0 and speeds.max() <= self.params.vmax_all
+            and set(np.unique(types).tolist()) <= {FAST, SLOW}
+        ):  # fmt: skip
+            msg = "place() takes cells on the road, speeds 0..vmax and types 0 or 1"
+            raise ValueError(msg)
         self.pos[lane, :m] = np.asarray(x)[order]
         self.vel[lane, :m] = np.asarray(v)[order]
         self.typ[lane, :m] = np.asarray(vtype)[order]

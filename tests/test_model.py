@@ -244,3 +244,13 @@ def test_placed_vehicles_move_and_keep_their_order():
     assert_invariants(sim)
     assert sorted(sim.vehicles()["id"].tolist()) == ids  # nobody left or came in 5 steps
     assert sim.vehicles()["x"].min() > 10
+
+
+@pytest.mark.parametrize(
+    ("x", "v", "vtype"), [(-1, 0, 0), (300, 0, 0), (10, 6, 0), (10, -1, 0), (10, 0, 2)]
+)
+def test_placing_off_the_road_or_beyond_the_speeds_and_types_is_refused(x, v, vtype):
+    sim = Simulation(RoadLayout.uniform(300, 2), PAPER, 17)
+    with pytest.raises(ValueError, match="cells on the road"):
+        sim.place(1, np.array([10, x]), np.array([0, v]), np.array([0, vtype]))
+    assert sim.present == 0
