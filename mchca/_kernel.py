@@ -1250,6 +1250,7 @@ def advance_road(
     """
     cells = vlimit.shape[0]
     timed = phase_cycles.shape[0] > 0
+    has_ramps = on_ramps.shape[0] + off_ramps.shape[0] > 0
     if multilane == 0:
         n_arr[:] = 0  # no arrivals: every vehicle stays in its lane
     cur_pos, cur_vel, cur_typ, cur_vid = pos, vel, typ, vid
@@ -1257,11 +1258,12 @@ def advance_road(
     for _ in range(steps):
         if timed:
             t0 = _cycle_counter()
-        ramps(
-            cur_pos, cur_vel, cur_typ, cur_vid, n, on_ramps, q_on, on_backlog, off_ramps, q_off,
-            lane_ok, obstacle, exit_lane, vmax, slow_share, queue, cells, next_id, rs,
-            counters, recorders[-2], recorders[-1],
-        )  # fmt: skip
+        if has_ramps:  # a call passes ~20 arrays field by field: 10 % of an empty step
+            ramps(
+                cur_pos, cur_vel, cur_typ, cur_vid, n, on_ramps, q_on, on_backlog, off_ramps,
+                q_off, lane_ok, obstacle, exit_lane, vmax, slow_share, queue, cells, next_id,
+                rs, counters, recorders[-2], recorders[-1],
+            )  # fmt: skip
         if timed:
             t1 = _cycle_counter()
             phase_cycles[0] += t1 - t0
