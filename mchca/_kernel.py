@@ -12,12 +12,14 @@ This module does no I/O. Its arrays are built and owned by :mod:`mchca._model`.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any, TypeVar, cast
 
 import numpy as np
 from llvmlite import ir  # type: ignore[import-untyped]  # llvmlite ships no stubs
-from numba import njit, types, uint64
+from numba import njit, types, uint64, uintp
 from numba.core import cgutils
+from numba.cpython.unsafe.numbers import leading_zeros as _ctlz
+from numba.cpython.unsafe.numbers import trailing_zeros as _cttz
 from numba.extending import intrinsic
 
 if TYPE_CHECKING:
@@ -116,6 +118,20 @@ def _cycle_counter_intrinsic(typingctx: Any) -> Any:  # noqa: ARG001 - numba's i
 
 _cycle_counter = cast("Callable[[], int]", _cycle_counter_intrinsic)
 """The intrinsic as compiled code calls it (no arguments)."""
+
+
+@njit(cache=True, inline="always")
+def _u(i: Any) -> Any:
+    """An array index known to be >= 0, as numba's unsigned type.
+
+    numba wraps negative (signed) indices around, a compare and select per access that
+    also keeps the array's shape live (on the stack, reloaded per vehicle, in these
+    register-starved loops); an unsigned index skips it. Used in the per-vehicle loops of
+    the open road: movement 35 -> 29 ns and lane changes 17.7 -> 14.8 ns per update of
+    the default study. Every index so marked is >= 0 by construction (an x < 0 of the
+    mini-system is offset or guarded first); lane indices are left signed (no gain).
+    """
+    return uintp(i)
 
 
 @njit(cache=True, inline="always")
@@ -276,9 +292,25 @@ def ring_advance(
 #
 # Vehicle state, per lane l, entries 0..n[l]-1 ordered downstream first: the arrays
 # pos, vel, typ and vid, each indexed by (lane, entry).
+#
+# The open-road functions are compiled with ``_nrt=False`` (numba's reference counting
+# off): they allocate nothing and only borrow the caller's arrays, and with counting on
+# every call increfs and decrefs each of its ~45 array arguments (an atomic operation
+# and a call each). That was 1.4 us of every step, empty road or not: 2/3 of the toll
+# calibration's time (one booth lane of 40 cells, 1.7 us -> 0.33 us per empty step).
+# A function here that must allocate (np.empty, a slice copy) fails to compile, loudly.
+
+_F = TypeVar("_F", bound="Callable[..., Any]")
 
 
-@njit(cache=True)
+def _borrowing(function: _F) -> _F:
+    """``njit`` for the open-road functions: cached, reference counting off (see above)."""
+    # numba's own switch, missing from its type stubs
+    jit = njit(cache=True, _nrt=False)  # type: ignore[call-overload]
+    return cast("_F", jit(function))
+
+
+@_borrowing
 def _insert_at(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -306,7 +338,7 @@ def _insert_at(
     n[lane] = m + 1
 
 
-@njit(cache=True)
+@_borrowing
 def _remove_at(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -346,7 +378,7 @@ def _log_trip(
     n_log[0] = row + 1
 
 
-@njit(cache=True)
+@_borrowing
 def _gap_ahead(
     pos: np.ndarray,
     n: np.ndarray,
@@ -369,7 +401,7 @@ def _gap_ahead(
     return d
 
 
-@njit(cache=True)
+@_borrowing
 def ramps(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -453,7 +485,114 @@ def ramps(
         counters[INSERTED_RAMPS] += 1
 
 
-@njit(cache=True)
+_trailing_zeros = cast("Callable[[Any], int]", _cttz)
+_leading_zeros = cast("Callable[[Any], int]", _ctlz)
+"""numba's intrinsics (LLVM cttz, ctlz; 64 for a zero word) as compiled code calls them."""
+
+MARK_OFFSET = 128
+"""Cell x is bit x + MARK_OFFSET of a lane's ``occupied`` row: two words before cell 0, so
+look-ups 64 cells behind any cell >= -64 stay in the row."""
+MARK_REACH = 63
+"""Cells ahead of (behind) a vehicle that a look-up in ``occupied`` sees: a gap that wide
+passes every lane-change test whatever is beyond it (3 vmax <= 60, vmax <= 20), and no
+vehicle starting farther ahead on the left lane can bind the overtaking ban."""
+
+
+def lane_marks(lanes: int, cells: int, vmax: int) -> tuple[np.ndarray, np.ndarray]:
+    """Empty ``occupied`` and ``entry_at`` arrays for :func:`_mark_lanes` (per lane).
+
+    Raises ValueError for a top speed whose lane-change gaps (3 vmax) exceed MARK_REACH.
+    """
+    if 3 * vmax > MARK_REACH - 3:
+        msg = f"vmax of {vmax} cells/step: the kernel handles at most 20"
+        raise ValueError(msg)
+    words = (cells + MARK_OFFSET + 2 * 64) // 64 + 1
+    return np.zeros((lanes, words), np.uint64), np.zeros((lanes, cells + 2 * MARK_OFFSET), np.int32)
+
+
+@_borrowing
+def _mark_lanes(pos: np.ndarray, n: np.ndarray, occupied: np.ndarray, entry_at: np.ndarray) -> None:
+    """Mark every vehicle's cell for :func:`lane_changes`' look-ups.
+
+    Bit x + MARK_OFFSET of ``occupied[lane]`` is set, and ``entry_at[lane, x +
+    MARK_OFFSET]`` is its index in the lane's list (stale where the bit is clear).
+    """
+    occupied[:, :] = 0
+    for lane in range(n.shape[0]):
+        for k in range(n[lane]):
+            b = pos[lane, _u(k)] + MARK_OFFSET
+            occupied[lane, _u(b >> 6)] |= uint64(1) << uint64(b & 63)
+            entry_at[lane, _u(b)] = k
+
+
+@njit(cache=True, inline="always")
+def _first_ahead(occupied: np.ndarray, lane: int, b: int) -> int:
+    """Bits from b on: the distance to the first set one (64 if none among the next 64)."""
+    w = b >> 6
+    s = uint64(b & 63)
+    low = occupied[lane, _u(w)] >> s
+    high = (occupied[lane, _u(w + 1)] << uint64(1)) << (uint64(63) - s)  # no shift by 64
+    return int(_trailing_zeros(low | high))
+
+
+@njit(cache=True, inline="always")
+def _first_behind(occupied: np.ndarray, lane: int, b: int) -> int:
+    """Bits from b down: the distance to the first set one (64 if none among the 64)."""
+    w = b >> 6
+    s = uint64(b & 63)
+    high = occupied[lane, _u(w)] << (uint64(63) - s)
+    low = (occupied[lane, _u(w - 1)] >> uint64(1)) >> s
+    return int(_leading_zeros(high | low))
+
+
+@njit(cache=True, inline="always")
+def _fits(
+    vel: np.ndarray,
+    typ: np.ndarray,
+    occupied: np.ndarray,
+    entry_at: np.ndarray,
+    antic: np.ndarray,
+    obstacle: np.ndarray,
+    exit_lane: np.ndarray,
+    lane_ok: np.ndarray,
+    cells: int,
+    other: int,
+    x: int,
+    v: int,
+    t: int,
+    needed: int,
+) -> bool:
+    """Whether a vehicle (cell x, speed v, type t) may move to lane ``other``.
+
+    The target cell exists and is empty, ds(target) >= ``needed`` (or v = 0), and the
+    follower there need not brake (d_su^s >= v_su). Neighbours within MARK_REACH cells
+    are found in ``occupied``; a farther one, or none, gives the same answers.
+    """
+    if lane_ok[other, _u(x)] == 0:
+        return False
+    b = x + MARK_OFFSET
+    if (occupied[other, _u(b >> 6)] >> uint64(b & 63)) & uint64(1):
+        return False  # the target cell is taken
+    if v > 0:
+        d = _first_ahead(occupied, other, b + 1)
+        if d <= MARK_REACH:
+            k = entry_at[other, _u(b + 1 + d)]
+            ds_t = d + antic[_u(t), _u(vel[other, _u(k)])]
+        else:
+            ds_t = FAR if exit_lane[other] == 1 else cells - x - 1
+        ds_t = min(ds_t, obstacle[other, _u(x + 1)] - x - 1)
+        if ds_t < needed:
+            return False
+    # the follower on the target lane must not have to brake: d_su^s >= v_su
+    d = _first_behind(occupied, other, b - 1)
+    if d <= MARK_REACH:
+        k = entry_at[other, _u(b - 1 - d)]
+        brakes: bool = d + antic[_u(typ[other, _u(k)]), _u(v)] < vel[other, _u(k)]
+        return not brakes
+    return True
+
+
+@_borrowing
 def lane_changes(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -462,6 +601,8 @@ def lane_changes(
     target: np.ndarray,
     arrivals: np.ndarray,
     n_arr: np.ndarray,
+    occupied: np.ndarray,
+    entry_at: np.ndarray,
     lane_ok: np.ndarray,
     obstacle: np.ndarray,
     exit_lane: np.ndarray,
@@ -486,74 +627,55 @@ def lane_changes(
     lane) of the vehicles moving into lane l from the right (s = 0) and from the left
     (s = 1). The lists are merged where they are next read (:func:`_merge_next`): a
     separate rebuild pass copied every vehicle twice, 10 to 12 % of the default study.
+
+    The neighbours on a target lane are found in ``occupied`` (see :func:`_mark_lanes`),
+    not by walking that lane's list: the walk's length varied from vehicle to vehicle and
+    the predictor missed its end, about once per vehicle that considered returning right
+    (40 % of those on lanes 1 and 2 of the default road): 14.8 -> 11.6 ns per update.
     """
     lanes = n.shape[0]
     n_arr[:] = 0
+    _mark_lanes(pos, n, occupied, entry_at)
     for lane in range(lanes):
         m = n[lane]
         left = lane + 1
         right = lane - 1
-        # counts of the neighbour lanes, read once (stores to target/arrivals could alias)
-        m_left = n[left] if left < lanes else 0
-        m_right = n[right] if right >= 0 else 0
-        jl = 0  # pointers: entries 0..j-1 of that lane lie at or ahead of x
-        jr = 0
         for k in range(m):
-            target[lane, k] = lane
-            x = pos[lane, k]
+            target[lane, _u(k)] = lane
+            x = pos[lane, _u(k)]
             if x < 0:
                 continue
-            v = vel[lane, k]
-            t = typ[lane, k]
+            v = vel[lane, _u(k)]
+            t = typ[lane, _u(k)]
             if k > 0:
-                ds_own = pos[lane, k - 1] - x - 1 + antic[t, vel[lane, k - 1]]
+                ds_own = pos[lane, _u(k - 1)] - x - 1 + antic[_u(t), _u(vel[lane, _u(k - 1)])]
             else:
                 ds_own = FAR if exit_lane[lane] == 1 else cells - x - 1
-            ds_own = min(ds_own, obstacle[lane, x + 1] - x - 1)
+            ds_own = min(ds_own, obstacle[lane, _u(x + 1)] - x - 1)
             # side 0, right to left: pass a vehicle that makes me brake;
             # side 1, left to right: return when both gaps give three seconds (or stopped)
-            for side in range(2):
-                if side == 0:
-                    if v <= ds_own or left >= lanes:
-                        continue
-                    other = left
-                    m_other = m_left
-                    needed = v
-                    j = jl
-                else:
-                    if right < 0 or keep_lane[x] == 1:
-                        break
-                    if v > 0 and ds_own < 3 * v and v <= ds_own:
-                        break
-                    other = right
-                    m_other = m_right
-                    needed = 3 * v
-                    j = jr
-                if lane_ok[other, x] == 0:
-                    continue
-                while j < m_other and pos[other, j] >= x:
-                    j += 1
-                if side == 0:
-                    jl = j
-                else:
-                    jr = j
-                if j > 0 and pos[other, j - 1] == x:
-                    continue  # the target cell is taken
-                if j > 0:
-                    ds_t = pos[other, j - 1] - x - 1 + antic[t, vel[other, j - 1]]
-                else:
-                    ds_t = FAR if exit_lane[other] == 1 else cells - x - 1
-                ds_t = min(ds_t, obstacle[other, x + 1] - x - 1)
-                if v > 0 and ds_t < needed:
-                    continue
-                # the follower on the target lane must not have to brake: d_su^s >= v_su
-                if j < m_other and x - pos[other, j] - 1 + antic[typ[other, j], v] < vel[other, j]:
-                    continue
-                target[lane, k] = other
+            side = -1
+            if v > ds_own and left < lanes and _fits(
+                vel, typ, occupied, entry_at, antic, obstacle, exit_lane, lane_ok, cells, left,
+                x, v, t, v,
+            ):  # fmt: skip
+                side = 0
+            elif (
+                right >= 0
+                and keep_lane[_u(x)] == 0
+                and (v == 0 or ds_own >= 3 * v or v > ds_own)
+                and _fits(
+                    vel, typ, occupied, entry_at, antic, obstacle, exit_lane, lane_ok, cells,
+                    right, x, v, t, 3 * v,
+                )
+            ):  # fmt: skip
+                side = 1
+            if side >= 0:
+                other = left if side == 0 else right
+                target[lane, _u(k)] = other
                 slot = 2 * other + side
-                arrivals[slot, n_arr[slot]] = k
+                arrivals[slot, _u(n_arr[slot])] = k
                 n_arr[slot] += 1
-                break
     changes_left = 0
     changes_right = 0
     for lane in range(lanes):
@@ -567,16 +689,16 @@ def lane_changes(
             continue
         ia = 0
         for ib in range(n_arr[b]):
-            xb = pos[lane + 1, arrivals[b, ib]]
-            while ia < n_arr[a] and pos[lane - 1, arrivals[a, ia]] > xb:
+            xb = pos[lane + 1, _u(arrivals[b, _u(ib)])]
+            while ia < n_arr[a] and pos[lane - 1, _u(arrivals[a, _u(ia)])] > xb:
                 ia += 1
-            if ia < n_arr[a] and pos[lane - 1, arrivals[a, ia]] == xb:
+            if ia < n_arr[a] and pos[lane - 1, _u(arrivals[a, _u(ia)])] == xb:
                 counters[CONFLICTS] += 1
                 if overtaker_first == 1:
-                    target[lane + 1, arrivals[b, ib]] = lane + 1
+                    target[lane + 1, _u(arrivals[b, _u(ib)])] = lane + 1
                     changes_right -= 1
                 else:
-                    target[lane - 1, arrivals[a, ia]] = lane - 1
+                    target[lane - 1, _u(arrivals[a, _u(ia)])] = lane - 1
                     changes_left -= 1
     counters[CHANGES_LEFT] += changes_left
     counters[CHANGES_RIGHT] += changes_right
@@ -598,7 +720,7 @@ def _next_arrival(
 ) -> int:
     """Index of the next arrival in ``slot`` from ``start`` that was not cancelled."""
     i = start
-    while i < n_arr[slot] and target[src, arrivals[slot, i]] != lane:
+    while i < n_arr[slot] and target[src, _u(arrivals[slot, _u(i)])] != lane:
         i += 1
     return i
 
@@ -634,18 +756,18 @@ def _merge_next(
     from the right (slot 2 lane, pointer ``ia``) and from the left (slot 2 lane + 1,
     ``ib``). Returns (source lane, index there, ks, ia, ib); source -1 when all are used.
     """
-    xs = pos[lane, ks] if ks < m else NONE
+    xs = pos[lane, _u(ks)] if ks < m else NONE
     a = 2 * lane
-    xa = pos[lane - 1, arrivals[a, ia]] if ia < n_arr[a] else NONE
-    xb = pos[lane + 1, arrivals[a + 1, ib]] if ib < n_arr[a + 1] else NONE
+    xa = pos[lane - 1, _u(arrivals[a, _u(ia)])] if ia < n_arr[a] else NONE
+    xb = pos[lane + 1, _u(arrivals[a + 1, _u(ib)])] if ib < n_arr[a + 1] else NONE
     if xs > xa and xs > xb:
         return lane, ks, _next_stayer(target, lane, ks + 1, m, changes), ia, ib
     if xa > xb:
         nxt = _next_arrival(arrivals, n_arr, target, a, ia + 1, lane - 1, lane)
-        return lane - 1, arrivals[a, ia], ks, nxt, ib
+        return lane - 1, arrivals[a, _u(ia)], ks, nxt, ib
     if xb > NONE:
         nxt = _next_arrival(arrivals, n_arr, target, a + 1, ib + 1, lane + 1, lane)
-        return lane + 1, arrivals[a + 1, ib], ks, ia, nxt
+        return lane + 1, arrivals[a + 1, _u(ib)], ks, ia, nxt
     return -1, 0, ks, ia, ib
 
 
@@ -667,7 +789,7 @@ def _merge_start(
     )
 
 
-@njit(cache=True)
+@_borrowing
 def _merged_tail(
     pos: np.ndarray,
     n: np.ndarray,
@@ -742,16 +864,15 @@ def apply_lane_changes(
 # Rows of ``lane_scratch`` (int64, (LANE_ROWS, lanes)).
 BLOCKED = 0  # the exit lane's boundary cell is occupied this step
 SATURATED = 1  # a vehicle waits within SATURATION_CELLS of the end
-MERGED = 2  # vehicles in the lane's movement-time list (newv/mpos rows)
-ENTRY = 3  # 1 if a vehicle enters the lane's mini-system this step; then:
-ENTRY_X = 4
-ENTRY_V = 5
-ENTRY_TYPE = 6
-ENTRY_ID = 7
-LANE_ROWS = 8
+ENTRY = 2  # 1 if a vehicle enters the lane's mini-system this step; then:
+ENTRY_X = 3
+ENTRY_V = 4
+ENTRY_TYPE = 5
+ENTRY_ID = 6
+LANE_ROWS = 7
 
 
-@njit(cache=True)
+@_borrowing
 def place_entries(
     pos: np.ndarray,
     n: np.ndarray,
@@ -803,7 +924,54 @@ def place_entries(
         next_id[0] += 1
 
 
-@njit(cache=True)
+@_borrowing
+def _accumulate(
+    out_pos: np.ndarray,
+    out_vel: np.ndarray,
+    lane: int,
+    m: int,
+    det_offset: int,
+    record: int,
+    recorders: tuple[np.ndarray, ...],
+) -> None:
+    """Detector and space-time sums of ``lane``'s ``m`` moved vehicles (see RECORDERS).
+
+    A pass of its own over the lane just written (in cache), not part of the movement
+    loop: there its ten arrays' pointers and shapes took registers the rules need
+    (spilled to the stack and reloaded per vehicle): 1 ns per update.
+    """
+    (
+        det_of_cell,
+        _det_start,  # crossings come from next_det alone
+        next_det,
+        det_occupancy,
+        det_speed_sum,
+        det_crossings,
+        bin_of_cell,
+        st_count,
+        st_speed_sum,
+    ) = recorders[:9]
+    for i in range(m):
+        x_new = out_pos[lane, i]
+        v = out_vel[lane, i]
+        x = x_new - v
+        if record & RECORD_DETECTORS:
+            # crossings of a detector's first cell, and presence in its stretch
+            # (next_det counts the detector starts up to a cell: the starts in
+            # (x, x_new] are those between the two counts, two loads from one line)
+            for dd in range(next_det[_u(x + det_offset)], next_det[_u(x_new + det_offset)]):
+                det_crossings[_u(dd)] += 1
+            dd = det_of_cell[_u(x_new)]
+            if dd >= 0:
+                det_occupancy[_u(dd)] += 1
+                det_speed_sum[_u(dd)] += v
+        if record & RECORD_SPACETIME:
+            b = bin_of_cell[_u(x_new)]
+            st_count[lane, _u(b)] += 1
+            st_speed_sum[lane, _u(b)] += v
+
+
+@_borrowing
 def movement(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -818,8 +986,8 @@ def movement(
     arrivals: np.ndarray,
     n_arr: np.ndarray,
     changes: int,
-    newv: np.ndarray,
-    mpos: np.ndarray,
+    banned: np.ndarray,
+    ban_new_at: np.ndarray,
     lane_scratch: np.ndarray,
     obstacle: np.ndarray,
     vlimit: np.ndarray,
@@ -848,29 +1016,18 @@ def movement(
     The right boundary cell of each exit lane is occupied with probability q_out; a
     vehicle that can reach it while it is empty leaves. With the overtaking ban, a vehicle
     may not end the step ahead of any vehicle at or ahead of it on the lane to its left
-    that moves at >= ``ban_min`` (their moves are known: lanes go left first; ``mpos`` and
-    ``newv`` keep each lane's start cells and new speeds in merged order).
+    that moves at >= ``ban_min`` (their moves are known: lanes go left first). Each lane
+    marks those of its vehicles for the lane to its right, as :func:`_mark_lanes` marks
+    all (the same arrays, free once the lane changes are decided): bit x + MARK_OFFSET of
+    ``banned[lane]`` at such a vehicle's start cell x, ``ban_new_at[lane, x +
+    MARK_OFFSET]`` its new cell.
     ``recorders`` holds the accumulators (see RECORDERS): detector occupancy, speed sums
     and crossings (when ``record`` has RECORD_DETECTORS); the space-time grid (with
     RECORD_SPACETIME); and, per exit lane, always, the
     steps with a vehicle waiting within SATURATION_CELLS of the end and the exits in
     those steps (the saturated outflow).
     """
-    (
-        det_of_cell,
-        _det_start,  # crossings come from next_det alone
-        next_det,
-        det_occupancy,
-        det_speed_sum,
-        det_crossings,
-        bin_of_cell,
-        st_count,
-        st_speed_sum,
-        sat_steps,
-        sat_exits,
-        trip_log,
-        n_trip_log,
-    ) = recorders
+    sat_steps, sat_exits, trip_log, n_trip_log = recorders[-4:]
     lanes = n.shape[0]
     step = counters[STEPS]
     # Right boundary first (before the vehicle update).
@@ -884,13 +1041,14 @@ def movement(
             src, k, _, _, _ = _merge_next(
                 pos, target, arrivals, n_arr, changes, lane, n[lane], ks, ia, ib
             )
-            if src >= 0 and pos[src, k] >= cells - SATURATION_CELLS:
+            if src >= 0 and pos[src, _u(k)] >= cells - SATURATION_CELLS:
                 lane_scratch[SATURATED, lane] = 1
                 sat_steps[lane] += 1
     s0, s1, s2, s3 = rs[0], rs[1], rs[2], rs[3]
     # Counted in locals, stored once: an array element in the loop is a store and a
     # reload per vehicle.
     updates = 0
+    ban_count = 0
     exited = 0
     inserted = 0
     dropped = 0
@@ -898,7 +1056,6 @@ def movement(
         m = n[lane]
         left = lane + 1
         ban_here = ban == 1 and left < lanes
-        m_left = lane_scratch[MERGED, left] if left < lanes else 0
         free_exit = exit_lane[lane] == 1 and lane_scratch[BLOCKED, lane] == 0
         saturated = lane_scratch[SATURATED, lane]
         entry = lane_scratch[ENTRY, lane]
@@ -906,10 +1063,12 @@ def movement(
         a = 2 * lane
         na = n_arr[a]
         nb = n_arr[a + 1]
-        xs = pos[lane, ks] if ks < m else NONE
-        xa = pos[lane - 1, arrivals[a, ia]] if ia < na else NONE
-        xb = pos[lane + 1, arrivals[a + 1, ib]] if ib < nb else NONE
-        j = 0  # pointer into the left lane (entries 0..j-1 at or ahead of x)
+        xs = pos[lane, _u(ks)] if ks < m else NONE
+        xa = pos[lane - 1, _u(arrivals[a, _u(ia)])] if ia < na else NONE
+        xb = pos[lane + 1, _u(arrivals[a + 1, _u(ib)])] if ib < nb else NONE
+        write_ban = ban == 1 and lane > 0
+        if write_ban:
+            banned[lane, :] = 0
         idx = 0  # position in this lane's merged list
         out = 0
         x_pred = 0  # the predecessor's cell, old and new speed (idx > 0)
@@ -920,27 +1079,27 @@ def movement(
                 src = lane
                 k = ks
                 ks += 1
-                while changes == 1 and ks < m and target[lane, ks] != lane:
+                while changes == 1 and ks < m and target[lane, _u(ks)] != lane:
                     ks += 1
-                xs = pos[lane, ks] if ks < m else NONE
+                xs = pos[lane, _u(ks)] if ks < m else NONE
             elif xa > xb:
                 src = lane - 1
-                k = arrivals[a, ia]
+                k = arrivals[a, _u(ia)]
                 ia = _next_arrival(arrivals, n_arr, target, a, ia + 1, lane - 1, lane)
-                xa = pos[lane - 1, arrivals[a, ia]] if ia < na else NONE
+                xa = pos[lane - 1, _u(arrivals[a, _u(ia)])] if ia < na else NONE
             elif xb > NONE:
                 src = lane + 1
-                k = arrivals[a + 1, ib]
+                k = arrivals[a + 1, _u(ib)]
                 ib = _next_arrival(arrivals, n_arr, target, a + 1, ib + 1, lane + 1, lane)
-                xb = pos[lane + 1, arrivals[a + 1, ib]] if ib < nb else NONE
+                xb = pos[lane + 1, _u(arrivals[a + 1, _u(ib)])] if ib < nb else NONE
             else:
                 src = -1
                 k = 0
             if src >= 0:
-                x = pos[src, k]
-                v_old = vel[src, k]
-                t = typ[src, k]
-                ident = vid[src, k]
+                x = pos[src, _u(k)]
+                v_old = vel[src, _u(k)]
+                t = typ[src, _u(k)]
+                ident = vid[src, _u(k)]
             elif entry == 1:
                 entry = 0
                 x = lane_scratch[ENTRY_X, lane]
@@ -949,44 +1108,44 @@ def movement(
                 ident = lane_scratch[ENTRY_ID, lane]
             else:
                 break
-            limit = vlimit[x] if x >= 0 else vlimit[0]
+            limit = vlimit[_u(x)] if x >= 0 else vlimit[0]
             u, s0, s1, s2, s3 = _accelerate_randomise_s(
-                v_old, min(vmax[t], limit), R, s0, s1, s2, s3
+                v_old, min(vmax[_u(t)], limit), R, s0, s1, s2, s3
             )
             if idx > 0:
                 d = x_pred - x - 1
                 if update == UPDATE_ORDERED:
-                    v = min(u, d + antic[t, v_pred_new])
+                    v = min(u, d + antic[_u(t), _u(v_pred_new)])
                 else:
-                    v = min(u, d + antic[t, v_pred_old])
+                    v = min(u, d + antic[_u(t), _u(v_pred_old)])
                     if v > d + v_pred_new:
                         v = d + v_pred_new
                         counters[CLAMPS] += 1
             else:
                 v = min(u, FAR if free_exit else cells - x - 1)
             if x >= 0:
-                v = min(v, obstacle[lane, x + 1] - x - 1)
+                v = min(v, obstacle[lane, _u(x + 1)] - x - 1)
             else:
                 v = min(v, obstacle[lane, 0] - x - 1)
             if ban_here:
-                while j < m_left and mpos[left, j] >= x:
-                    j += 1
-                # Every left-lane vehicle at or ahead within reach counts, not only the
-                # nearest: a slow one level with me must not hide a banned one ahead of it
-                # (the issue-12 audit's two violations). New positions keep the lane's
-                # order, so the nearest banned one binds.
-                i = j - 1
-                while i >= 0 and mpos[left, i] <= x + v:
-                    vl = newv[left, i]
-                    if vl >= ban_min:
-                        allowed = mpos[left, i] + vl - x
-                        if v > allowed:
-                            v = allowed
-                            counters[BAN_INTERVENTIONS] += 1
-                        break
-                    i -= 1
-            newv[lane, idx] = v
-            mpos[lane, idx] = x
+                # Every banned left-lane vehicle at or ahead counts, not only the nearest
+                # left vehicle: a slow one level with me must not hide a banned one ahead
+                # of it (the issue-12 audit's two violations). New cells keep the lane's
+                # order, so the nearest banned one binds; one starting beyond x + v ends
+                # beyond it too and does not (v <= vmax <= MARK_REACH). Found in the
+                # left lane's bits, not by walking its list (whose varying length the
+                # predictor missed): movement 28.5 -> 24 ns per update.
+                b = x + MARK_OFFSET
+                d = _first_ahead(banned, left, b)
+                ahead = ban_new_at[left, _u(b + d)] - x  # stale (unread) where d = 64
+                allowed = ahead if d <= MARK_REACH else FAR
+                if v > allowed:
+                    v = allowed
+                    ban_count += 1
+            if write_ban:  # branch-free: the bit is set only if it moves >= ban_min
+                b = x + MARK_OFFSET
+                banned[lane, _u(b >> 6)] |= uint64(v >= ban_min) << uint64(b & 63)
+                ban_new_at[lane, _u(b)] = x + v
             idx += 1
             x_pred = x
             v_pred_old = v_old
@@ -1008,42 +1167,30 @@ def movement(
                 backlog[lane] -= 1
                 inserted += 1
                 _log_trip(trip_log, n_trip_log, TRIP_ENTRY, ident, step, 0, t)
-            if record & RECORD_DETECTORS:
-                # crossings of a detector's first cell, and presence in its stretch
-                # (next_det counts the detector starts up to a cell: the starts in
-                # (x, x_new] are those between the two counts, two loads from one line)
-                for dd in range(next_det[x + det_offset], next_det[x_new + det_offset]):
-                    det_crossings[dd] += 1
-                dd = det_of_cell[x_new]
-                if dd >= 0:
-                    det_occupancy[dd] += 1
-                    det_speed_sum[dd] += v
-            if record & RECORD_SPACETIME:
-                b = bin_of_cell[x_new]
-                st_count[lane, b] += 1
-                st_speed_sum[lane, b] += v
-            out_pos[lane, out] = x_new
-            out_vel[lane, out] = v
-            out_typ[lane, out] = t
-            out_vid[lane, out] = ident
+            out_pos[lane, _u(out)] = x_new
+            out_vel[lane, _u(out)] = v
+            out_typ[lane, _u(out)] = t
+            out_vid[lane, _u(out)] = ident
             out += 1
         # the lane to the right still reads this lane's entries (its arrivals from here)
         # from ``pos``..; only the count moves on
         n[lane] = out
-        lane_scratch[MERGED, lane] = idx
+        if record != 0:
+            _accumulate(out_pos, out_vel, lane, out, det_offset, record, recorders)
         updates += idx
     rs[0] = s0
     rs[1] = s1
     rs[2] = s2
     rs[3] = s3
     counters[VEHICLE_UPDATES] += updates
+    counters[BAN_INTERVENTIONS] += ban_count
     counters[EXITED_END] += exited
     counters[INSERTED_ENTRANCE] += inserted
     counters[DROPPED_ENTRANCE] += dropped
     counters[STEPS] += 1
 
 
-@njit(cache=True)
+@_borrowing
 def advance_road(
     steps: int,
     pos: np.ndarray,
@@ -1056,10 +1203,10 @@ def advance_road(
     buf_typ: np.ndarray,
     buf_vid: np.ndarray,
     target: np.ndarray,
-    newv: np.ndarray,
-    mpos: np.ndarray,
     arrivals: np.ndarray,
     n_arr: np.ndarray,
+    occupied: np.ndarray,
+    entry_at: np.ndarray,
     lane_scratch: np.ndarray,
     lane_ok: np.ndarray,
     obstacle: np.ndarray,
@@ -1103,6 +1250,7 @@ def advance_road(
     """
     cells = vlimit.shape[0]
     timed = phase_cycles.shape[0] > 0
+    has_ramps = on_ramps.shape[0] + off_ramps.shape[0] > 0
     if multilane == 0:
         n_arr[:] = 0  # no arrivals: every vehicle stays in its lane
     cur_pos, cur_vel, cur_typ, cur_vid = pos, vel, typ, vid
@@ -1110,18 +1258,20 @@ def advance_road(
     for _ in range(steps):
         if timed:
             t0 = _cycle_counter()
-        ramps(
-            cur_pos, cur_vel, cur_typ, cur_vid, n, on_ramps, q_on, on_backlog, off_ramps, q_off,
-            lane_ok, obstacle, exit_lane, vmax, slow_share, queue, cells, next_id, rs,
-            counters, recorders[-2], recorders[-1],
-        )  # fmt: skip
+        if has_ramps:  # a call passes ~20 arrays field by field: 10 % of an empty step
+            ramps(
+                cur_pos, cur_vel, cur_typ, cur_vid, n, on_ramps, q_on, on_backlog, off_ramps,
+                q_off, lane_ok, obstacle, exit_lane, vmax, slow_share, queue, cells, next_id,
+                rs, counters, recorders[-2], recorders[-1],
+            )  # fmt: skip
         if timed:
             t1 = _cycle_counter()
             phase_cycles[0] += t1 - t0
             t0 = t1
         if multilane == 1:
             lane_changes(
-                cur_pos, cur_vel, cur_typ, n, target, arrivals, n_arr, lane_ok, obstacle,
+                cur_pos, cur_vel, cur_typ, n, target, arrivals, n_arr, occupied, entry_at,
+                lane_ok, obstacle,
                 exit_lane, keep_lane, antic, cells, overtaker_first, counters,
             )  # fmt: skip
         if timed:
@@ -1138,8 +1288,8 @@ def advance_road(
             t0 = t1
         movement(
             cur_pos, cur_vel, cur_typ, cur_vid, n, nxt_pos, nxt_vel, nxt_typ, nxt_vid, target,
-            arrivals, n_arr, multilane, newv, mpos, lane_scratch, obstacle, vlimit, exit_lane,
-            q_out, vmax, antic, R, update, ban, ban_min, queue, entry_backlog, cells,
+            arrivals, n_arr, multilane, occupied, entry_at, lane_scratch, obstacle, vlimit,
+            exit_lane, q_out, vmax, antic, R, update, ban, ban_min, queue, entry_backlog, cells,
             det_offset, record, recorders, rs, counters,
         )  # fmt: skip
         if timed:
@@ -1150,8 +1300,8 @@ def advance_road(
         cur_vid, nxt_vid = nxt_vid, cur_vid
     if steps % 2 == 1:  # the state is in the spare set: one copy per call, not per step
         for lane in range(n.shape[0]):
-            m = n[lane]
-            pos[lane, :m] = cur_pos[lane, :m]
-            vel[lane, :m] = cur_vel[lane, :m]
-            typ[lane, :m] = cur_typ[lane, :m]
-            vid[lane, :m] = cur_vid[lane, :m]
+            for k in range(n[lane]):
+                pos[lane, k] = cur_pos[lane, k]
+                vel[lane, k] = cur_vel[lane, k]
+                typ[lane, k] = cur_typ[lane, k]
+                vid[lane, k] = cur_vid[lane, k]

@@ -208,12 +208,8 @@ class RoadLayout:
         """obstacle[l, x]: first lane-end obstacle cell >= x on lane l (FAR if none)."""
         mask = self._obstacle_mask()
         out = np.full((self.lanes, self.cells + 2), _kernel.FAR, np.int64)
-        for lane in range(self.lanes):
-            nearest = _kernel.FAR
-            for x in range(self.cells - 1, -1, -1):
-                if mask[lane, x]:
-                    nearest = x
-                out[lane, x] = nearest
+        at = np.where(mask, np.arange(self.cells), _kernel.FAR)  # each obstacle's own cell
+        out[:, : self.cells] = np.minimum.accumulate(at[:, ::-1], axis=1)[:, ::-1]
         return out
 
     def detector_lanes(self) -> np.ndarray:
@@ -275,10 +271,9 @@ class Simulation:
         self.n = np.zeros(lanes, np.int64)
         self._buf = [np.zeros((lanes, cap), np.int64) for _ in range(4)]
         self._target = np.zeros((lanes, cap), np.int64)
-        self._newv = np.zeros((lanes, cap), np.int64)
-        self._mpos = np.zeros((lanes, cap), np.int64)
         self._arrivals = np.zeros((2 * lanes, cap), np.int64)
         self._n_arrivals = np.zeros(2 * lanes, np.int64)
+        self._occupied, self._entry_at = _kernel.lane_marks(lanes, layout.cells, params.vmax_all)
         self._lane_scratch = np.zeros((_kernel.LANE_ROWS, lanes), np.int64)
         # Narrow types for the per-cell tables the kernel reads per vehicle: the default
         # road's 14 plaza lanes make them (lanes x cells); uint8/int32 keep them in cache.
@@ -358,6 +353,15 @@ class Simulation:
         if existing:
             msg = "place() fills an empty lane"
             raise ValueError(msg)
+        # the kernel indexes its tables with these unchecked (mchca._kernel._u)
+        cells, speeds, types = np.asarray(x), np.asarray(v), np.asarray(vtype)
+        if m and not (
+            cells.min() >= 0 and cells.max() < self.layout.cells
+            and speeds.min() >= 0 and speeds.max() <= self.params.vmax_all
+            and set(np.unique(types).tolist()) <= {FAST, SLOW}
+        ):  # fmt: skip
+            msg = "place() takes cells on the road, speeds 0..vmax and types 0 or 1"
+            raise ValueError(msg)
         self.pos[lane, :m] = np.asarray(x)[order]
         self.vel[lane, :m] = np.asarray(v)[order]
         self.typ[lane, :m] = np.asarray(vtype)[order]
@@ -402,7 +406,8 @@ class Simulation:
         q_off_arr = np.zeros(self.layout.off_ramps.shape[0]) if q_off is None else q_off
         _advance_road(
             steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._target,
-            self._newv, self._mpos, self._arrivals, self._n_arrivals, self._lane_scratch,
+            self._arrivals, self._n_arrivals, self._occupied,
+            self._entry_at, self._lane_scratch,
             self._lane_ok, self._obstacle, self._vlimit,
             self._exit, self._keep_lane, self.layout.entry_lanes, self.layout.on_ramps,
             self.layout.off_ramps,
@@ -477,8 +482,9 @@ class Simulation:
         _, _, _, _, overtaker_first = self._flags()
         _lane_changes(
             self.pos, self.vel, self.typ, self.n, self._target, self._arrivals,
-            self._n_arrivals, self._lane_ok, self._obstacle, self._exit, self._keep_lane,
-            self._antic, self.layout.cells, overtaker_first, self.counters,
+            self._n_arrivals, self._occupied, self._entry_at, self._lane_ok, self._obstacle,
+            self._exit, self._keep_lane, self._antic, self.layout.cells, overtaker_first,
+            self.counters,
         )  # fmt: skip
         _apply_lane_changes(
             self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._target,
