@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn, TypeVar
 
@@ -181,6 +182,7 @@ def _cmd_fd(args: argparse.Namespace) -> None:
     if args.lanes != 1:
         msg = "--lanes: only one-lane rings are measured by 'mchca fd' (use --lanes 1)"
         raise OptionError(msg)
+    started = time.perf_counter()
     table = fundamental_diagram(
         length=args.length,
         vmax=args.vmax,
@@ -194,7 +196,8 @@ def _cmd_fd(args: argparse.Namespace) -> None:
         progress=not args.quiet,
     )
     options = {k: v for k, v in vars(args).items() if k not in {"func", "out", "quiet", "force"}}
-    out = write_fd(table, args.out, options=options, replace=args.force)
+    wall = time.perf_counter() - started
+    out = write_fd(table, args.out, options=options, replace=args.force, wall_seconds=wall)
     sys.stdout.write(f"wrote {out}/fd.csv and {out}/fd.png\n")
 
 

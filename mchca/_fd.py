@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from mchca import _kernel
+from mchca import _kernel, _units
 from mchca._errors import OptionError
 from mchca._model import FAST, ModelParams
 from mchca._output import package_versions, publish_dir, write_json
@@ -77,8 +77,9 @@ def ring_flow(
     """Measure one point of the fundamental diagram.
 
     Returns density (veh/cell), flow (veh/cell/step: cells moved per cell per step, i.e.
-    density x mean speed), speed (cells/step), clamps (parallel update interventions) and
-    the per-step flow's standard error (batch means over 20 batches).
+    density x mean speed), speed (cells/step), clamps (parallel update interventions),
+    the per-step flow's standard error (batch means over 20 batches), and the steps and
+    vehicle-updates it ran (warm-up included).
     """
     params = ModelParams(vmax=(vmax, vmax), alpha=(alpha, alpha), R=R, slow_share=0.0)
     antic = params.anticipation_table()
@@ -104,6 +105,8 @@ def ring_flow(
         "speed": flow / density,
         "flow_stderr": float(flows.std(ddof=1) / np.sqrt(BATCHES)),
         "clamps": int(counters[_kernel.CLAMPS]),
+        "steps": warmup + per_batch * BATCHES,
+        "vehicle_updates": vehicles * (warmup + per_batch * BATCHES),
     }
 
 
@@ -155,10 +158,13 @@ def write_fd(
     options: Mapping[str, Any],
     *,
     replace: bool = False,
+    wall_seconds: float | None = None,
 ) -> Path:
     """Write ``fd.csv`` (density, flow, speed), ``fd.png`` and ``fd.json`` (metadata).
 
-    Staged; an existing non-empty ``out_dir`` is refused unless ``replace``.
+    The metadata: options, versions, clamps per density, vehicle-updates and simulated
+    seconds of all the rings, and ``wall_seconds`` (how long the measurement took, if
+    given). Staged; an existing non-empty ``out_dir`` is refused unless ``replace``.
     """
     from matplotlib.figure import Figure  # noqa: PLC0415 - plotting is optional at import time
 
@@ -187,6 +193,9 @@ def write_fd(
                 "options": dict(options),
                 "versions": package_versions(),
                 "clamps": table["clamps"].tolist(),
+                "vehicle_updates": int(table["vehicle_updates"].sum()),
+                "sim_seconds": float(table["steps"].sum()) * _units.STEP_S,
+                "wall_seconds": wall_seconds,
             },
         )
     return target

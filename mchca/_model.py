@@ -14,7 +14,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mchca import _kernel, _units
-from mchca._errors import TopologyError
 
 if TYPE_CHECKING:
     from collections.abc import Callable
@@ -135,24 +134,17 @@ class RoadLayout:
                 rows.append((ramp.lane, first, end))
             return np.array(rows, np.int64).reshape(-1, 3)
 
+        # sorted by position; the topology has refused detectors that share cells
         order = sorted(topology.detectors, key=lambda d: d.position_m)
         starts = np.array([_units.m_to_cell(d.position_m) for d in order], np.int64)
         lengths = np.array(
             [_units.m_to_cells(topology.detector_length_m(d)) for d in order], np.int64
         )
-        for i in range(1, len(order)):
-            if starts[i] < starts[i - 1] + lengths[i - 1]:
-                index = topology.detectors.index(order[i])
-                raise TopologyError(
-                    "<topology>",
-                    f"detectors[{index}].position_m",
-                    f"detector {order[i].id!r} shares cells with {order[i - 1].id!r}; "
-                    "detectors must not overlap",
-                )
         lengths = np.minimum(lengths, cells - starts)
         keep_lane = np.zeros(cells, np.int64)
-        if topology.toll is not None and not topology.model.plaza_keep_right:
-            keep_lane[_units.m_to_cell(topology.sections[-1].start_m) :] = 1
+        plaza = topology.toll_plaza
+        if plaza is not None and not topology.model.plaza_keep_right:
+            keep_lane[_units.m_to_cell(plaza.start_m) :] = 1
         return cls(
             keep_lane=keep_lane,
             cells=cells,

@@ -279,9 +279,7 @@ class RunRecord:
             write_detectors_csv(self.detectors, staging / DETECTORS_FILE)
             digests = {DETECTORS_FILE: _sha256(staging / DETECTORS_FILE)}
             if self.spacetime is not None:
-                buffer = io.BytesIO()
-                np.savez_compressed(buffer, **self.spacetime.arrays())  # type: ignore[arg-type]
-                (staging / SPACETIME_FILE).write_bytes(buffer.getvalue())
+                write_npz(staging / SPACETIME_FILE, self.spacetime.arrays())
                 digests[SPACETIME_FILE] = _sha256(staging / SPACETIME_FILE)
             for name, table in self.tables.items():
                 table.to_csv(staging / name, index=False, float_format="%.9g")
@@ -290,6 +288,21 @@ class RunRecord:
             content["files"] = digests
             write_json(staging / METADATA_FILE, content)
         return Path(out_dir)
+
+
+NPZ_COMPRESSLEVEL = 1
+"""zlib level of ``spacetime.npz``: 0.29 s and 5.9 MB for the default study's grids, against
+0.92 s and 4.9 MB at numpy's default (6); the arrays are the same."""
+
+
+def write_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
+    """``np.savez_compressed`` at :data:`NPZ_COMPRESSLEVEL` (``np.load`` reads it as ever)."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED, compresslevel=NPZ_COMPRESSLEVEL) as z:
+        for name, array in arrays.items():
+            with z.open(f"{name}.npy", "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
+    path.write_bytes(buffer.getvalue())
 
 
 def _sha256(path: Path) -> str:

@@ -132,6 +132,11 @@ def test_fd_writes_csv_and_png(tmp_path: Path):
     assert list(table.columns) == ["density", "flow", "speed"]
     assert table["density"].tolist() == [0.1, 0.3]
     assert (out / "fd.png").stat().st_size > 1000
+    meta = json.loads((out / "fd.json").read_text())
+    # 20 and 60 vehicles on 200 cells, each ring 50 warm-up steps + 20 batches of 10
+    assert meta["vehicle_updates"] == (20 + 60) * (50 + 200)
+    assert meta["sim_seconds"] == 2 * (50 + 200)
+    assert meta["wall_seconds"] > 0
 
 
 def test_fd_rejects_bad_densities(tmp_path: Path):
