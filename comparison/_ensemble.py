@@ -58,7 +58,7 @@ from mchca._topology import (
 from mchca._travel import TRAVEL_CSV, read_travel_times, run_metrics
 
 if TYPE_CHECKING:
-    from collections.abc import Iterator, Mapping, Sequence
+    from collections.abc import Callable, Iterator, Mapping, Sequence
 
     from comparison._align import Aligned
     from mchca._expectations import Expectation as TopologyEntry
@@ -261,14 +261,20 @@ def execute(
     workers: int | None,
     progress: bool,
     desc: str,
+    on_finished: Callable[[RunOutcome], None] | None = None,
 ) -> list[RunOutcome]:
     """Run every task not complete already, one Dask task each; return every outcome.
 
     A progress bar on stderr counts finished runs (skipped ones count as finished). A
     failure is printed as it happens (when ``progress``) and the other runs go on.
+    ``on_finished`` is called in this process for each run that is complete (skipped ones
+    first), as soon as it is: the reading of one run overlaps the running of the others.
     """
     outcomes = [RunOutcome(t, "skipped") for t in tasks if run_is_complete(t)]
     pending = [t for t in tasks if not run_is_complete(t)]
+    for outcome in outcomes:
+        if on_finished is not None:
+            on_finished(outcome)
     bar = tqdm(
         total=len(tasks),
         initial=len(outcomes),
@@ -300,6 +306,8 @@ def execute(
                 outcomes.append(outcome)
                 if outcome.status == "failed" and progress:
                     bar.write(f"{task.label}: failed: {outcome.error}", file=sys.stderr)
+                elif outcome.status != "failed" and on_finished is not None:
+                    on_finished(outcome)
                 bar.update(1)
     order = {t.run_dir: i for i, t in enumerate(tasks)}
     return sorted(outcomes, key=lambda o: order[o.task.run_dir])
@@ -717,15 +725,38 @@ class EnsembleResult:
     run_dirs: list[Path]
 
 
-def summarise_runs(
-    outcomes: Sequence[RunOutcome], expectations: Sequence[Expectation], criteria: JamCriteria
-) -> list[RunSummary]:
-    """Read every finished run (done or skipped), in task order."""
-    return [
-        summarise_run(o.task, criteria=criteria, expectations=expectations)
-        for o in outcomes
-        if o.status != "failed"
-    ]
+def execute_and_summarise(
+    tasks: Sequence[RunTask],
+    *,
+    scheduler: str | None,
+    workers: int | None,
+    progress: bool,
+    desc: str,
+    expectations: Sequence[Expectation],
+    criteria: JamCriteria,
+) -> tuple[list[RunOutcome], list[RunSummary]]:
+    """:func:`execute` the tasks and read each finished run as it completes.
+
+    Reading a default-study run takes about 0.4 s: done at the end, 100 runs left the
+    workers idle for 40 s. Returns every outcome and the summaries of the finished runs,
+    in task order.
+    """
+    summaries: dict[str, RunSummary] = {}
+
+    def summarise(outcome: RunOutcome) -> None:
+        summaries[outcome.task.run_dir] = summarise_run(
+            outcome.task, criteria=criteria, expectations=expectations
+        )
+
+    outcomes = execute(
+        tasks,
+        scheduler=scheduler,
+        workers=workers,
+        progress=progress,
+        desc=desc,
+        on_finished=summarise,
+    )
+    return outcomes, [summaries[o.task.run_dir] for o in outcomes if o.status != "failed"]
 
 
 def run_ensemble(
@@ -774,10 +805,15 @@ def run_ensemble(
         options=options,
     )
     started = time.perf_counter()
-    outcomes = execute(
-        tasks, scheduler=scheduler, workers=workers, progress=progress, desc="mchca ensemble"
+    outcomes, runs = execute_and_summarise(
+        tasks,
+        scheduler=scheduler,
+        workers=workers,
+        progress=progress,
+        desc="mchca ensemble",
+        expectations=expectations,
+        criteria=criteria,
     )
-    runs = summarise_runs(outcomes, expectations, criteria)
     ensemble = ensemble_table(runs)
     bands = bands_table(runs)
     judged = expectation_table(runs, expectations)

@@ -26,10 +26,9 @@ from comparison._ensemble import (
     RunTask,
     default_expectations,
     ensemble_topology,
-    execute,
+    execute_and_summarise,
     failures,
     run_tasks,
-    summarise_run,
 )
 from comparison._jams import JamCriteria
 from mchca._errors import OptionError
@@ -153,15 +152,18 @@ def run_sweep(
             params[task.run_dir] = combination
         tasks.extend(found)
     started = time.perf_counter()
-    outcomes = execute(
-        tasks, scheduler=scheduler, workers=workers, progress=progress, desc="mchca sweep"
+    outcomes, runs = execute_and_summarise(
+        tasks,
+        scheduler=scheduler,
+        workers=workers,
+        progress=progress,
+        desc="mchca sweep",
+        expectations=default_expectations(topology_path, overrides),
+        criteria=criteria,
     )
-    expectations = default_expectations(topology_path, overrides)
     rows = []
-    for outcome in outcomes:
-        if outcome.status == "failed":
-            continue
-        run = summarise_run(outcome.task, criteria=criteria, expectations=expectations)
+    finished = [o for o in outcomes if o.status != "failed"]
+    for outcome, run in zip(finished, runs, strict=True):
         row: dict[str, Any] = {k: _number(v) for k, v in params[outcome.task.run_dir].items()}
         row.update(model=run.model, seed=run.seed)
         row.update({name: run.outcomes[name] for name in SWEEP_OUTCOMES})
