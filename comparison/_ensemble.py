@@ -62,6 +62,7 @@ if TYPE_CHECKING:
 
     from comparison._align import Aligned
     from mchca._expectations import Expectation as TopologyEntry
+    from mchca._record import RunRecord
 
 MODELS = ("ca", "sumo", "pair")
 """What an ensemble runs: the CA, the SUMO twin, or both for every seed."""
@@ -92,6 +93,8 @@ OUTCOMES = (
     "front_speed_km_h",
 )
 """Run-level figures gathered from every run (NaN where a run cannot give one)."""
+RUN_FIGURES = tuple(name for name in OUTCOMES if name != "front_speed_km_h")
+"""The figures a run's ``run.json`` carries under ``travel`` (the front is the ensemble's)."""
 
 
 # -- seeds ---------------------------------------------------------------------------------
@@ -505,6 +508,18 @@ def _scenario(metadata: Mapping[str, Any], topology: Topology) -> str:
     return "no_toll" if topology.toll is None else "default"
 
 
+def _run_figures(
+    run_dir: Path, metadata: Mapping[str, Any], record: RunRecord, topology: Topology
+) -> dict[str, Any]:
+    """The run's travel and queue figures: run.json's, else computed from its files."""
+    stored = metadata.get("travel")
+    if isinstance(stored, dict) and all(k in stored for k in RUN_FIGURES):
+        return dict(stored)
+    spacetime = record.spacetime.arrays() if record.spacetime is not None else {}
+    trips = read_travel_times(run_dir / TRAVEL_CSV) if (run_dir / TRAVEL_CSV).exists() else None
+    return run_metrics(trips, spacetime, topology)
+
+
 def summarise_run(
     task: RunTask,
     *,
@@ -513,7 +528,9 @@ def summarise_run(
 ) -> RunSummary:
     """Read a finished run directory: jams, front, travel and queue figures, verdicts."""
     run_dir = Path(task.run_dir)
-    record = read_run(run_dir)
+    # run.json carries the run's travel and queue figures: then neither the trips nor the
+    # space-time grid is read (0.4 -> 0.1 s per default-study run)
+    record = read_run(run_dir, lanes=False, tables=False)
     table = record.detectors
     metadata = dict(record.metadata)
     topology = topology_from_dict(task.topology, f"<{task.label}>")
@@ -521,11 +538,7 @@ def summarise_run(
     jams = detector_jams(aligned, task.model, criteria)
     queue = main_queue(find_queues(jams, aligned.interval_min))
     front = queue.front if queue is not None else None
-    spacetime = record.spacetime.arrays() if record.spacetime is not None else {}
-    trips = read_travel_times(run_dir / TRAVEL_CSV) if (run_dir / TRAVEL_CSV).exists() else None
-    metrics = run_metrics(trips, spacetime, topology)
-    if trips is not None and "travel" in metadata:
-        metrics["still_on_road"] = metadata["travel"]["still_on_road"]
+    metrics = _run_figures(run_dir, metadata, record, topology)
     metrics["front_speed_km_h"] = front.speed_km_h if front is not None else math.nan
     outcomes = {name: float(metrics.get(name, math.nan)) for name in OUTCOMES}
     tables = RunTables(

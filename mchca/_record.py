@@ -314,8 +314,14 @@ def is_run_dir(path: Path) -> bool:
     return (path / METADATA_FILE).is_file()
 
 
-def read_run(run_dir: str | Path) -> RunRecord:
-    """Read a run directory; a missing, damaged or partial one is a one-line RunDirError."""
+def read_run(run_dir: str | Path, *, lanes: bool = True, tables: bool = True) -> RunRecord:
+    """Read a run directory; a missing, damaged or partial one is a one-line RunDirError.
+
+    ``lanes`` False leaves the space-time grid's per-lane arrays unread (most of the
+    file: 14 lanes on the default study's plaza), ``tables`` False the extra tables
+    (``travel_times.csv``), for readers that need neither; every file's checksum is
+    checked all the same.
+    """
     directory = Path(run_dir)
     if not directory.is_dir():
         msg = f"{directory}: not a run directory (no such directory)"
@@ -352,20 +358,24 @@ def read_run(run_dir: str | Path) -> RunRecord:
     detectors = read_detectors_csv(directory / DETECTORS_FILE)
     spacetime = None
     if SPACETIME_FILE in digests:
-        spacetime = read_spacetime(directory / SPACETIME_FILE)
-    tables = {
+        spacetime = read_spacetime(directory / SPACETIME_FILE, lanes=lanes)
+    extra = {
         str(name): read_csv_file(directory / str(name), "run table (CSV)")
         for name in digests
-        if str(name).endswith(".csv") and name != DETECTORS_FILE
+        if tables and str(name).endswith(".csv") and name != DETECTORS_FILE
     }
-    return RunRecord(detectors, metadata, spacetime, tables)
+    return RunRecord(detectors, metadata, spacetime, extra)
 
 
-def read_spacetime(path: Path) -> SpaceTime:
-    """Read a ``spacetime.npz``; a damaged one is a RunDirError naming it."""
+def read_spacetime(path: Path, *, lanes: bool = True) -> SpaceTime:
+    """Read a ``spacetime.npz`` (without its per-lane arrays unless ``lanes``).
+
+    A damaged one is a RunDirError naming it.
+    """
     try:
         with np.load(path) as data:
-            arrays = {k: np.asarray(data[k], dtype=float) for k in data.files}
+            names = [k for k in data.files if lanes or k in _SPACETIME_REQUIRED]
+            arrays = {k: np.asarray(data[k], dtype=float) for k in names}
     except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
         msg = f"{path}: damaged or not a space-time file ({err}); run the study again"
         raise RunDirError(msg) from None

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import SMALL_TOLL_TOML
+from conftest import SMALL_TOLL_TOML, write_topology
 
 from comparison._synthetic import queue_table, synthetic_record
 from mchca import (
@@ -22,6 +22,7 @@ from mchca import (
     RunDirError,
     RunMetadata,
     RunRecord,
+    load_topology,
     read_run,
     run_study,
     topology_from_dict,
@@ -189,3 +190,17 @@ def _short(text: str) -> dict[str, object]:
     data = tomllib.loads(text)
     data["demand"]["warmup"] = 240
     return data
+
+
+def test_the_per_lane_grids_can_be_left_unread(tmp_path: Path) -> None:
+    topology = load_topology(write_topology(tmp_path, SMALL_TOLL_TOML))
+    out = run_study(topology, seed=2).write(tmp_path / "run")
+    whole = read_run(out)
+    road_only = read_run(out, lanes=False)
+    assert whole.spacetime is not None
+    assert road_only.spacetime is not None
+    assert whole.spacetime.lane_speed_km_h is not None
+    assert road_only.spacetime.lane_speed_km_h is None
+    assert road_only.spacetime.lane_density_veh_km is None
+    for name, array in road_only.spacetime.arrays().items():
+        assert np.array_equal(whole.spacetime.arrays()[name], array, equal_nan=True)
