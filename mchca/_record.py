@@ -38,6 +38,7 @@ from mchca._output import (
     publish_dir,
     read_csv_file,
     read_detectors_csv,
+    write_csv,
     write_detectors_csv,
     write_json,
 )
@@ -282,7 +283,7 @@ class RunRecord:
                 write_npz(staging / SPACETIME_FILE, self.spacetime.arrays())
                 digests[SPACETIME_FILE] = _sha256(staging / SPACETIME_FILE)
             for name, table in self.tables.items():
-                table.to_csv(staging / name, index=False, float_format="%.9g")
+                write_csv(table, staging / name, float_format="%.9g")
                 digests[name] = _sha256(staging / name)
             content = {"record_version": RECORD_VERSION, **self.metadata.to_dict()}
             content["files"] = digests

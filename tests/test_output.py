@@ -1,0 +1,65 @@
+"""The run record's CSV writer gives pandas' bytes exactly, whatever the table holds."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pandas as pd
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mchca._output import write_csv
+
+if TYPE_CHECKING:
+    from pathlib import Path
+
+    import pytest
+
+FLOATS = st.floats(allow_nan=True, allow_infinity=True, width=64)
+TEXT = st.one_of(st.none(), st.text(max_size=6))
+
+
+@settings(max_examples=200, deadline=None, derandomize=True, database=None)
+@given(
+    floats=st.lists(FLOATS, min_size=0, max_size=30),
+    whole=st.lists(st.integers(-(2**62), 2**62), min_size=30, max_size=30),
+    text=st.lists(TEXT, min_size=30, max_size=30),
+    float_format=st.sampled_from(["%.9g", "%.6g", "%.3f"]),
+)
+def test_any_table_is_written_as_pandas_writes_it(
+    tmp_path_factory: pytest.TempPathFactory,
+    floats: list[float],
+    whole: list[int],
+    text: list[str | None],
+    float_format: str,
+) -> None:
+    rows = len(floats)
+    table = pd.DataFrame(
+        {
+            "x_min": floats,
+            "vehicle": whole[:rows],
+            "entry": pd.array(text[:rows], dtype="string"),
+            "kind": pd.Series(text[:rows], dtype=object),
+        }
+    )
+    directory = tmp_path_factory.mktemp("csv")
+    write_csv(table, directory / "fast.csv", float_format=float_format)
+    table.to_csv(directory / "pandas.csv", index=False, float_format=float_format)
+    assert (directory / "fast.csv").read_bytes() == (directory / "pandas.csv").read_bytes()
+
+
+def test_a_run_s_trip_times_are_written_as_pandas_writes_them(tmp_path: Path) -> None:
+    rng = np.random.default_rng(5)
+    steps = rng.integers(-6000, 20000, size=5000)
+    table = pd.DataFrame(
+        {
+            "vehicle": np.arange(5000),
+            "type": pd.array(rng.choice(["fast", "slow"], 5000), dtype="string"),
+            "entry_min": steps / 60.0,
+            "exit_min": np.where(steps % 7 == 0, np.nan, (steps + 300) / 60.0),
+        }
+    )
+    write_csv(table, tmp_path / "fast.csv", float_format="%.9g")
+    table.to_csv(tmp_path / "pandas.csv", index=False, float_format="%.9g")
+    assert (tmp_path / "fast.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
