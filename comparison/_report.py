@@ -29,6 +29,10 @@ from comparison._jams import censoring_note
 from comparison._shockwave import (
     AGREE_RELATIVE,
     AGREE_SIGMAS,
+    AGREE_WITHIN_ERRORS,
+    AGREE_WITHIN_SHARE,
+    DISAGREE,
+    NOT_ENOUGH_DATA,
     ROW_COLUMNS,
     MeasuredFront,
     report_rows,
@@ -340,7 +344,16 @@ def _fmt_float(number: float) -> str:
     return f"{number:.2e}" if abs(number) < _PLAIN_FROM else f"{number:.3g}"
 
 
-_VERDICT_CLASS = {HOLDS: "holds", FAILS: "fails", NOT_APPLICABLE: "na", NOT_MEASURABLE: "na"}
+_VERDICT_CLASS = {
+    HOLDS: "holds",
+    FAILS: "fails",
+    NOT_APPLICABLE: "na",
+    NOT_MEASURABLE: "na",
+    AGREE_WITHIN_ERRORS: "agree",
+    AGREE_WITHIN_SHARE: "agree",
+    DISAGREE: "disagree",
+    NOT_ENOUGH_DATA: "na",
+}
 
 
 def _rows_html(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
@@ -792,9 +805,7 @@ def _shockwave_section(analysis: Analysis) -> Section | None:
     table = shockwave_table(analysis)
     if table is None:
         return None
-    disagree = [
-        f"{row[0]} {row[1]} ({row[2]})" for row in table.rows if str(row[-1]).startswith("DISAGREE")
-    ]
+    disagree = [f"{row[0]} {row[1]} ({row[2]})" for row in table.rows if row[-1] == DISAGREE]
     lines = (
         ("Prediction and measurement disagree beyond their errors for: " + "; ".join(disagree))
         if disagree
@@ -854,7 +865,7 @@ h3{font-size:1.05em;margin:1.2em 0 .3em}
 table{border-collapse:collapse;font-size:.85em}
 th,td{border:1px solid #ccc;padding:.25em .5em;text-align:left;vertical-align:top}
 th{background:#f3f3f3;position:sticky;top:0}td.num{text-align:right;white-space:nowrap}
-td.holds{background:#d8f3dc}td.fails{background:#ffd6d6}td.na{color:#777}
+td.holds,td.agree{background:#d8f3dc}td.fails,td.disagree{background:#ffd6d6}td.na{color:#777}
 figure{margin:1em 0}figure img{width:100%;height:auto;border:1px solid #eee}
 figcaption{font-size:.9em;color:#444}.note{font-size:.85em;color:#555}
 """

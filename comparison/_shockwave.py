@@ -407,15 +407,22 @@ def _state(state: TrafficState) -> str:
     )
 
 
+NOT_ENOUGH_DATA = "not enough data"
+AGREE_WITHIN_ERRORS = "agree within errors"
+AGREE_WITHIN_SHARE = f"agree within {AGREE_RELATIVE:.0%}"
+DISAGREE = "DISAGREE beyond errors"
+"""The verdicts of a front (the report colours them as it does the expectations')."""
+
+
 def verdict(check: ShockwaveCheck) -> str:
     """One word or phrase for the report."""
     if not (math.isfinite(check.predicted_km_h) and math.isfinite(check.measured_km_h)):
-        return "not enough data"
+        return NOT_ENOUGH_DATA
     if check.within_errors:
-        return "agree within errors"
+        return AGREE_WITHIN_ERRORS
     if check.agrees:
-        return f"agree within {AGREE_RELATIVE:.0%}"
-    return "DISAGREE beyond errors"
+        return AGREE_WITHIN_SHARE
+    return DISAGREE
 
 
 def _row(source: str, queue: str, check: ShockwaveCheck) -> dict[str, Any]:
@@ -457,7 +464,7 @@ def rows_html(rows: Sequence[Mapping[str, Any]]) -> str:
     head = "".join(f"<th>{html.escape(c)}</th>" for c in ROW_COLUMNS)
     body = []
     for r in rows:
-        mark = ' class="disagree"' if str(r["verdict"]).startswith("DISAGREE") else ""
+        mark = ' class="disagree"' if r["verdict"] == DISAGREE else ""
         cells = "".join(f"<td>{html.escape(str(r[c]))}</td>" for c in ROW_COLUMNS)
         body.append(f"<tr{mark}>{cells}</tr>")
     return f'<table class="shockwave"><tr>{head}</tr>{"".join(body)}</table>\n'
