@@ -120,6 +120,44 @@ def closure_road(events: list[dict[str, Any]], expectations: Sequence[dict[str, 
     )
 
 
+LONG_CLOSURE = {
+    "kind": "lane_closure",
+    "name": "crash",
+    "lanes": [1],
+    "from_m": 4000.0,
+    "to_m": 4200.0,
+    "start_min": 5.0,
+    "end_min": 20.0,
+}
+"""The 5 km closure road's closure: lane 1 of 2 over 4.0-4.2 km from 5 to 20 min."""
+
+
+def long_closure_road(peak_veh_h: float) -> Any:
+    """Two lanes, 5 km, detectors every 250 m, :data:`LONG_CLOSURE`; 25 min at
+    ``peak_veh_h`` (more than one lane carries), then 15 min at 1200 veh/h."""
+    length = 5000.0
+    return topology_from_dict(
+        {
+            "road": {"name": "closure test", "length_m": length},
+            "sections": [{"start_m": 0.0, "end_m": length, "lanes": 2}],
+            "detection": {"interval_s": 60.0},
+            "detectors": [
+                {"id": f"D{k:02d}", "position_m": float(x)}
+                for k, x in enumerate(range(250, 4800, 250))
+            ],
+            "demand": {
+                "warmup": 300,
+                "periods": [
+                    {"duration_min": 25.0, "inflow_veh_h": peak_veh_h},
+                    {"duration_min": 15.0, "inflow_veh_h": 1200.0},
+                ],
+            },
+            "events": [LONG_CLOSURE],
+        },
+        "closure test",
+    )
+
+
 def write_topology(directory: Path, text: str, name: str = "topology.toml") -> Path:
     path = directory / name
     path.write_text(text, encoding="utf-8")

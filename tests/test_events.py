@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import LONG_CLOSURE, long_closure_road
 from matplotlib.patches import Rectangle
 
 from comparison._align import align
@@ -287,37 +288,11 @@ def test_closures_that_touch_in_metres_share_no_cell() -> None:
 # lane_ok, obstacle and vlimit arrays. It reaches into Simulation's private arrays for
 # that, and only here.
 
-CA_CLOSURE = {
-    "kind": "lane_closure",
-    "lanes": [1],
-    "from_m": 4000.0,
-    "to_m": 4200.0,
-    "start_min": 5.0,
-    "end_min": 20.0,
-}
+CA_CLOSURE = LONG_CLOSURE
 
 
 def _ca_closure_topology() -> Any:
-    length = 5000.0
-    return topology_from_dict(
-        {
-            "road": {"name": "CA closure", "length_m": length},
-            "sections": [{"start_m": 0.0, "end_m": length, "lanes": 2}],
-            "detection": {"interval_s": 60.0},
-            "detectors": [
-                {"id": f"D{k:02d}", "position_m": float(x)}
-                for k, x in enumerate(range(250, 4800, 250))
-            ],
-            "demand": {
-                "warmup": 300,
-                "periods": [
-                    {"duration_min": 25.0, "inflow_veh_h": 3400.0},
-                    {"duration_min": 15.0, "inflow_veh_h": 1200.0},
-                ],
-            },
-            "events": [CA_CLOSURE],
-        }
-    )
+    return long_closure_road(3400.0)
 
 
 @pytest.fixture(scope="module")

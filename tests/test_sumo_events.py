@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
+from conftest import LONG_CLOSURE, long_closure_road
 
 from comparison._align import align
 from comparison._jams import JamCriteria, detector_jams, find_queues, main_queue
@@ -19,37 +20,13 @@ from sumo_net._events import event_plan
 if TYPE_CHECKING:
     from mchca import RunRecord, Topology
 
-CLOSURE = {
-    "kind": "lane_closure",
-    "name": "crash",
-    "lanes": [1],
-    "from_m": 4000.0,
-    "to_m": 4200.0,
-    "start_min": 5.0,
-    "end_min": 20.0,
-}
+CLOSURE = LONG_CLOSURE
 
 
 def closure_topology() -> Topology:
-    """Two lanes, 5 km; the left lane closed at 4.0-4.2 km for 15 min under heavy demand."""
-    length = 5000.0
-    data: dict[str, Any] = {
-        "road": {"name": "closure test", "length_m": length},
-        "sections": [{"start_m": 0.0, "end_m": length, "lanes": 2}],
-        "detection": {"interval_s": 60.0},
-        "detectors": [
-            {"id": f"D{k:02d}", "position_m": float(x)} for k, x in enumerate(range(250, 4800, 250))
-        ],
-        "demand": {
-            "warmup": 300,
-            "periods": [
-                {"duration_min": 25.0, "inflow_veh_h": 3200.0},
-                {"duration_min": 15.0, "inflow_veh_h": 1200.0},
-            ],
-        },
-        "events": [CLOSURE],
-    }
-    return topology_from_dict(data, "closure test")
+    """Two lanes, 5 km; the left lane closed at 4.0-4.2 km for 15 min under 3200 veh/h."""
+    topology: Topology = long_closure_road(3200.0)
+    return topology
 
 
 @pytest.fixture(scope="module")
