@@ -241,6 +241,9 @@ def write_detectors_csv(table: pd.DataFrame, path: Path) -> None:
     write_csv(table.loc[:, list(DETECTOR_COLUMNS)], path, float_format="%.6g")
 
 
+TABLE_FLOAT_FORMAT = "%.9g"
+"""How a run's extra tables (``travel_times.csv``) write floats: minutes to 1e-9 relative."""
+
 _NEEDS_QUOTES = (",", '"', "\n", "\r")
 
 

@@ -34,6 +34,7 @@ import numpy.typing as npt
 from mchca._errors import MchcaError, RunDirError
 from mchca._output import (
     DETECTOR_COLUMNS,
+    TABLE_FLOAT_FORMAT,
     check_detector_table,
     publish_dir,
     read_csv_file,
@@ -283,7 +284,7 @@ class RunRecord:
                 write_npz(staging / SPACETIME_FILE, self.spacetime.arrays())
                 digests[SPACETIME_FILE] = _sha256(staging / SPACETIME_FILE)
             for name, table in self.tables.items():
-                write_csv(table, staging / name, float_format="%.9g")
+                write_csv(table, staging / name, float_format=TABLE_FLOAT_FORMAT)
                 digests[name] = _sha256(staging / name)
             content = {"record_version": RECORD_VERSION, **self.metadata.to_dict()}
             content["files"] = digests

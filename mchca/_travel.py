@@ -32,7 +32,7 @@ import pandas as pd
 
 from mchca import _units
 from mchca._errors import OptionError
-from mchca._output import read_csv_file
+from mchca._output import TABLE_FLOAT_FORMAT, read_csv_file, write_csv
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
@@ -244,7 +244,7 @@ def travel_times_table(trips: pd.DataFrame) -> pd.DataFrame:
 
 def write_travel_times(trips: pd.DataFrame, path: Path) -> None:
     """Write ``travel_times.csv`` (:func:`travel_times_table`) to ``path``."""
-    travel_times_table(trips).to_csv(path, index=False, float_format="%.9g")
+    write_csv(travel_times_table(trips), path, float_format=TABLE_FLOAT_FORMAT)
 
 
 def read_travel_times(path: str | Path) -> pd.DataFrame:
