@@ -972,6 +972,19 @@ def _accumulate(
 
 
 @_borrowing
+def _draw_brakes(brakes: np.ndarray, count: int, R: float, rs: np.ndarray) -> None:
+    """``brakes[:count]``: 1 where the next ``count`` draws of ``rs`` fall below R (R2)."""
+    s0, s1, s2, s3 = rs[0], rs[1], rs[2], rs[3]
+    for i in range(count):
+        r, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
+        brakes[_u(i)] = r < R
+    rs[0] = s0
+    rs[1] = s1
+    rs[2] = s2
+    rs[3] = s3
+
+
+@_borrowing
 def movement(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -1005,6 +1018,7 @@ def movement(
     det_offset: int,
     record: int,
     recorders: tuple[np.ndarray, ...],
+    brakes: np.ndarray,
     rs: np.ndarray,
     counters: np.ndarray,
 ) -> None:
@@ -1029,6 +1043,10 @@ def movement(
     """
     sat_steps, sat_exits, trip_log, n_trip_log = recorders[-4:]
     lanes = n.shape[0]
+    cap = pos.shape[1]
+    vel_flat = vel.reshape(vel.size)  # views, for the flat index below
+    typ_flat = typ.reshape(typ.size)
+    vid_flat = vid.reshape(vid.size)
     step = counters[STEPS]
     # Right boundary first (before the vehicle update).
     for lane in range(lanes):
@@ -1044,7 +1062,15 @@ def movement(
             if src >= 0 and pos[src, _u(k)] >= cells - SATURATION_CELLS:
                 lane_scratch[SATURATED, lane] = 1
                 sat_steps[lane] += 1
-    s0, s1, s2, s3 = rs[0], rs[1], rs[2], rs[3]
+    # R2's draws, one per vehicle in the order the loop below takes them (lanes from the
+    # left, downstream first; the entry last), made first in a loop of their own: the
+    # stream's four words then leave the registers of the vehicle loop, which spilled to
+    # the stack for them (same draws, same order, same bits).
+    total = 0
+    for lane in range(lanes):
+        total += n[lane] + lane_scratch[ENTRY, lane]
+    _draw_brakes(brakes, total, R, rs)
+    g = 0  # the next of them
     # Counted in locals, stored once: an array element in the loop is a store and a
     # reload per vehicle.
     updates = 0
@@ -1074,32 +1100,34 @@ def movement(
         x_pred = 0  # the predecessor's cell, old and new speed (idx > 0)
         v_pred_old = 0
         v_pred_new = 0
+        row = lane * cap  # flat index of the lane's entry 0
         while True:
+            # The merge's next vehicle: its cell (already read for the comparison) and its
+            # flat index, one for the three arrays read next: indexed (lane, entry), each
+            # array multiplied its own stride by the source lane, ten instructions more
+            # per vehicle in a loop that is instruction-bound.
+            f = -1
             if xs > xa and xs > xb:
-                src = lane
-                k = ks
+                x = xs
+                f = row + ks
                 ks += 1
                 while changes == 1 and ks < m and target[lane, _u(ks)] != lane:
                     ks += 1
                 xs = pos[lane, _u(ks)] if ks < m else NONE
             elif xa > xb:
-                src = lane - 1
-                k = arrivals[a, _u(ia)]
+                x = xa
+                f = row - cap + arrivals[a, _u(ia)]
                 ia = _next_arrival(arrivals, n_arr, target, a, ia + 1, lane - 1, lane)
                 xa = pos[lane - 1, _u(arrivals[a, _u(ia)])] if ia < na else NONE
             elif xb > NONE:
-                src = lane + 1
-                k = arrivals[a + 1, _u(ib)]
+                x = xb
+                f = row + cap + arrivals[a + 1, _u(ib)]
                 ib = _next_arrival(arrivals, n_arr, target, a + 1, ib + 1, lane + 1, lane)
                 xb = pos[lane + 1, _u(arrivals[a + 1, _u(ib)])] if ib < nb else NONE
-            else:
-                src = -1
-                k = 0
-            if src >= 0:
-                x = pos[src, _u(k)]
-                v_old = vel[src, _u(k)]
-                t = typ[src, _u(k)]
-                ident = vid[src, _u(k)]
+            if f >= 0:
+                v_old = vel_flat[_u(f)]
+                t = typ_flat[_u(f)]
+                ident = vid_flat[_u(f)]
             elif entry == 1:
                 entry = 0
                 x = lane_scratch[ENTRY_X, lane]
@@ -1109,9 +1137,9 @@ def movement(
             else:
                 break
             limit = vlimit[_u(x)] if x >= 0 else vlimit[0]
-            u, s0, s1, s2, s3 = _accelerate_randomise_s(
-                v_old, min(vmax[_u(t)], limit), R, s0, s1, s2, s3
-            )
+            u = min(v_old + 1, vmax[_u(t)], limit)  # R1, then R2 with this vehicle's draw
+            u -= brakes[_u(g)] & int(u > 0)
+            g += 1
             if idx > 0:
                 d = x_pred - x - 1
                 if update == UPDATE_ORDERED:
@@ -1178,10 +1206,6 @@ def movement(
         if record != 0:
             _accumulate(out_pos, out_vel, lane, out, det_offset, record, recorders)
         updates += idx
-    rs[0] = s0
-    rs[1] = s1
-    rs[2] = s2
-    rs[3] = s3
     counters[VEHICLE_UPDATES] += updates
     counters[BAN_INTERVENTIONS] += ban_count
     counters[EXITED_END] += exited
@@ -1236,6 +1260,7 @@ def advance_road(
     det_offset: int,
     record: int,
     recorders: tuple[np.ndarray, ...],
+    brakes: np.ndarray,
     next_id: np.ndarray,
     rs: np.ndarray,
     counters: np.ndarray,
@@ -1290,7 +1315,7 @@ def advance_road(
             cur_pos, cur_vel, cur_typ, cur_vid, n, nxt_pos, nxt_vel, nxt_typ, nxt_vid, target,
             arrivals, n_arr, multilane, occupied, entry_at, lane_scratch, obstacle, vlimit,
             exit_lane, q_out, vmax, antic, R, update, ban, ban_min, queue, entry_backlog, cells,
-            det_offset, record, recorders, rs, counters,
+            det_offset, record, recorders, brakes, rs, counters,
         )  # fmt: skip
         if timed:
             phase_cycles[3] += _cycle_counter() - t0

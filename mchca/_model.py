@@ -267,6 +267,7 @@ class Simulation:
         self._n_arrivals = np.zeros(2 * lanes, np.int64)
         self._occupied, self._entry_at = _kernel.lane_marks(lanes, layout.cells, params.vmax_all)
         self._lane_scratch = np.zeros((_kernel.LANE_ROWS, lanes), np.int64)
+        self._brakes = np.zeros(lanes * cap + lanes, np.uint8)  # one R2 draw per vehicle
         # Narrow types for the per-cell tables the kernel reads per vehicle: the default
         # road's 14 plaza lanes make them (lanes x cells); uint8/int32 keep them in cache.
         self.set_road(layout.lane_ok(), layout.obstacle_next(), layout.vlimit)
@@ -411,7 +412,7 @@ class Simulation:
             self._det_offset,
             (_kernel.RECORD_SPACETIME if record else 0)
             | (_kernel.RECORD_DETECTORS if detectors else 0),
-            self._recorders, self._next_id, self._stream,
+            self._recorders, self._brakes, self._next_id, self._stream,
             self.counters, PHASE_CYCLES,
         )  # fmt: skip
         self._drain_trip_log()
