@@ -27,8 +27,9 @@ if TYPE_CHECKING:
 
 FAR = 1 << 40
 """A gap that never binds (cells)."""
-FAR_CELL = (1 << 31) - 1
-"""FAR in the int32 obstacle table: beyond any road, so it never binds either."""
+GAP_CAP = 255
+"""The obstacle-gap table's largest entry (cells): wider than any gap a rule compares
+(3 vmax <= 60), so a capped gap decides everything the true one would."""
 
 # -- counter slots (int64 array ``counters``) -----------------------------------------------
 ARRIVED_ENTRANCE = 0  # demand trials that produced a vehicle at the entrance
@@ -280,7 +281,8 @@ def ring_advance(
 #
 # Static road arrays (built by mchca._model from the topology):
 #   lane_ok[l, x]      1 where lane l exists at cell x (and x is not its end obstacle)
-#   obstacle[l, x]     the first obstacle cell >= x on lane l (FAR if none): the last
+#   obstacle[l, x + 1] the empty cells from x + 1 to the first obstacle after x on lane
+#                      l, capped at GAP_CAP (see obstacle_gaps): the last
 #                      cell of an ending lane, which vehicles see as a standing vehicle
 #   vlimit[x]          section speed limit at x (cells/step)
 #   exit_lane[l]       1 if lane l reaches the road end (leaves through the right boundary)
@@ -299,6 +301,48 @@ def ring_advance(
 # and a call each). That was 1.4 us of every step, empty road or not: 2/3 of the toll
 # calibration's time (one booth lane of 40 cells, 1.7 us -> 0.33 us per empty step).
 # A function here that must allocate (np.empty, a slice copy) fails to compile, loudly.
+
+ANTIC_WIDTH = 32
+"""Row width of the open road's flat anticipation table (speeds 0..31 cells/step)."""
+
+
+def flat_anticipation(table: np.ndarray) -> np.ndarray:
+    """``table`` (type, speed) as the open road's flat table: row t at t * ANTIC_WIDTH.
+
+    A constant power-of-two width makes the look-up a shift and an add; the 2-D table's
+    stride was a multiply by a value reloaded from the stack, on the chain that carries
+    each vehicle's speed to its follower in movement (and in every gap of lane changes).
+    """
+    flat = np.zeros(table.shape[0] * ANTIC_WIDTH, np.int64)
+    for t in range(table.shape[0]):
+        flat[t * ANTIC_WIDTH : t * ANTIC_WIDTH + table.shape[1]] = table[t]
+    return flat
+
+
+@njit(cache=True, inline="always")
+def _anticipated(antic: np.ndarray, t: Any, v: Any) -> Any:
+    """antic[t, v] of the flat table (see :func:`flat_anticipation`)."""
+    return antic[_u(t * ANTIC_WIDTH + v)]
+
+
+def obstacle_gaps(obstacle_next: np.ndarray) -> np.ndarray:
+    """The kernel's obstacle table: the empty cells from each cell to the next obstacle.
+
+    ``obstacle_next`` (lanes, cells + 2) has in column x the first obstacle cell >= x;
+    entry [l, x] of the table is the empty cells from x to it, at most GAP_CAP. A vehicle
+    at x reads column x + 1: its gap to the obstacle ahead.
+
+    One byte a cell, read as the gap itself: the int32 cell numbers it replaces were four
+    times the bytes, in a table read per vehicle in both sub-steps (lanes x cells: 14
+    lanes on the default road's plaza), which with the vehicle lists outgrew the core's
+    512 KB cache: the kernel 29.0 -> 28.2 ns per update (benchmarks/ca_kernel.py).
+    Narrowing the vehicle lists too (int32 cells, int8 speeds and types) gained nothing.
+    """
+    columns = np.arange(obstacle_next.shape[1], dtype=np.int64) - 1
+    gaps = np.asarray(obstacle_next, np.int64) - columns - 1
+    table: np.ndarray = np.minimum(gaps, GAP_CAP).astype(np.uint8)
+    return table
+
 
 _F = TypeVar("_F", bound="Callable[..., Any]")
 
@@ -395,7 +439,7 @@ def _gap_ahead(
             d = pos[lane, k] - x - 1
             break
     if x >= 0:
-        d = min(d, obstacle[lane, x + 1] - x - 1) if x + 1 <= cells else d
+        d = min(d, int(obstacle[lane, x + 1])) if x + 1 <= cells else d
     if exit_lane[lane] == 0:
         d = min(d, cells - x - 1)
     return d
@@ -499,7 +543,7 @@ vehicle starting farther ahead on the left lane can bind the overtaking ban."""
 
 
 def lane_marks(lanes: int, cells: int, vmax: int) -> tuple[np.ndarray, np.ndarray]:
-    """Empty ``occupied`` and ``entry_at`` arrays for :func:`_mark_lanes` (per lane).
+    """Empty ``occupied`` and ``mark_vt`` arrays for :func:`_mark_lanes` (per lane).
 
     Raises ValueError for a top speed whose lane-change gaps (3 vmax) exceed MARK_REACH.
     """
@@ -507,22 +551,35 @@ def lane_marks(lanes: int, cells: int, vmax: int) -> tuple[np.ndarray, np.ndarra
         msg = f"vmax of {vmax} cells/step: the kernel handles at most 20"
         raise ValueError(msg)
     words = (cells + MARK_OFFSET + 2 * 64) // 64 + 1
-    return np.zeros((lanes, words), np.uint64), np.zeros((lanes, cells + 2 * MARK_OFFSET), np.int32)
+    return np.zeros((lanes, words), np.uint64), np.zeros((lanes, cells + 2 * MARK_OFFSET), np.uint8)
 
 
 @_borrowing
-def _mark_lanes(pos: np.ndarray, n: np.ndarray, occupied: np.ndarray, entry_at: np.ndarray) -> None:
+def _mark_lanes(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    typ: np.ndarray,
+    n: np.ndarray,
+    occupied: np.ndarray,
+    mark_vt: np.ndarray,
+) -> None:
     """Mark every vehicle's cell for :func:`lane_changes`' look-ups.
 
-    Bit x + MARK_OFFSET of ``occupied[lane]`` is set, and ``entry_at[lane, x +
-    MARK_OFFSET]`` is its index in the lane's list (stale where the bit is clear).
+    Bit x + MARK_OFFSET of ``occupied[lane]`` is set, and ``mark_vt[lane, x +
+    MARK_OFFSET]`` is the vehicle's speed + ANTIC_WIDTH x its type (stale where the bit
+    is clear): its row of the flat anticipation table and its speed in one byte. The
+    list index stored before needed two more dependent loads (speed, type) per
+    neighbour, and four times the bytes: lane changes 10.0 -> 9.7 ns, the kernel
+    30.0 -> 29.0 ns per update (benchmarks/ca_kernel.py). Building each word in a
+    register instead of or-ing it into memory per vehicle was slower (9.4 -> 10.7 ns:
+    the test for a new word is mispredicted).
     """
     occupied[:, :] = 0
     for lane in range(n.shape[0]):
         for k in range(n[lane]):
             b = pos[lane, _u(k)] + MARK_OFFSET
             occupied[lane, _u(b >> 6)] |= uint64(1) << uint64(b & 63)
-            entry_at[lane, _u(b)] = k
+            mark_vt[lane, _u(b)] = vel[lane, _u(k)] + ANTIC_WIDTH * typ[lane, _u(k)]
 
 
 @njit(cache=True, inline="always")
@@ -547,10 +604,8 @@ def _first_behind(occupied: np.ndarray, lane: int, b: int) -> int:
 
 @njit(cache=True, inline="always")
 def _fits(
-    vel: np.ndarray,
-    typ: np.ndarray,
     occupied: np.ndarray,
-    entry_at: np.ndarray,
+    mark_vt: np.ndarray,
     antic: np.ndarray,
     obstacle: np.ndarray,
     exit_lane: np.ndarray,
@@ -576,18 +631,19 @@ def _fits(
     if v > 0:
         d = _first_ahead(occupied, other, b + 1)
         if d <= MARK_REACH:
-            k = entry_at[other, _u(b + 1 + d)]
-            ds_t = d + antic[_u(t), _u(vel[other, _u(k)])]
+            v_ahead = np.int64(mark_vt[other, _u(b + 1 + d)]) & (ANTIC_WIDTH - 1)
+            ds_t = d + _anticipated(antic, t, v_ahead)
         else:
             ds_t = FAR if exit_lane[other] == 1 else cells - x - 1
-        ds_t = min(ds_t, obstacle[other, _u(x + 1)] - x - 1)
+        ds_t = min(ds_t, np.int64(obstacle[other, _u(x + 1)]))
         if ds_t < needed:
             return False
     # the follower on the target lane must not have to brake: d_su^s >= v_su
     d = _first_behind(occupied, other, b - 1)
     if d <= MARK_REACH:
-        k = entry_at[other, _u(b - 1 - d)]
-        brakes: bool = d + antic[_u(typ[other, _u(k)]), _u(v)] < vel[other, _u(k)]
+        vt = np.int64(mark_vt[other, _u(b - 1 - d)])
+        v_behind = vt & (ANTIC_WIDTH - 1)
+        brakes: bool = d + antic[_u(vt - v_behind + v)] < v_behind
         return not brakes
     return True
 
@@ -602,7 +658,7 @@ def lane_changes(
     arrivals: np.ndarray,
     n_arr: np.ndarray,
     occupied: np.ndarray,
-    entry_at: np.ndarray,
+    mark_vt: np.ndarray,
     lane_ok: np.ndarray,
     obstacle: np.ndarray,
     exit_lane: np.ndarray,
@@ -635,7 +691,7 @@ def lane_changes(
     """
     lanes = n.shape[0]
     n_arr[:] = 0
-    _mark_lanes(pos, n, occupied, entry_at)
+    _mark_lanes(pos, vel, typ, n, occupied, mark_vt)
     for lane in range(lanes):
         m = n[lane]
         left = lane + 1
@@ -648,15 +704,15 @@ def lane_changes(
             v = vel[lane, _u(k)]
             t = typ[lane, _u(k)]
             if k > 0:
-                ds_own = pos[lane, _u(k - 1)] - x - 1 + antic[_u(t), _u(vel[lane, _u(k - 1)])]
+                ds_own = pos[lane, _u(k - 1)] - x - 1 + _anticipated(antic, t, vel[lane, _u(k - 1)])
             else:
                 ds_own = FAR if exit_lane[lane] == 1 else cells - x - 1
-            ds_own = min(ds_own, obstacle[lane, _u(x + 1)] - x - 1)
+            ds_own = min(ds_own, np.int64(obstacle[lane, _u(x + 1)]))
             # side 0, right to left: pass a vehicle that makes me brake;
             # side 1, left to right: return when both gaps give three seconds (or stopped)
             side = -1
             if v > ds_own and left < lanes and _fits(
-                vel, typ, occupied, entry_at, antic, obstacle, exit_lane, lane_ok, cells, left,
+                occupied, mark_vt, antic, obstacle, exit_lane, lane_ok, cells, left,
                 x, v, t, v,
             ):  # fmt: skip
                 side = 0
@@ -665,7 +721,7 @@ def lane_changes(
                 and keep_lane[_u(x)] == 0
                 and (v == 0 or ds_own >= 3 * v or v > ds_own)
                 and _fits(
-                    vel, typ, occupied, entry_at, antic, obstacle, exit_lane, lane_ok, cells,
+                    occupied, mark_vt, antic, obstacle, exit_lane, lane_ok, cells,
                     right, x, v, t, 3 * v,
                 )
             ):  # fmt: skip
@@ -1000,7 +1056,7 @@ def movement(
     n_arr: np.ndarray,
     changes: int,
     banned: np.ndarray,
-    ban_new_at: np.ndarray,
+    ban_speed: np.ndarray,
     lane_scratch: np.ndarray,
     obstacle: np.ndarray,
     vlimit: np.ndarray,
@@ -1033,8 +1089,8 @@ def movement(
     that moves at >= ``ban_min`` (their moves are known: lanes go left first). Each lane
     marks those of its vehicles for the lane to its right, as :func:`_mark_lanes` marks
     all (the same arrays, free once the lane changes are decided): bit x + MARK_OFFSET of
-    ``banned[lane]`` at such a vehicle's start cell x, ``ban_new_at[lane, x +
-    MARK_OFFSET]`` its new cell.
+    ``banned[lane]`` at such a vehicle's start cell x, ``ban_speed[lane, x +
+    MARK_OFFSET]`` its new speed.
     ``recorders`` holds the accumulators (see RECORDERS): detector occupancy, speed sums
     and crossings (when ``record`` has RECORD_DETECTORS); the space-time grid (with
     RECORD_SPACETIME); and, per exit lane, always, the
@@ -1073,7 +1129,6 @@ def movement(
     g = 0  # the next of them
     # Counted in locals, stored once: an array element in the loop is a store and a
     # reload per vehicle.
-    updates = 0
     ban_count = 0
     exited = 0
     inserted = 0
@@ -1092,12 +1147,16 @@ def movement(
         xs = pos[lane, _u(ks)] if ks < m else NONE
         xa = pos[lane - 1, _u(arrivals[a, _u(ia)])] if ia < na else NONE
         xb = pos[lane + 1, _u(arrivals[a + 1, _u(ib)])] if ib < nb else NONE
+        xarr = max(xa, xb)
         write_ban = ban == 1 and lane > 0
         if write_ban:
             banned[lane, :] = 0
-        idx = 0  # position in this lane's merged list
         out = 0
-        x_pred = 0  # the predecessor's cell, old and new speed (idx > 0)
+        # The predecessor's cell, old and new speed. The lane's leader sees the end of the
+        # road as a standing predecessor (a blocked or ending lane) or none (a free exit):
+        # antic[t, 0] = 0, so its gap is cells - x - 1 or FAR - x - 1, and the loop needs
+        # no test for the first vehicle.
+        x_pred = FAR if free_exit else cells
         v_pred_old = 0
         v_pred_new = 0
         row = lane * cap  # flat index of the lane's entry 0
@@ -1106,8 +1165,9 @@ def movement(
             # flat index, one for the three arrays read next: indexed (lane, entry), each
             # array multiplied its own stride by the source lane, ten instructions more
             # per vehicle in a loop that is instruction-bound.
+            # Stayers are most vehicles: one comparison, against the nearer arrival.
             f = -1
-            if xs > xa and xs > xb:
+            if xs > xarr:
                 x = xs
                 f = row + ks
                 ks += 1
@@ -1119,11 +1179,13 @@ def movement(
                 f = row - cap + arrivals[a, _u(ia)]
                 ia = _next_arrival(arrivals, n_arr, target, a, ia + 1, lane - 1, lane)
                 xa = pos[lane - 1, _u(arrivals[a, _u(ia)])] if ia < na else NONE
+                xarr = max(xa, xb)
             elif xb > NONE:
                 x = xb
                 f = row + cap + arrivals[a + 1, _u(ib)]
                 ib = _next_arrival(arrivals, n_arr, target, a + 1, ib + 1, lane + 1, lane)
                 xb = pos[lane + 1, _u(arrivals[a + 1, _u(ib)])] if ib < nb else NONE
+                xarr = max(xa, xb)
             if f >= 0:
                 v_old = vel_flat[_u(f)]
                 t = typ_flat[_u(f)]
@@ -1136,25 +1198,22 @@ def movement(
                 ident = lane_scratch[ENTRY_ID, lane]
             else:
                 break
-            limit = vlimit[_u(x)] if x >= 0 else vlimit[0]
+            limit = np.int64(vlimit[_u(x)] if x >= 0 else vlimit[0])
             u = min(v_old + 1, vmax[_u(t)], limit)  # R1, then R2 with this vehicle's draw
             u -= brakes[_u(g)] & int(u > 0)
             g += 1
-            if idx > 0:
-                d = x_pred - x - 1
-                if update == UPDATE_ORDERED:
-                    v = min(u, d + antic[_u(t), _u(v_pred_new)])
-                else:
-                    v = min(u, d + antic[_u(t), _u(v_pred_old)])
-                    if v > d + v_pred_new:
-                        v = d + v_pred_new
-                        counters[CLAMPS] += 1
+            d = x_pred - x - 1
+            if update == UPDATE_ORDERED:
+                v = min(u, d + _anticipated(antic, t, v_pred_new))
             else:
-                v = min(u, FAR if free_exit else cells - x - 1)
+                v = min(u, d + _anticipated(antic, t, v_pred_old))
+                if v > d + v_pred_new:
+                    v = d + v_pred_new
+                    counters[CLAMPS] += 1
             if x >= 0:
-                v = min(v, obstacle[lane, _u(x + 1)] - x - 1)
+                v = min(v, np.int64(obstacle[lane, _u(x + 1)]))
             else:
-                v = min(v, obstacle[lane, 0] - x - 1)
+                v = min(v, np.int64(obstacle[lane, 0]) - x - 1)
             if ban_here:
                 # Every banned left-lane vehicle at or ahead counts, not only the nearest
                 # left vehicle: a slow one level with me must not hide a banned one ahead
@@ -1165,7 +1224,7 @@ def movement(
                 # predictor missed): movement 28.5 -> 24 ns per update.
                 b = x + MARK_OFFSET
                 d = _first_ahead(banned, left, b)
-                ahead = ban_new_at[left, _u(b + d)] - x  # stale (unread) where d = 64
+                ahead = d + np.int64(ban_speed[left, _u(b + d)])  # stale (unread) if d = 64
                 allowed = ahead if d <= MARK_REACH else FAR
                 if v > allowed:
                     v = allowed
@@ -1173,8 +1232,7 @@ def movement(
             if write_ban:  # branch-free: the bit is set only if it moves >= ban_min
                 b = x + MARK_OFFSET
                 banned[lane, _u(b >> 6)] |= uint64(v >= ban_min) << uint64(b & 63)
-                ban_new_at[lane, _u(b)] = x + v
-            idx += 1
+                ban_speed[lane, _u(b)] = v
             x_pred = x
             v_pred_old = v_old
             v_pred_new = v
@@ -1205,8 +1263,7 @@ def movement(
         n[lane] = out
         if record != 0:
             _accumulate(out_pos, out_vel, lane, out, det_offset, record, recorders)
-        updates += idx
-    counters[VEHICLE_UPDATES] += updates
+    counters[VEHICLE_UPDATES] += g  # one draw per vehicle moved
     counters[BAN_INTERVENTIONS] += ban_count
     counters[EXITED_END] += exited
     counters[INSERTED_ENTRANCE] += inserted
@@ -1230,7 +1287,7 @@ def advance_road(
     arrivals: np.ndarray,
     n_arr: np.ndarray,
     occupied: np.ndarray,
-    entry_at: np.ndarray,
+    mark_vt: np.ndarray,
     lane_scratch: np.ndarray,
     lane_ok: np.ndarray,
     obstacle: np.ndarray,
@@ -1295,7 +1352,7 @@ def advance_road(
             t0 = t1
         if multilane == 1:
             lane_changes(
-                cur_pos, cur_vel, cur_typ, n, target, arrivals, n_arr, occupied, entry_at,
+                cur_pos, cur_vel, cur_typ, n, target, arrivals, n_arr, occupied, mark_vt,
                 lane_ok, obstacle,
                 exit_lane, keep_lane, antic, cells, overtaker_first, counters,
             )  # fmt: skip
@@ -1313,7 +1370,7 @@ def advance_road(
             t0 = t1
         movement(
             cur_pos, cur_vel, cur_typ, cur_vid, n, nxt_pos, nxt_vel, nxt_typ, nxt_vid, target,
-            arrivals, n_arr, multilane, occupied, entry_at, lane_scratch, obstacle, vlimit,
+            arrivals, n_arr, multilane, occupied, mark_vt, lane_scratch, obstacle, vlimit,
             exit_lane, q_out, vmax, antic, R, update, ban, ban_min, queue, entry_backlog, cells,
             det_offset, record, recorders, brakes, rs, counters,
         )  # fmt: skip

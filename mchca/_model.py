@@ -265,7 +265,7 @@ class Simulation:
         self._target = np.zeros((lanes, cap), np.int64)
         self._arrivals = np.zeros((2 * lanes, cap), np.int64)
         self._n_arrivals = np.zeros(2 * lanes, np.int64)
-        self._occupied, self._entry_at = _kernel.lane_marks(lanes, layout.cells, params.vmax_all)
+        self._occupied, self._mark_vt = _kernel.lane_marks(lanes, layout.cells, params.vmax_all)
         self._lane_scratch = np.zeros((_kernel.LANE_ROWS, lanes), np.int64)
         self._brakes = np.zeros(lanes * cap + lanes, np.uint8)  # one R2 draw per vehicle
         # Narrow types for the per-cell tables the kernel reads per vehicle: the default
@@ -283,7 +283,7 @@ class Simulation:
         self.entry_backlog = np.zeros(lanes, np.int64)
         self.on_backlog = np.zeros(layout.on_ramps.shape[0], np.int64)
         self._vmax = np.array(params.vmax, np.int64)
-        self._antic = params.anticipation_table()
+        self._antic = _kernel.flat_anticipation(params.anticipation_table())
         self.counters = np.zeros(_kernel.N_COUNTERS, np.int64)
         self._next_id = np.zeros(1, np.int64)
         n_det = layout.detector_start.shape[0]
@@ -400,7 +400,7 @@ class Simulation:
         _advance_road(
             steps, self.pos, self.vel, self.typ, self.vid, self.n, *self._buf, self._target,
             self._arrivals, self._n_arrivals, self._occupied,
-            self._entry_at, self._lane_scratch,
+            self._mark_vt, self._lane_scratch,
             self._lane_ok, self._obstacle, self._vlimit,
             self._exit, self._keep_lane, self.layout.entry_lanes, self.layout.on_ramps,
             self.layout.off_ramps,
@@ -437,8 +437,8 @@ class Simulation:
         # Narrow types for the per-cell tables the kernel reads per vehicle: the default
         # road's 14 plaza lanes make them (lanes x cells); uint8/int32 keep them in cache.
         self._lane_ok = lane_ok.astype(np.uint8)
-        self._obstacle = np.minimum(obstacle_next, _kernel.FAR_CELL).astype(np.int32)
-        self._vlimit = np.asarray(vlimit, np.int64)
+        self._obstacle = _kernel.obstacle_gaps(obstacle_next)
+        self._vlimit = np.minimum(vlimit, 255).astype(np.uint8)  # above any vmax: same bound
 
     def _size_trip_log(self, steps: int) -> None:
         """Make room in the trip log for every event ``steps`` steps can produce.
@@ -475,7 +475,7 @@ class Simulation:
         _, _, _, _, overtaker_first = self._flags()
         _lane_changes(
             self.pos, self.vel, self.typ, self.n, self._target, self._arrivals,
-            self._n_arrivals, self._occupied, self._entry_at, self._lane_ok, self._obstacle,
+            self._n_arrivals, self._occupied, self._mark_vt, self._lane_ok, self._obstacle,
             self._exit, self._keep_lane, self._antic, self.layout.cells, overtaker_first,
             self.counters,
         )  # fmt: skip

@@ -318,9 +318,7 @@ def ca_closure() -> dict[str, Any]:
     for step in range(total):
         if step in timeline.change_steps:
             state = timeline.state_at(step)
-            sim._lane_ok = state.lane_ok(own)
-            sim._obstacle = state.obstacle_next(own)
-            own.vlimit[:] = state.vlimit
+            sim.set_road(state.lane_ok(own), state.obstacle_next(own), state.vlimit)
             now = sim.vehicles()
             inside_at_start = set(now["id"][state.closed[now["lane"], now["x"]] == 1].tolist())
         sim.advance(1, q_in=q_in[0] if step < min_to_steps(25.0) else q_in[1], record=True)
