@@ -7,6 +7,8 @@ stderr and exit status 2; outputs are staged and only appear when complete.
 from __future__ import annotations
 
 import argparse
+import atexit
+import gc
 import sys
 import textwrap
 import time
@@ -630,8 +632,21 @@ def _in_cli_words(err: MchcaError, args: argparse.Namespace) -> str:
     return str(err)
 
 
+def _skip_exit_collection() -> None:
+    """Spare the interpreter's last garbage collection when this process ends.
+
+    At exit Python collects every object once more before freeing the modules: 0.2 s after
+    ``mchca run`` (numba, pandas and pydantic hold millions of objects), for nothing, as
+    the process is ending. Objects frozen by ``gc.freeze`` (an exit function)
+    are left to the operating system; every file the command wrote is closed by then.
+    """
+    atexit.unregister(gc.freeze)  # once, however often main() runs in one process
+    atexit.register(gc.freeze)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mchca`` command; returns the exit status."""
+    _skip_exit_collection()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

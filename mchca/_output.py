@@ -19,7 +19,7 @@ import tempfile
 from collections.abc import Iterator, Mapping
 from importlib import metadata as importlib_metadata
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
@@ -262,7 +262,24 @@ def _float_cells(values: np.ndarray, float_format: str) -> list[str]:
 
 
 def _text_cells(values: list[object]) -> list[str] | None:
-    """Strings as they are, missing ones blank; None if one would need CSV quoting."""
+    """Strings as they are, missing ones blank; None if one would need CSV quoting.
+
+    A column of strings only is checked at once, on its joined text (one scan instead of
+    a test per cell: 0.5 s of a default run's 72,000 trips); a cell needs quoting if it
+    holds a mark, so the joined text holds one exactly when some cell does.
+    """
+    text = cast("list[str]", values)
+    try:
+        joined = "".join(text)
+    except TypeError:  # a missing value, or another object, among the strings
+        return _mixed_cells(values)
+    if any(mark in joined for mark in _NEEDS_QUOTES):
+        return None
+    return text
+
+
+def _mixed_cells(values: list[object]) -> list[str] | None:
+    """:func:`_text_cells` of a column with missing values (or other objects), per cell."""
     cells = []
     for value in values:
         if isinstance(value, str):
@@ -279,10 +296,14 @@ def _text_cells(values: list[object]) -> list[str] | None:
 def write_csv(table: pd.DataFrame, path: Path, *, float_format: str) -> None:
     """``table.to_csv(path, index=False, float_format=...)``, the same bytes, faster.
 
-    Floats, whole numbers without gaps and plain strings are written directly (0.33 s
-    instead of 0.55 s for a default-study run's 72,000 trips); any other column, or text
-    that needs quoting, goes through pandas.
+    Floats, whole numbers without gaps and plain strings are written directly (0.12 s
+    instead of 0.55 s for a default-study run's 72,000 trips); any other column, text that
+    needs quoting, or a table of fewer than two columns (where pandas quotes an empty
+    cell, so that its line is not blank) goes through pandas.
     """
+    if len(table.columns) < 2:  # noqa: PLR2004 - one column: empty cells are quoted
+        table.to_csv(path, index=False, float_format=float_format)
+        return
     columns: list[list[str]] = []
     for name in table.columns:
         column = table[name]

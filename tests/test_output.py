@@ -63,3 +63,18 @@ def test_a_run_s_trip_times_are_written_as_pandas_writes_them(tmp_path: Path) ->
     write_csv(table, tmp_path / "fast.csv", float_format="%.9g")
     table.to_csv(tmp_path / "pandas.csv", index=False, float_format="%.9g")
     assert (tmp_path / "fast.csv").read_bytes() == (tmp_path / "pandas.csv").read_bytes()
+
+
+STRINGS = st.text(alphabet=st.sampled_from(list('ab ,"\n\r')), max_size=4)
+
+
+@settings(max_examples=150, deadline=None, derandomize=True, database=None)
+@given(strings=st.lists(STRINGS, min_size=0, max_size=20), width=st.integers(1, 3))
+def test_columns_of_strings_only_are_quoted_as_pandas_quotes_them(
+    tmp_path_factory: pytest.TempPathFactory, strings: list[str], width: int
+) -> None:
+    table = pd.DataFrame({f"text{i}": pd.Series(strings, dtype=object) for i in range(width)})
+    directory = tmp_path_factory.mktemp("csv")
+    write_csv(table, directory / "fast.csv", float_format="%.9g")
+    table.to_csv(directory / "pandas.csv", index=False, float_format="%.9g")
+    assert (directory / "fast.csv").read_bytes() == (directory / "pandas.csv").read_bytes()
