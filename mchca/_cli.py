@@ -155,14 +155,14 @@ def _cmd_topology_check(args: argparse.Namespace) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> None:
     from mchca._output import check_output_dir  # noqa: PLC0415
-    from mchca._study import run_study  # noqa: PLC0415
+    from mchca._study import run_study_columns  # noqa: PLC0415
 
     overrides = _parse_sets(args.sets)
     topology = _load(args, overrides)
     check_output_dir(args.out, replace=args.force)
     options = {"topology": str(args.topology or "<default>"), "set": overrides}
-    record = run_study(topology, seed=args.seed, progress=not args.quiet, options=options)
-    out = record.write(args.out, replace=args.force)
+    record = run_study_columns(topology, seed=args.seed, progress=not args.quiet, options=options)
+    out = record.write(args.out, replace=args.force)  # pandas is never loaded
     sys.stdout.write(f"wrote {out}/detectors.csv, run.json, spacetime.npz\n")
 
 

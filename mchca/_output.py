@@ -15,16 +15,24 @@ import os
 import platform
 import shutil
 import socket
+import sys
 import tempfile
 from collections.abc import Iterator, Mapping
 from importlib import metadata as importlib_metadata
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
-import pandas as pd
 
 from mchca._errors import MchcaError, OutputError, OutputExistsError, RunDirError
+
+if TYPE_CHECKING:
+    from typing import TypeAlias
+
+    import pandas as pd
+
+    Table: TypeAlias = pd.DataFrame | Mapping[str, Any]
+    """A table: a DataFrame, or its columns by name (numpy arrays or lists), in order."""
 
 DETECTOR_COLUMNS = (
     "detector",
@@ -225,9 +233,9 @@ def _finite(value: object) -> object:
     return value
 
 
-def check_detector_table(table: pd.DataFrame, where: str) -> None:
+def check_detector_table(table: Table, where: str) -> None:
     """Refuse a detector table without :data:`DETECTOR_COLUMNS` (ValueError naming them)."""
-    missing = [c for c in DETECTOR_COLUMNS if c not in table.columns]
+    missing = [c for c in DETECTOR_COLUMNS if c not in table]
     if missing:
         msg = (
             f"{where}: lacks column(s) {', '.join(missing)}; expected {','.join(DETECTOR_COLUMNS)}"
@@ -235,10 +243,11 @@ def check_detector_table(table: pd.DataFrame, where: str) -> None:
         raise ValueError(msg)
 
 
-def write_detectors_csv(table: pd.DataFrame, path: Path) -> None:
+def write_detectors_csv(table: Table, path: Path) -> None:
     """Write a detector table with exactly :data:`DETECTOR_COLUMNS` (speed blank if NaN)."""
     check_detector_table(table, str(path))
-    write_csv(table.loc[:, list(DETECTOR_COLUMNS)], path, float_format="%.6g")
+    columns = {name: table[name] for name in DETECTOR_COLUMNS}
+    write_csv(columns, path, float_format="%.6g")
 
 
 TABLE_FLOAT_FORMAT = "%.9g"
@@ -286,42 +295,61 @@ def _mixed_cells(values: list[object]) -> list[str] | None:
             if any(mark in value for mark in _NEEDS_QUOTES):
                 return None
             cells.append(value)
-        elif value is None or value is pd.NA or (isinstance(value, float) and math.isnan(value)):
+        elif value is None or _is_na(value) or (isinstance(value, float) and math.isnan(value)):
             cells.append("")
         else:
             return None
     return cells
 
 
-def write_csv(table: pd.DataFrame, path: Path, *, float_format: str) -> None:
+def _is_na(value: object) -> bool:
+    """Whether ``value`` is pandas' missing value (never, where pandas is not loaded)."""
+    pandas = sys.modules.get("pandas")
+    return pandas is not None and value is pandas.NA
+
+
+def _frame(table: Table) -> pd.DataFrame:
+    """``table`` as a DataFrame (columns by name become one, in their order)."""
+    import pandas as pd  # noqa: PLC0415 - only where a table needs pandas' writer
+
+    return table if isinstance(table, pd.DataFrame) else pd.DataFrame(dict(table))
+
+
+def write_csv(table: Table, path: Path, *, float_format: str) -> None:
     """``table.to_csv(path, index=False, float_format=...)``, the same bytes, faster.
+
+    ``table`` is a DataFrame or its columns by name (written as ``pd.DataFrame(columns)``
+    would be).
 
     Floats, whole numbers without gaps and plain strings are written directly (0.12 s
     instead of 0.55 s for a default-study run's 72,000 trips); any other column, text that
     needs quoting, or a table of fewer than two columns (where pandas quotes an empty
     cell, so that its line is not blank) goes through pandas.
     """
-    if len(table.columns) < 2:  # noqa: PLR2004 - one column: empty cells are quoted
-        table.to_csv(path, index=False, float_format=float_format)
+    names = list(table)
+    if len(names) < 2 or len(set(names)) < len(names):  # noqa: PLR2004 - one column: empty cells are quoted; repeated names: pandas' own
+        _frame(table).to_csv(path, index=False, float_format=float_format)
         return
     columns: list[list[str]] = []
-    for name in table.columns:
+    for name in names:
         column = table[name]
+        if not hasattr(column, "dtype"):
+            column = np.asarray(column)
         kind = column.dtype.kind
         cells: list[str] | None
         if kind == "f":
-            cells = _float_cells(column.to_numpy(dtype=float), float_format)
-        elif kind in "iu" and not column.hasnans:
+            cells = _float_cells(np.asarray(column, dtype=float), float_format)
+        elif kind in "iu" and not getattr(column, "hasnans", False):
             cells = [str(v) for v in column.tolist()]
         else:
             cells = _text_cells(column.tolist())
         if cells is None:
-            table.to_csv(path, index=False, float_format=float_format)
+            _frame(table).to_csv(path, index=False, float_format=float_format)
             return
         columns.append(cells)
-    header = _text_cells([str(c) for c in table.columns])
+    header = _text_cells([str(c) for c in names])
     if header is None:
-        table.to_csv(path, index=False, float_format=float_format)
+        _frame(table).to_csv(path, index=False, float_format=float_format)
         return
     lines = [",".join(header), *map(",".join, zip(*columns, strict=True))]
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
@@ -338,6 +366,8 @@ def read_csv_file(
 
     ``what`` says what the file should have been (``detector CSV``, ``PeMS station file``).
     """
+    import pandas as pd  # noqa: PLC0415 - writing a run needs no pandas
+
     file = Path(path)
     try:
         return pd.read_csv(file, **options)

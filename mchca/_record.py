@@ -50,6 +50,8 @@ if TYPE_CHECKING:
 
     import pandas as pd
 
+    from mchca._output import Table
+
 FloatArray = npt.NDArray[np.floating[Any]]
 
 RECORD_VERSION: Final = 1
@@ -247,11 +249,7 @@ class RunRecord:
 
     def __post_init__(self) -> None:
         """Refuse a detector table that breaks the column contract, or a clashing table name."""
-        check_detector_table(self.detectors, "detector table")
-        for name in self.tables:
-            if not name.endswith(".csv") or "/" in name or name == DETECTORS_FILE:
-                msg = f"extra table {name!r}: must be a .csv file name other than {DETECTORS_FILE}"
-                raise ValueError(msg)
+        _check_tables(self.detectors, self.tables)
 
     def topology(self) -> Topology | None:
         """The topology the run used, from its metadata (None if absent or not valid now)."""
@@ -275,21 +273,69 @@ class RunRecord:
         ``out_dir`` must not exist or be empty unless ``replace``; then it is replaced
         whole, never merged with what was there.
         """
-        with publish_dir(out_dir, replace=replace) as staging:
-            for name, path in (attachments or {}).items():
-                Path(path).replace(staging / name)
-            write_detectors_csv(self.detectors, staging / DETECTORS_FILE)
-            digests = {DETECTORS_FILE: _sha256(staging / DETECTORS_FILE)}
-            if self.spacetime is not None:
-                write_npz(staging / SPACETIME_FILE, self.spacetime.arrays())
-                digests[SPACETIME_FILE] = _sha256(staging / SPACETIME_FILE)
-            for name, table in self.tables.items():
-                write_csv(table, staging / name, float_format=TABLE_FLOAT_FORMAT)
-                digests[name] = _sha256(staging / name)
-            content = {"record_version": RECORD_VERSION, **self.metadata.to_dict()}
-            content["files"] = digests
-            write_json(staging / METADATA_FILE, content)
-        return Path(out_dir)
+        return _write_record(self, out_dir, replace=replace, attachments=attachments)
+
+
+@dataclass(frozen=True)
+class ColumnRecord:
+    """A run record whose tables are columns by name (arrays or lists), not DataFrames.
+
+    What the CA builds: :meth:`write` writes the directory :meth:`to_record` would, byte
+    for byte, without loading pandas (a quarter of a second of ``mchca run``);
+    :meth:`to_record` makes the :class:`RunRecord` (each table ``pd.DataFrame(columns)``).
+    """
+
+    detectors: Mapping[str, Any]
+    metadata: RunMetadata
+    spacetime: SpaceTime | None = None
+    tables: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        """Refuse what :class:`RunRecord` refuses."""
+        _check_tables(self.detectors, self.tables)
+
+    def to_record(self) -> RunRecord:
+        """The same record with DataFrames."""
+        import pandas as pd  # noqa: PLC0415 - only a record in memory needs pandas
+
+        tables = {name: pd.DataFrame(dict(columns)) for name, columns in self.tables.items()}
+        return RunRecord(pd.DataFrame(dict(self.detectors)), self.metadata, self.spacetime, tables)
+
+    def write(self, out_dir: str | Path, *, replace: bool = False) -> Path:
+        """:meth:`RunRecord.write`, from the columns."""
+        return _write_record(self, out_dir, replace=replace)
+
+
+def _check_tables(detectors: Table, tables: Mapping[str, Table]) -> None:
+    check_detector_table(detectors, "detector table")
+    for name in tables:
+        if not name.endswith(".csv") or "/" in name or name == DETECTORS_FILE:
+            msg = f"extra table {name!r}: must be a .csv file name other than {DETECTORS_FILE}"
+            raise ValueError(msg)
+
+
+def _write_record(
+    record: RunRecord | ColumnRecord,
+    out_dir: str | Path,
+    *,
+    replace: bool,
+    attachments: Mapping[str, Path] | None = None,
+) -> Path:
+    with publish_dir(out_dir, replace=replace) as staging:
+        for name, path in (attachments or {}).items():
+            Path(path).replace(staging / name)
+        write_detectors_csv(record.detectors, staging / DETECTORS_FILE)
+        digests = {DETECTORS_FILE: _sha256(staging / DETECTORS_FILE)}
+        if record.spacetime is not None:
+            write_npz(staging / SPACETIME_FILE, record.spacetime.arrays())
+            digests[SPACETIME_FILE] = _sha256(staging / SPACETIME_FILE)
+        for name, table in record.tables.items():
+            write_csv(table, staging / name, float_format=TABLE_FLOAT_FORMAT)
+            digests[name] = _sha256(staging / name)
+        content = {"record_version": RECORD_VERSION, **record.metadata.to_dict()}
+        content["files"] = digests
+        write_json(staging / METADATA_FILE, content)
+    return Path(out_dir)
 
 
 NPZ_COMPRESSLEVEL = 1

@@ -10,7 +10,6 @@ import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 from tqdm import tqdm
 
 from mchca import _kernel, _units
@@ -18,9 +17,14 @@ from mchca._errors import OptionError, TopologyError
 from mchca._events import describe_event, event_timeline
 from mchca._model import ModelParams, RoadLayout, Simulation
 from mchca._output import package_versions
-from mchca._record import RunMetadata, RunRecord, SpaceTime
+from mchca._record import ColumnRecord, RunMetadata, RunRecord, SpaceTime
 from mchca._toll import CALIBRATION_SEED, calibrate_q_out
-from mchca._travel import TRAVEL_CSV, ca_trips_from_events, run_metrics, travel_times_table
+from mchca._travel import (
+    TRAVEL_CSV,
+    ca_trip_columns_from_events,
+    run_metrics,
+    travel_times_columns,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -198,12 +202,19 @@ class _Recorder:
         count = np.stack(self.frames_count, axis=1)  # (lanes, T, B) vehicles on average
         speed_sum = np.stack(self.frames_speed_sum, axis=1)
         lane_km = (self.bin_lane_cells * _units.CELL_M / 1000.0)[:, None, :]
+        # The per-lane grids are 3 M cells each: divided in place, NaN where empty, with
+        # no temporaries (0.17 -> 0.07 s a default run; the same values).
         with np.errstate(invalid="ignore", divide="ignore"):
-            lane_density = np.where(lane_km > 0, count / lane_km, np.nan)
-            lane_speed = np.where(count > 0, km_h * speed_sum / count, np.nan)
+            lane_density = np.divide(
+                count, lane_km, out=np.full(count.shape, np.nan), where=lane_km > 0
+            )
             total = count.sum(axis=0)
             density = total / lane_km.sum(axis=0)
             speed = np.where(total > 0, km_h * speed_sum.sum(axis=0) / total, np.nan)
+            occupied = count > 0
+            lane_speed = np.multiply(speed_sum, km_h, out=speed_sum)
+            np.divide(lane_speed, count, out=lane_speed, where=occupied)
+            np.copyto(lane_speed, np.nan, where=~occupied)
         return SpaceTime(
             position_m=np.arange(layout.n_bins) * layout.bin_m,
             t_start_min=np.array(self.frame_times),
@@ -237,6 +248,17 @@ def run_study(
     recorded verbatim in the metadata (the CLI passes the file and the ``--set`` values).
     ``RunRecord.write(dir)`` writes the run directory.
     """
+    return run_study_columns(topology, seed=seed, progress=progress, options=options).to_record()
+
+
+def run_study_columns(
+    topology: Topology,
+    *,
+    seed: int | np.random.Generator = 1,
+    progress: bool = False,
+    options: Mapping[str, Any] | None = None,
+) -> ColumnRecord:
+    """:func:`run_study`, its tables as columns: what ``mchca run`` writes, without pandas."""
     if not isinstance(seed, np.random.Generator) and (
         isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63
     ):
@@ -268,9 +290,10 @@ def run_study(
         recorder.run_schedule(topology, bar)
     wall = time.perf_counter() - wall0
     cpu = time.process_time() - cpu0
-    detectors = pd.DataFrame.from_records(recorder.rows)
+    rows = recorder.rows
+    detectors = {name: [row[name] for row in rows] for name in rows[0]} if rows else {}
     grid = recorder.spacetime()
-    trips = ca_trips_from_events(
+    trips = ca_trip_columns_from_events(
         sim.trip_events(), schedule_start_step=warmup, end_step=total, topology=topology
     )
     metadata = _metadata(
@@ -290,7 +313,7 @@ def run_study(
         road_changes=recorder.road_changes,
         travel=run_metrics(trips, grid.arrays(), topology),
     )
-    return RunRecord(detectors, metadata, grid, tables={TRAVEL_CSV: travel_times_table(trips)})
+    return ColumnRecord(detectors, metadata, grid, tables={TRAVEL_CSV: travel_times_columns(trips)})
 
 
 def _metadata(

@@ -24,11 +24,9 @@ road so far.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import numpy as np
-import numpy.typing as npt
-import pandas as pd
 
 from mchca import _units
 from mchca._errors import OptionError
@@ -38,10 +36,15 @@ if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
     from pathlib import Path
 
+    import numpy.typing as npt
+    import pandas as pd
+
     from mchca._topology import Topology
 
-FloatArray = npt.NDArray[np.float64]
-IntArray = npt.NDArray[np.int64]
+    FloatArray = npt.NDArray[np.float64]
+    IntArray = npt.NDArray[np.int64]
+    Trips: TypeAlias = pd.DataFrame | Mapping[str, np.ndarray]
+    """A trip table: a DataFrame, or its columns as arrays by name (the CA's, unwritten)."""
 
 TRAVEL_COLUMNS = ("vehicle", "type", "entry", "entry_min", "exit_min", "travel_time_min")
 """Columns of every ``travel_times.csv``, in order (then ``exit``: where the vehicle left)."""
@@ -111,9 +114,9 @@ def free_flow_table(topology: Topology) -> dict[tuple[str, str, str], float]:
     return table
 
 
-def check_trips(trips: pd.DataFrame, where: str) -> None:
+def check_trips(trips: Trips, where: str) -> None:
     """Refuse a trip table without :data:`TRIP_COLUMNS` (``where`` names it)."""
-    missing = [c for c in TRIP_COLUMNS if c not in trips.columns]
+    missing = [c for c in TRIP_COLUMNS if c not in trips]
     if missing:
         msg = f"{where}: the trip table lacks column(s) {', '.join(missing)}"
         raise OptionError(msg)
@@ -125,14 +128,26 @@ def delays_min(trips: pd.DataFrame, topology: Topology) -> pd.Series:
     NaN for a vehicle still on the road, or whose (type, entry, exit) has no free-flow
     time (an exit upstream of the entry).
     """
+    import pandas as pd  # noqa: PLC0415 - a run's own figures need no pandas
+
+    return pd.Series(_delays(trips, topology), index=trips.index, name="delay_min")
+
+
+def _floats(trips: Trips, column: str) -> FloatArray:
+    values: FloatArray = np.asarray(trips[column], dtype=np.float64)
+    return values
+
+
+def _delays(trips: Trips, topology: Topology) -> FloatArray:
+    """:func:`delays_min`'s values, of a DataFrame or of columns."""
     check_trips(trips, "delays")
     table = free_flow_table(topology)
     # as lists: iterating the columns themselves boxes every cell (0.4 s of a default run)
     keys = zip(trips["type"].tolist(), trips["entry"].tolist(), trips["exit"].tolist(), strict=True)
     free = np.array([table.get(key, math.nan) for key in keys], dtype=float)
-    exited = np.isfinite(trips["exit_min"].to_numpy(dtype=float))
-    delay = np.where(exited, trips["travel_time_min"].to_numpy(dtype=float) - free, np.nan)
-    return pd.Series(delay, index=trips.index, name="delay_min")
+    exited = np.isfinite(_floats(trips, "exit_min"))
+    delay: FloatArray = np.where(exited, _floats(trips, "travel_time_min") - free, np.nan)
+    return delay
 
 
 def queue_lengths_km(
@@ -167,15 +182,17 @@ def queue_metrics(spacetime: Mapping[str, np.ndarray]) -> dict[str, float]:
     }
 
 
-def _period_rows(trips: pd.DataFrame, delay: pd.Series, topology: Topology) -> list[dict[str, Any]]:
+def _period_rows(trips: Trips, delay: FloatArray, topology: Topology) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     start = 0.0
+    entry = _floats(trips, "entry_min")
+    left = np.isfinite(_floats(trips, "exit_min"))
+    travel_times = _floats(trips, "travel_time_min")
     for index, period in enumerate(topology.demand.periods, start=1):
         end = start + period.duration_min
-        entry = trips["entry_min"].to_numpy(dtype=float)
         inside = (entry >= start) & (entry < end)
-        exited = inside & np.isfinite(trips["exit_min"].to_numpy(dtype=float))
-        times = trips.loc[exited, "travel_time_min"].to_numpy(dtype=float)
+        exited = inside & left
+        times = travel_times[exited]
         rows.append(
             {
                 "period": index,
@@ -193,7 +210,7 @@ def _period_rows(trips: pd.DataFrame, delay: pd.Series, topology: Topology) -> l
     return rows
 
 
-def travel_metrics(trips: pd.DataFrame, topology: Topology) -> dict[str, Any]:
+def travel_metrics(trips: Trips, topology: Topology) -> dict[str, Any]:
     """Run-level travel figures of a trip table (:data:`TRIP_COLUMNS`; units in the names).
 
     Totals count the vehicles that entered during the schedule and left; those still on
@@ -201,20 +218,20 @@ def travel_metrics(trips: pd.DataFrame, topology: Topology) -> dict[str, Any]:
     reported apart.
     """
     check_trips(trips, "travel metrics")
-    delay = delays_min(trips, topology)
-    entry = trips["entry_min"].to_numpy(dtype=float)
-    exited = np.isfinite(trips["exit_min"].to_numpy(dtype=float))
+    delay = _delays(trips, topology)
+    entry = _floats(trips, "entry_min")
+    exited = np.isfinite(_floats(trips, "exit_min"))
     scheduled = entry >= 0
     done = scheduled & exited
     on_road = ~exited
-    times = trips["travel_time_min"].to_numpy(dtype=float)
+    times = _floats(trips, "travel_time_min")
     minutes_per_hour = 60.0
     return {
         "vehicles_exited": int(exited.sum()),
         "vehicles_counted": int(done.sum()),
         "entered_during_warmup_exited": int((~scheduled & exited).sum()),
         "total_travel_time_veh_h": float(times[done].sum()) / minutes_per_hour,
-        "total_delay_veh_h": float(np.nansum(delay.to_numpy()[done])) / minutes_per_hour,
+        "total_delay_veh_h": float(np.nansum(delay[done])) / minutes_per_hour,
         "mean_travel_time_min": float(times[done].mean()) if done.any() else math.nan,
         "p95_travel_time_min": float(np.percentile(times[done], 95)) if done.any() else math.nan,
         "still_on_road": int(on_road.sum()),
@@ -224,7 +241,7 @@ def travel_metrics(trips: pd.DataFrame, topology: Topology) -> dict[str, Any]:
 
 
 def run_metrics(
-    trips: pd.DataFrame | None, spacetime: Mapping[str, np.ndarray], topology: Topology
+    trips: Trips | None, spacetime: Mapping[str, np.ndarray], topology: Topology
 ) -> dict[str, Any]:
     """Every run-level figure of ``run.json``: travel and delay (if ``trips``), queues."""
     metrics: dict[str, Any] = {}
@@ -240,6 +257,20 @@ def travel_times_table(trips: pd.DataFrame) -> pd.DataFrame:
     exited = trips[np.isfinite(trips["exit_min"].to_numpy(dtype=float))]
     exited = exited.sort_values(["exit_min", "vehicle"], kind="stable")
     return exited.loc[:, list(TRIP_COLUMNS)].reset_index(drop=True)
+
+
+def travel_times_columns(trips: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """:func:`travel_times_table` of trip columns, as columns (the same rows, same order).
+
+    The vehicles that left, by exit time, then by vehicle id as text, as pandas' stable
+    sort orders them (the ids are distinct, so no two rows tie).
+    """
+    check_trips(trips, "travel times")
+    exited = np.flatnonzero(np.isfinite(_floats(trips, "exit_min")))
+    vehicle = np.asarray(trips["vehicle"])[exited]
+    exit_min = _floats(trips, "exit_min")[exited]
+    order = exited[np.lexsort((vehicle.astype(str), exit_min))]
+    return {name: np.asarray(trips[name])[order] for name in TRIP_COLUMNS}
 
 
 def write_travel_times(trips: pd.DataFrame, path: Path) -> None:
@@ -265,7 +296,32 @@ def ca_trips(
     end_step: int,
     topology: Topology,
 ) -> pd.DataFrame:
-    """The CA's trip table, from per-vehicle arrays indexed by vehicle id.
+    """The CA's trip table (:func:`ca_trip_columns` as a DataFrame)."""
+    import pandas as pd  # noqa: PLC0415 - a run's own figures need no pandas
+
+    columns = ca_trip_columns(
+        vehicle_type=vehicle_type,
+        entry_point=entry_point,
+        entry_step=entry_step,
+        exit_point=exit_point,
+        exit_step=exit_step,
+        end_step=end_step,
+        topology=topology,
+    )
+    return pd.DataFrame(columns, columns=list(TRIP_COLUMNS))
+
+
+def ca_trip_columns(
+    *,
+    vehicle_type: IntArray,
+    entry_point: IntArray,
+    entry_step: IntArray,
+    exit_point: IntArray,
+    exit_step: IntArray,
+    end_step: int,
+    topology: Topology,
+) -> dict[str, np.ndarray]:
+    """The CA's trip table, as columns by name, from per-vehicle arrays indexed by vehicle id.
 
     What the kernel must expose, per vehicle id (a prototype, ``Simulation.trip_events``
     with :func:`ca_trips_from_events`, fills it): ``vehicle_type`` 0 fast / 1 slow;
@@ -283,26 +339,35 @@ def ca_trips(
     entry_min = np.asarray(entry_step)[used] * minutes_per_step
     exit_min = np.where(left, np.asarray(exit_step)[used] * minutes_per_step, np.nan)
     end_min = _units.steps_to_min(end_step)
-    return pd.DataFrame(
-        {
-            "vehicle": used.astype(str),
-            "type": np.asarray(VEHICLE_TYPES, dtype=object)[np.asarray(vehicle_type)[used]],
-            "entry": np.asarray(entries, dtype=object)[np.asarray(entry_point)[used]],
-            "entry_min": entry_min,
-            "exit_min": exit_min,
-            "travel_time_min": np.where(left, exit_min, end_min) - entry_min,
-            "exit": np.where(
-                left, np.asarray(exits, dtype=object)[np.maximum(exit_point[used], 0)], ""
-            ),
-        },
-        columns=list(TRIP_COLUMNS),
-    )
+    return {
+        "vehicle": used.astype(str),
+        "type": np.asarray(VEHICLE_TYPES, dtype=object)[np.asarray(vehicle_type)[used]],
+        "entry": np.asarray(entries, dtype=object)[np.asarray(entry_point)[used]],
+        "entry_min": entry_min,
+        "exit_min": exit_min,
+        "travel_time_min": np.where(left, exit_min, end_min) - entry_min,
+        "exit": np.where(
+            left, np.asarray(exits, dtype=object)[np.maximum(exit_point[used], 0)], ""
+        ),
+    }
 
 
 def ca_trips_from_events(
     events: IntArray, *, schedule_start_step: int, end_step: int, topology: Topology
 ) -> pd.DataFrame:
-    """The CA's trip table from the kernel's trip events (``Simulation.trip_events()``).
+    """The CA's trip table (:func:`ca_trip_columns_from_events` as a DataFrame)."""
+    import pandas as pd  # noqa: PLC0415 - a run's own figures need no pandas
+
+    columns = ca_trip_columns_from_events(
+        events, schedule_start_step=schedule_start_step, end_step=end_step, topology=topology
+    )
+    return pd.DataFrame(columns, columns=list(TRIP_COLUMNS))
+
+
+def ca_trip_columns_from_events(
+    events: IntArray, *, schedule_start_step: int, end_step: int, topology: Topology
+) -> dict[str, np.ndarray]:
+    """The CA's trip columns from the kernel's trip events (``Simulation.trip_events()``).
 
     Rows (kind, id, step, point, type), kind 0 = entry, 1 = exit, as
     :data:`mchca._kernel.TRIP_FIELDS` says; steps count from the first step of the run and
@@ -322,7 +387,7 @@ def ca_trips_from_events(
     entry_step[entries[:, 1]] = entries[:, 2] - schedule_start_step
     exit_point[exits[:, 1]] = exits[:, 3]
     exit_step[exits[:, 1]] = exits[:, 2] - schedule_start_step
-    return ca_trips(
+    return ca_trip_columns(
         vehicle_type=vehicle_type,
         entry_point=entry_point,
         entry_step=entry_step,
