@@ -5,7 +5,7 @@ one untimed run first) and prints, in seconds:
 
 * ``import``: ``import mchca._cli`` in a fresh interpreter (what every command pays);
 * a run of ``mchca._cli.main(["run", ...])`` in a child process whose kernel entry
-  (``_model._advance_road``) and ``RunRecord.write`` are wrapped by timers:
+  (``_model._advance_road``) and the run record's writer are wrapped by timers:
   ``run imports`` (the modules the run needs beyond ``mchca._cli``), ``to kernel`` (from
   the command's start to the first kernel call: topology, road layout, toll), ``numba load``
   (the first call's dispatch: loading the cached machine code), ``kernel`` (the compiled
@@ -57,17 +57,17 @@ def _child(out: str) -> None:
         kernel(*args)
         calls.append((start, time.perf_counter()))
 
-    write = _record.RunRecord.write
+    write = _record._write_record  # noqa: SLF001 - the benchmark wraps the writer
     wrote: list[float] = []
 
-    def timed_write(self: Any, *args: Any, **kwargs: Any) -> Any:  # noqa: ANN401
+    def timed_write(*args: Any, **kwargs: Any) -> Any:  # noqa: ANN401 - the writer's own
         wrote.append(time.perf_counter())
-        result = write(self, *args, **kwargs)
+        result = write(*args, **kwargs)
         wrote.append(time.perf_counter())
         return result
 
     _model._advance_road = timed_kernel  # noqa: SLF001 - the benchmark wraps the entry
-    _record.RunRecord.write = timed_write  # type: ignore[method-assign]
+    _record._write_record = timed_write  # noqa: SLF001
     t_main = time.perf_counter()
     status = cli.main(["run", "--out", out, "--quiet", "--force"])
     t_end = time.perf_counter()

@@ -10,13 +10,12 @@ import time
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from tqdm import tqdm
 
 from mchca import _kernel, _units
 from mchca._errors import OptionError, TopologyError
 from mchca._events import describe_event, event_timeline
 from mchca._model import ModelParams, RoadLayout, Simulation
-from mchca._output import package_versions
+from mchca._output import package_versions, progress_bar
 from mchca._record import ColumnRecord, RunMetadata, RunRecord, SpaceTime
 from mchca._toll import CALIBRATION_SEED, calibrate_q_out
 from mchca._travel import (
@@ -30,6 +29,7 @@ if TYPE_CHECKING:
     from collections.abc import Mapping
 
     from mchca._events import RoadState
+    from mchca._output import ProgressBar
     from mchca._topology import Topology
 
 SPACETIME_BIN_M = 100.0
@@ -53,7 +53,7 @@ def toll_q_out(topology: Topology, params: ModelParams, layout: RoadLayout) -> f
         raise TopologyError("<topology>", head, rest) from None
 
 
-def _warm_up(sim: Simulation, topology: Topology, bar: tqdm[Any]) -> None:
+def _warm_up(sim: Simulation, topology: Topology, bar: ProgressBar) -> None:
     """Run the warm-up at the first period's inflow, then clear every accumulator."""
     first = topology.demand.periods[0]
     q_in = _units.veh_h_to_veh_per_step(first.inflow_veh_h) / topology.entry_lanes
@@ -90,7 +90,7 @@ class _Recorder:
         self.on_open = np.ones(on_ramps, np.int64)
         self.off_open = np.ones(off_ramps, np.int64)
 
-    def run_schedule(self, topology: Topology, bar: tqdm[Any]) -> None:
+    def run_schedule(self, topology: Topology, bar: ProgressBar) -> None:
         """Every demand period in turn, closing detector intervals and 1-min frames.
 
         Chunks also end at every step where an event changes the road (docs/events.md).
@@ -274,12 +274,12 @@ def run_study_columns(
     warmup = topology.warmup_steps
     det_steps = _units.s_to_steps(topology.detection.interval_s)
     total = warmup + sum(_units.min_to_steps(p.duration_min) for p in topology.demand.periods)
-    bar = tqdm(
+    bar = progress_bar(
+        enabled=progress,
         total=total,
         unit="s",
         unit_scale=True,
         desc="CA (simulated time)",
-        disable=not progress,
         leave=False,
         dynamic_ncols=True,
     )
