@@ -47,6 +47,12 @@ def test_any_table_is_written_as_pandas_writes_it(
     write_csv(table, directory / "fast.csv", float_format=float_format)
     table.to_csv(directory / "pandas.csv", index=False, float_format=float_format)
     assert (directory / "fast.csv").read_bytes() == (directory / "pandas.csv").read_bytes()
+    # The same table as columns (arrays, or lists as a run's detector rows give them).
+    columns = {name: table[name].to_numpy() for name in table.columns}
+    columns["kind"] = text[:rows]
+    write_csv(columns, directory / "columns.csv", float_format=float_format)
+    pd.DataFrame(columns).to_csv(directory / "frame.csv", index=False, float_format=float_format)
+    assert (directory / "columns.csv").read_bytes() == (directory / "frame.csv").read_bytes()
 
 
 def test_a_run_s_trip_times_are_written_as_pandas_writes_them(tmp_path: Path) -> None:

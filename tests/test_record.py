@@ -28,6 +28,9 @@ from mchca import (
     topology_from_dict,
 )
 from mchca._output import PARTIAL_MARK, publish_dir
+from mchca._record import DETECTORS_FILE, METADATA_FILE, SPACETIME_FILE
+from mchca._study import run_study_columns
+from mchca._travel import TRAVEL_CSV
 from sumo_net import run_sumo_study
 
 if TYPE_CHECKING:
@@ -204,3 +207,33 @@ def test_the_per_lane_grids_can_be_left_unread(tmp_path: Path) -> None:
     assert road_only.spacetime.lane_density_veh_km is None
     for name, array in road_only.spacetime.arrays().items():
         assert np.array_equal(whole.spacetime.arrays()[name], array, equal_nan=True)
+
+
+def test_a_ca_run_s_columns_are_written_as_its_dataframes_are(tmp_path: Path) -> None:
+    columns = run_study_columns(topology_from_dict(_short(SMALL_TOLL_TOML)), seed=6)
+    record = columns.to_record()
+    assert isinstance(record.detectors, pd.DataFrame)
+    assert len(record.tables[TRAVEL_CSV]) > 0
+    columns.write(tmp_path / "columns")
+    record.write(tmp_path / "frames")
+    for name in (DETECTORS_FILE, SPACETIME_FILE, TRAVEL_CSV, METADATA_FILE):
+        assert (tmp_path / "columns" / name).read_bytes() == (
+            tmp_path / "frames" / name
+        ).read_bytes()
+
+
+def test_the_ca_records_and_writes_a_run_without_loading_pandas(tmp_path: Path) -> None:
+    topology = write_topology(tmp_path, SMALL_TOLL_TOML)
+    code = f"""
+import sys
+from mchca._cli import main
+status = main(["run", "--topology", {str(topology)!r}, "--out", {str(tmp_path / "run")!r},
+               "--quiet", "--set", "demand.warmup=240"])
+print(status, *sorted({{name.split(".")[0] for name in sys.modules}}))
+"""
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    status, *loaded = done.stdout.splitlines()[-1].split()
+    assert status == "0"
+    assert read_run(tmp_path / "run").metadata.source == "ca"
+    unused = {"pandas", "tqdm", "matplotlib", "scipy", "comparison", "sumo_net", "dask"}
+    assert unused.isdisjoint(loaded)

@@ -14,12 +14,15 @@ from mchca import topology_from_dict
 from mchca._travel import (
     QUEUE_MIN_KM,
     TRIP_COLUMNS,
+    ca_trip_columns,
     ca_trips,
     delays_min,
     free_flow_min,
     queue_metrics,
     read_travel_times,
     travel_metrics,
+    travel_times_columns,
+    travel_times_table,
     write_travel_times,
 )
 
@@ -115,3 +118,26 @@ def test_ca_trip_interface_turns_vehicle_arrays_into_the_table(tmp_path: object)
         "exit_min",
         "travel_time_min",
     ]
+
+
+def test_trip_columns_give_the_travel_table_and_figures_the_dataframe_gives() -> None:
+    # 30 vehicles leaving in 7 distinct seconds: ties in exit time are ordered by the id as
+    # text ("10" before "9"), as pandas' stable sort orders them; five stay on the road.
+    rng = np.random.default_rng(3)
+    ids = 30
+    exit_step = rng.integers(300, 307, size=ids)
+    exit_step[rng.choice(ids, 5, replace=False)] = -1
+    columns = ca_trip_columns(
+        vehicle_type=rng.integers(0, 2, size=ids),
+        entry_point=rng.integers(0, 2, size=ids),
+        entry_step=rng.integers(-100, 200, size=ids),
+        exit_point=np.where(exit_step >= 0, 0, -1),
+        exit_step=exit_step,
+        end_step=1200,
+        topology=TOPOLOGY,
+    )
+    frame = pd.DataFrame(columns)
+    table = pd.DataFrame(travel_times_columns(columns))
+    pd.testing.assert_frame_equal(table, travel_times_table(frame))
+    assert len(table) == ids - 5
+    assert travel_metrics(columns, TOPOLOGY) == travel_metrics(frame, TOPOLOGY)
