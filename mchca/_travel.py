@@ -286,29 +286,11 @@ def read_travel_times(path: str | Path) -> pd.DataFrame:
     return table
 
 
-def ca_trips(
-    *,
-    vehicle_type: IntArray,
-    entry_point: IntArray,
-    entry_step: IntArray,
-    exit_point: IntArray,
-    exit_step: IntArray,
-    end_step: int,
-    topology: Topology,
-) -> pd.DataFrame:
-    """The CA's trip table (:func:`ca_trip_columns` as a DataFrame)."""
+def ca_trips(**arrays: Any) -> pd.DataFrame:  # noqa: ANN401 - ca_trip_columns' arguments
+    """The CA's trip table: :func:`ca_trip_columns` (the same arguments) as a DataFrame."""
     import pandas as pd  # noqa: PLC0415 - a run's own figures need no pandas
 
-    columns = ca_trip_columns(
-        vehicle_type=vehicle_type,
-        entry_point=entry_point,
-        entry_step=entry_step,
-        exit_point=exit_point,
-        exit_step=exit_step,
-        end_step=end_step,
-        topology=topology,
-    )
-    return pd.DataFrame(columns, columns=list(TRIP_COLUMNS))
+    return pd.DataFrame(ca_trip_columns(**arrays), columns=list(TRIP_COLUMNS))
 
 
 def ca_trip_columns(
