@@ -16,7 +16,8 @@ one untimed run first) and prints, in seconds:
   less ``kernel``);
 * ``mchca run``: the plain command's wall time from a subprocess.
 
-Prints figures only. ``--repeat N`` (default 3).
+Prints figures only. ``--repeat N`` (default 3). To time another checkout with this venv,
+put its root first on ``PYTHONPATH`` (numba caches beside that checkout's sources).
 """
 
 from __future__ import annotations
@@ -57,7 +58,10 @@ def _child(out: str) -> None:
         kernel(*args)
         calls.append((start, time.perf_counter()))
 
-    write = _record._write_record  # noqa: SLF001 - the benchmark wraps the writer
+    # the writer; before the CA's record became columns (main at c9224ad), RunRecord.write
+    owner: Any = _record if hasattr(_record, "_write_record") else _record.RunRecord
+    name = "_write_record" if owner is _record else "write"
+    write = getattr(owner, name)
     wrote: list[float] = []
 
     def timed_write(*args: Any, **kwargs: Any) -> Any:  # noqa: ANN401 - the writer's own
@@ -67,7 +71,7 @@ def _child(out: str) -> None:
         return result
 
     _model._advance_road = timed_kernel  # noqa: SLF001 - the benchmark wraps the entry
-    _record._write_record = timed_write  # noqa: SLF001
+    setattr(owner, name, timed_write)
     t_main = time.perf_counter()
     status = cli.main(["run", "--out", out, "--quiet", "--force"])
     t_end = time.perf_counter()
