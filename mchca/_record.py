@@ -326,7 +326,8 @@ def _write_record(
         for name, path in (attachments or {}).items():
             Path(path).replace(staging / name)
         # spacetime.npz is compressed beside the CSVs: zlib lets go of the interpreter
-        # while it works, so on a second core its 0.28 s (a default run) overlap their 0.13 s
+        # while it works, so where a second core is free the CSVs (0.13 s a default run)
+        # are written during its 0.28 s
         with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mchca-npz") as pool:
             grid = None
             if record.spacetime is not None:

@@ -203,7 +203,8 @@ class _Recorder:
         speed_sum = np.stack(self.frames_speed_sum, axis=1)
         lane_km = (self.bin_lane_cells * _units.CELL_M / 1000.0)[:, None, :]
         # The per-lane grids are 3 M cells each: divided in place, NaN where empty, with
-        # no temporaries (0.17 -> 0.07 s a default run; the same values).
+        # no temporaries (0.17 -> 0.05-0.13 s a default run, as page faults vary; the
+        # same values).
         with np.errstate(invalid="ignore", divide="ignore"):
             lane_density = np.divide(
                 count, lane_km, out=np.full(count.shape, np.nan), where=lane_km > 0
