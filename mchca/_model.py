@@ -30,6 +30,31 @@ PHASE_CYCLES = np.zeros(0, np.int64)
 (no timing) unless a profiler (benchmarks/ca_profile.py) puts one slot per
 ``_kernel.PHASES`` entry here."""
 
+PAGE_BYTES = 4096
+STAGGER_BYTES = 576
+"""Offset between the page positions of successive kernel arrays: 9 cache lines, so
+up to 16 of them start in 16 different L1 cache sets (9 k mod 64 for k < 16). The
+per-cell tables, staggered too, gained nothing measurable (4.71 s either way)."""
+STAGGER_SLOTS = 16
+
+
+def _page_staggered(array: np.ndarray, slot: int) -> np.ndarray:
+    """A copy of ``array`` that starts ``slot`` x STAGGER_BYTES past a page boundary.
+
+    Large arrays come from fresh memory maps, all at the same offset in their first page;
+    the kernel reads and writes the vehicle lists at one index together, and its per-cell
+    tables at one cell, so with every array at one page offset those accesses fall in the
+    same cache sets of the core's 8-way L1 and evict each other. Importing pandas first
+    happened to scatter them over the heap, which hid it: `mchca run`'s kernel took 5.10 s
+    with the vehicle lists at one offset, 4.71 s with them staggered.
+    """
+    raw = np.zeros(array.nbytes + 2 * PAGE_BYTES, np.uint8)
+    start = (-raw.ctypes.data + slot * STAGGER_BYTES) % PAGE_BYTES
+    out = raw[start : start + array.nbytes].view(array.dtype).reshape(array.shape)
+    out[...] = array
+    return out
+
+
 NO_LIMIT = 1 << 20
 """Speed limit (cells/step) of a section without one."""
 
@@ -256,16 +281,22 @@ class Simulation:
         lanes = layout.lanes
         cap = layout.cells + params.vmax_all + 4
         self._cap = cap
-        self.pos = np.zeros((lanes, cap), np.int64)
-        self.vel = np.zeros((lanes, cap), np.int64)
-        self.typ = np.zeros((lanes, cap), np.int64)
-        self.vid = np.zeros((lanes, cap), np.int64)
+        # The per-vehicle lists and the lane marks, each at its own offset within a
+        # memory page (see _page_staggered): the kernel walks them side by side.
+        slots = iter(range(STAGGER_SLOTS))
+        lists = np.zeros((lanes, cap), np.int64)
+        self.pos, self.vel, self.typ, self.vid = (
+            _page_staggered(lists, next(slots)) for _ in range(4)
+        )
         self.n = np.zeros(lanes, np.int64)
-        self._buf = [np.zeros((lanes, cap), np.int64) for _ in range(4)]
-        self._target = np.zeros((lanes, cap), np.int64)
-        self._arrivals = np.zeros((2 * lanes, cap), np.int64)
+        self._buf = [_page_staggered(lists, next(slots)) for _ in range(4)]
+        self._target = _page_staggered(lists, next(slots))
+        self._arrivals = _page_staggered(np.zeros((2 * lanes, cap), np.int64), next(slots))
         self._n_arrivals = np.zeros(2 * lanes, np.int64)
-        self._occupied, self._mark_vt = _kernel.lane_marks(lanes, layout.cells, params.vmax_all)
+        self._occupied, self._mark_vt = (
+            _page_staggered(marks, next(slots))
+            for marks in _kernel.lane_marks(lanes, layout.cells, params.vmax_all)
+        )
         self._lane_scratch = np.zeros((_kernel.LANE_ROWS, lanes), np.int64)
         self._brakes = np.zeros(lanes * cap + lanes, np.uint8)  # one R2 draw per vehicle
         # Narrow types for the per-cell tables the kernel reads per vehicle: the default
