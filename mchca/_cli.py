@@ -161,7 +161,9 @@ def _cmd_run(args: argparse.Namespace) -> None:
     topology = _load(args, overrides)
     check_output_dir(args.out, replace=args.force)
     options = {"topology": str(args.topology or "<default>"), "set": overrides}
-    record = run_study_columns(topology, seed=args.seed, progress=not args.quiet, options=options)
+    record = run_study_columns(
+        topology, seed=args.seed, progress=not args.quiet, options=options, encode_grid=True
+    )
     out = record.write(args.out, replace=args.force)  # pandas is never loaded
     sys.stdout.write(f"wrote {out}/detectors.csv, run.json, spacetime.npz\n")
 

@@ -24,7 +24,7 @@ import io
 import json
 import zipfile
 from collections.abc import Mapping
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
@@ -290,6 +290,9 @@ class ColumnRecord:
     metadata: RunMetadata
     spacetime: SpaceTime | None = None
     tables: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    spacetime_npz: Future[bytes] | None = field(default=None, compare=False, repr=False)
+    """The grid's ``spacetime.npz`` bytes, being encoded (:func:`encode_npz_soon`), or None:
+    :meth:`write` then encodes them itself."""
 
     def __post_init__(self) -> None:
         """Refuse what :class:`RunRecord` refuses."""
@@ -328,15 +331,14 @@ def _write_record(
         # spacetime.npz is compressed beside the CSVs: zlib lets go of the interpreter
         # while it works, so where a second core is free the CSVs (0.13 s a default run)
         # are written during its 0.28 s
-        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="mchca-npz") as pool:
-            grid = None
-            if record.spacetime is not None:
-                grid = pool.submit(write_npz, staging / SPACETIME_FILE, record.spacetime.arrays())
-            write_detectors_csv(record.detectors, staging / DETECTORS_FILE)
-            for name, table in record.tables.items():
-                write_csv(table, staging / name, float_format=TABLE_FLOAT_FORMAT)
-            if grid is not None:
-                grid.result()  # its error, if any, is raised here
+        grid = getattr(record, "spacetime_npz", None)
+        if grid is None and record.spacetime is not None:
+            grid = encode_npz_soon(record.spacetime.arrays())
+        write_detectors_csv(record.detectors, staging / DETECTORS_FILE)
+        for name, table in record.tables.items():
+            write_csv(table, staging / name, float_format=TABLE_FLOAT_FORMAT)
+        if grid is not None:
+            (staging / SPACETIME_FILE).write_bytes(grid.result())  # its error raised here
         digests = {DETECTORS_FILE: _sha256(staging / DETECTORS_FILE)}
         if record.spacetime is not None:
             digests[SPACETIME_FILE] = _sha256(staging / SPACETIME_FILE)
@@ -353,14 +355,27 @@ NPZ_COMPRESSLEVEL = 1
 0.92 s and 4.9 MB at numpy's default (6); the arrays are the same."""
 
 
-def write_npz(path: Path, arrays: Mapping[str, np.ndarray]) -> None:
-    """``np.savez_compressed`` at :data:`NPZ_COMPRESSLEVEL` (``np.load`` reads it as ever)."""
+def encode_npz(arrays: Mapping[str, np.ndarray]) -> bytes:
+    """``np.savez_compressed``'s bytes at :data:`NPZ_COMPRESSLEVEL` (``np.load`` reads them)."""
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED, compresslevel=NPZ_COMPRESSLEVEL) as z:
         for name, array in arrays.items():
             with z.open(f"{name}.npy", "w", force_zip64=True) as member:
                 np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
-    path.write_bytes(buffer.getvalue())
+    return buffer.getvalue()
+
+
+_ENCODER = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mchca-npz")
+
+
+def encode_npz_soon(arrays: Mapping[str, np.ndarray]) -> Future[bytes]:
+    """:func:`encode_npz` in a background thread: its result when it is needed.
+
+    zlib lets go of the interpreter while it compresses (0.28 s for the default study's
+    grids), so where a second core is free the work that follows (a run's trip table and
+    CSVs, 0.3 s) goes on meanwhile. The arrays must not change until it is done.
+    """
+    return _ENCODER.submit(encode_npz, arrays)
 
 
 def _sha256(path: Path) -> str:

@@ -16,7 +16,7 @@ from mchca._errors import OptionError, TopologyError
 from mchca._events import describe_event, event_timeline
 from mchca._model import ModelParams, RoadLayout, Simulation
 from mchca._output import package_versions, progress_bar
-from mchca._record import ColumnRecord, RunMetadata, RunRecord, SpaceTime
+from mchca._record import ColumnRecord, RunMetadata, RunRecord, SpaceTime, encode_npz_soon
 from mchca._toll import CALIBRATION_SEED, calibrate_q_out
 from mchca._travel import (
     TRAVEL_CSV,
@@ -258,8 +258,14 @@ def run_study_columns(
     seed: int | np.random.Generator = 1,
     progress: bool = False,
     options: Mapping[str, Any] | None = None,
+    encode_grid: bool = False,
 ) -> ColumnRecord:
-    """:func:`run_study`, its tables as columns: what ``mchca run`` writes, without pandas."""
+    """:func:`run_study`, its tables as columns: what ``mchca run`` writes, without pandas.
+
+    ``encode_grid`` starts encoding ``spacetime.npz`` as soon as the grid is complete, in
+    a background thread (:func:`mchca._record.encode_npz_soon`), for a caller that will
+    write the record: the trip table is built meanwhile.
+    """
     if not isinstance(seed, np.random.Generator) and (
         isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63
     ):
@@ -294,6 +300,7 @@ def run_study_columns(
     rows = recorder.rows
     detectors = {name: [row[name] for row in rows] for name in rows[0]} if rows else {}
     grid = recorder.spacetime()
+    grid_npz = encode_npz_soon(grid.arrays()) if encode_grid else None
     trips = ca_trip_columns_from_events(
         sim.trip_events(), schedule_start_step=warmup, end_step=total, topology=topology
     )
@@ -314,7 +321,8 @@ def run_study_columns(
         road_changes=recorder.road_changes,
         travel=run_metrics(trips, grid.arrays(), topology),
     )
-    return ColumnRecord(detectors, metadata, grid, tables={TRAVEL_CSV: travel_times_columns(trips)})
+    tables = {TRAVEL_CSV: travel_times_columns(trips)}
+    return ColumnRecord(detectors, metadata, grid, tables=tables, spacetime_npz=grid_npz)
 
 
 def _metadata(
