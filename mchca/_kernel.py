@@ -12,6 +12,7 @@ This module does no I/O. Its arrays are built and owned by :mod:`mchca._model`.
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any, TypeVar, cast
 
 import numpy as np
@@ -1030,10 +1031,14 @@ def _accumulate(
 @_borrowing
 def _draw_brakes(brakes: np.ndarray, count: int, R: float, rs: np.ndarray) -> None:
     """``brakes[:count]``: 1 where the next ``count`` draws of ``rs`` fall below R (R2)."""
+    # r < R for r = (z >> 11) / 2**53 exactly when z >> 11 < ceil(R 2**53): the same
+    # answer without converting each draw to a float
+    below = uint64(math.ceil(R * 9007199254740992.0))
     s0, s1, s2, s3 = rs[0], rs[1], rs[2], rs[3]
     for i in range(count):
-        r, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
-        brakes[_u(i)] = r < R
+        z = s0 + s3
+        _, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
+        brakes[_u(i)] = (z >> uint64(11)) < below
     rs[0] = s0
     rs[1] = s1
     rs[2] = s2
