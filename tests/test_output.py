@@ -1,7 +1,9 @@
-"""The run record's CSV writer gives pandas' bytes exactly, whatever the table holds."""
+"""The run record's CSV writer gives pandas' bytes exactly, whatever the table holds; the
+recorded package versions are the installed ones."""
 
 from __future__ import annotations
 
+from importlib import metadata
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -9,7 +11,7 @@ import pandas as pd
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mchca._output import write_csv
+from mchca._output import _VERSIONED, package_versions, write_csv
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -84,3 +86,14 @@ def test_columns_of_strings_only_are_quoted_as_pandas_quotes_them(
     write_csv(table, directory / "fast.csv", float_format="%.9g")
     table.to_csv(directory / "pandas.csv", index=False, float_format="%.9g")
     assert (directory / "fast.csv").read_bytes() == (directory / "pandas.csv").read_bytes()
+
+
+def test_recorded_versions_are_those_importlib_reports() -> None:
+    recorded = package_versions()
+    for name in _VERSIONED:
+        try:
+            expected = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            expected = "absent"
+        assert recorded[name] == expected, name
+    assert recorded["numpy"] == np.__version__
