@@ -119,3 +119,23 @@ def test_no_file_points_outside_the_repository() -> None:
         if "MODEL.md" in p.read_text("utf-8") or "shared/reference" in p.read_text("utf-8")
     ]
     assert found == []
+
+
+def test_every_public_name_of_mchca_is_the_object_its_module_defines() -> None:
+    import importlib  # noqa: PLC0415 - only this test resolves names lazily
+
+    import mchca  # noqa: PLC0415
+
+    lazy = mchca._MODULE_OF  # the package's own lazy-import table
+    assert set(mchca.__all__) == set(lazy)
+    typed = {  # the names the package imports for type checkers, by module
+        f"{node.module}.{alias.name}"
+        for node in ast.walk(_modules()["mchca"])
+        if isinstance(node, ast.ImportFrom) and node.module
+        for alias in node.names
+    }
+    for name, module in lazy.items():
+        assert getattr(mchca, name) is getattr(importlib.import_module(f"mchca.{module}"), name)
+        assert f"mchca.{module}.{name}" in typed, name
+    with pytest.raises(AttributeError, match="no attribute 'not_a_name'"):
+        _ = mchca.not_a_name  # type: ignore[attr-defined]
