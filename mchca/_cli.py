@@ -154,9 +154,10 @@ def _cmd_topology_check(args: argparse.Namespace) -> None:
 
 
 def _cmd_run(args: argparse.Namespace) -> None:
-    # The libraries and the topology loaded first live as long as the process: no
-    # collection need look at them, during their loading or after (gc.freeze). The
-    # default run's collections took 0.081 s, 0.011 s so.
+    # The libraries and the topology loaded first live as long as the run: no collection
+    # need look at them, during their loading or after (gc.freeze; unfrozen at the end,
+    # for a caller of main() that goes on). The default run's collections took 0.081 s,
+    # 0.011 s so.
     gc.disable()
     try:
         from mchca._output import check_output_dir  # noqa: PLC0415
@@ -167,12 +168,15 @@ def _cmd_run(args: argparse.Namespace) -> None:
     finally:
         gc.freeze()
         gc.enable()
-    check_output_dir(args.out, replace=args.force)
-    options = {"topology": str(args.topology or "<default>"), "set": overrides}
-    record = run_study_columns(
-        topology, seed=args.seed, progress=not args.quiet, options=options, encode_grid=True
-    )
-    out = record.write(args.out, replace=args.force)  # pandas is never loaded
+    try:
+        check_output_dir(args.out, replace=args.force)
+        options = {"topology": str(args.topology or "<default>"), "set": overrides}
+        record = run_study_columns(
+            topology, seed=args.seed, progress=not args.quiet, options=options, encode_grid=True
+        )
+        out = record.write(args.out, replace=args.force)  # pandas is never loaded
+    finally:
+        gc.unfreeze()
     sys.stdout.write(f"wrote {out}/detectors.csv, run.json, spacetime.npz\n")
 
 
