@@ -311,8 +311,10 @@ def flat_anticipation(table: np.ndarray) -> np.ndarray:
     """``table`` (type, speed) as the open road's flat table: row t at t * ANTIC_WIDTH.
 
     A constant power-of-two width makes the look-up a shift and an add; the 2-D table's
-    stride was a multiply by a value reloaded from the stack, on the chain that carries
-    each vehicle's speed to its follower in movement (and in every gap of lane changes).
+    stride was a multiply by a value reloaded from the stack. Measured alone (with the
+    leader's sentinel and the one-comparison merge of movement) it changed nothing
+    beyond the noise (30.0 ns per update either way, benchmarks/ca_kernel.py); it is
+    kept as the simpler look-up that the one-byte lane marks (:func:`mark_lanes`) index.
     """
     flat = np.zeros(table.shape[0] * ANTIC_WIDTH, np.int64)
     for t in range(table.shape[0]):
@@ -1126,7 +1128,8 @@ def movement(
     # R2's draws, one per vehicle in the order the loop below takes them (lanes from the
     # left, downstream first; the entry last), made first in a loop of their own: the
     # stream's four words then leave the registers of the vehicle loop, which spilled to
-    # the stack for them (same draws, same order, same bits).
+    # the stack for them (same draws, same order, same bits). With the flat index below:
+    # the default study 33.0 -> 30.4 ns per update.
     total = 0
     for lane in range(lanes):
         total += n[lane] + lane_scratch[ENTRY, lane]
@@ -1169,7 +1172,7 @@ def movement(
             # The merge's next vehicle: its cell (already read for the comparison) and its
             # flat index, one for the three arrays read next: indexed (lane, entry), each
             # array multiplied its own stride by the source lane, ten instructions more
-            # per vehicle in a loop that is instruction-bound.
+            # per vehicle (see the draws above for the measured gain).
             # Stayers are most vehicles: one comparison, against the nearer arrival.
             f = -1
             if xs > xarr:
