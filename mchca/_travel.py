@@ -253,17 +253,16 @@ def run_metrics(
 
 def travel_times_table(trips: pd.DataFrame) -> pd.DataFrame:
     """``travel_times.csv``'s rows: one for every vehicle that left, by exit time."""
-    check_trips(trips, "travel times")
-    exited = trips[np.isfinite(trips["exit_min"].to_numpy(dtype=float))]
-    exited = exited.sort_values(["exit_min", "vehicle"], kind="stable")
-    return exited.loc[:, list(TRIP_COLUMNS)].reset_index(drop=True)
+    import pandas as pd  # noqa: PLC0415 - a run's own figures need no pandas
+
+    return pd.DataFrame(travel_times_columns(trips), columns=list(TRIP_COLUMNS))
 
 
-def travel_times_columns(trips: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """:func:`travel_times_table` of trip columns, as columns (the same rows, same order).
+def travel_times_columns(trips: Trips) -> dict[str, np.ndarray]:
+    """:func:`travel_times_table`'s rows as columns (of a DataFrame or of columns).
 
-    The vehicles that left, by exit time, then by vehicle id as text, as pandas' stable
-    sort orders them (the ids are distinct, so no two rows tie).
+    The vehicles that left, by exit time, then by vehicle id as text (the ids are
+    distinct, so no two rows tie).
     """
     check_trips(trips, "travel times")
     exited = np.flatnonzero(np.isfinite(_floats(trips, "exit_min")))

@@ -138,6 +138,11 @@ def test_trip_columns_give_the_travel_table_and_figures_the_dataframe_gives() ->
     )
     frame = pd.DataFrame(columns)
     table = pd.DataFrame(travel_times_columns(columns))
+    left = frame[np.isfinite(frame["exit_min"])]
+    by_pandas = left.sort_values(["exit_min", "vehicle"], kind="stable")
+    pd.testing.assert_frame_equal(
+        table, by_pandas.loc[:, list(TRIP_COLUMNS)].reset_index(drop=True)
+    )
     pd.testing.assert_frame_equal(table, travel_times_table(frame))
     assert len(table) == ids - 5
     assert travel_metrics(columns, TOPOLOGY) == travel_metrics(frame, TOPOLOGY)
