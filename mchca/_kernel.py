@@ -172,28 +172,15 @@ def uniform(rs: np.ndarray) -> float:
 
 
 @njit(cache=True, inline="always")
-def _accelerate_randomise_s(
-    v: int, vmax_local: int, R: float, s0: Any, s1: Any, s2: Any, s3: Any
-) -> tuple[int, Any, Any, Any, Any]:
+def _accelerate_randomise(v: int, vmax_local: int, R: float, rs: np.ndarray) -> int:
     """R1 then R2: v -> min(v + 1, vmax_local), then v -> v - 1 with probability R.
 
-    Branch-free (one draw per vehicle, whatever its speed): several times faster compiled.
-    Returns the speed and the advanced random state (see :func:`_xoshiro`).
+    Branch-free (one draw of ``rs`` per vehicle, whatever its speed): several times
+    faster compiled. The open road draws R2 ahead of its movement pass instead
+    (:func:`_draw_brakes`).
     """
     u = min(v + 1, vmax_local)
-    r, s0, s1, s2, s3 = _xoshiro(s0, s1, s2, s3)
-    return u - int(r < R and u > 0), s0, s1, s2, s3
-
-
-@njit(cache=True, inline="always")
-def _accelerate_randomise(v: int, vmax_local: int, R: float, rs: np.ndarray) -> int:
-    """:func:`_accelerate_randomise_s` on the stream ``rs`` (advanced in place)."""
-    u, s0, s1, s2, s3 = _accelerate_randomise_s(v, vmax_local, R, rs[0], rs[1], rs[2], rs[3])
-    rs[0] = s0
-    rs[1] = s1
-    rs[2] = s2
-    rs[3] = s3
-    return u
+    return u - int(uniform(rs) < R and u > 0)
 
 
 # ==========================================================================================
@@ -646,7 +633,7 @@ def _fits(
     if d <= MARK_REACH:
         vt = np.int64(mark_vt[other, _u(b - 1 - d)])
         v_behind = vt & (ANTIC_WIDTH - 1)
-        brakes: bool = d + antic[_u(vt - v_behind + v)] < v_behind
+        brakes: bool = d + _anticipated(antic, vt // ANTIC_WIDTH, v) < v_behind
         return not brakes
     return True
 

@@ -42,9 +42,9 @@ def _page_staggered(array: np.ndarray, slot: int) -> np.ndarray:
     """A copy of ``array`` that starts ``slot`` x STAGGER_BYTES past a page boundary.
 
     Large arrays come from fresh memory maps, all at the same offset in their first page;
-    the kernel reads and writes the vehicle lists at one index together, and its per-cell
-    tables at one cell, so with every array at one page offset those accesses fall in the
-    same cache sets of the core's 8-way L1 and evict each other. Importing pandas first
+    the kernel reads and writes the vehicle lists at one index together, so with every
+    list at one page offset those accesses fall in the same cache sets of the core's
+    8-way L1 and evict each other. Importing pandas first
     happened to scatter them over the heap, which hid it: `mchca run`'s kernel took 5.10 s
     with the vehicle lists at one offset, 4.71 s with them staggered.
     """
@@ -299,8 +299,6 @@ class Simulation:
         )
         self._lane_scratch = np.zeros((_kernel.LANE_ROWS, lanes), np.int64)
         self._brakes = np.zeros(lanes * cap + lanes, np.uint8)  # one R2 draw per vehicle
-        # Narrow types for the per-cell tables the kernel reads per vehicle: the default
-        # road's 14 plaza lanes make them (lanes x cells); uint8/int32 keep them in cache.
         self.set_road(layout.lane_ok(), layout.obstacle_next(), layout.vlimit)
         self._exit = layout.exit_lanes()
         self._keep_lane = (
@@ -465,8 +463,8 @@ class Simulation:
         if vlimit.shape != (shape[1],):
             msg = f"vlimit of shape {vlimit.shape}; the road has {shape[1]} cells"
             raise ValueError(msg)
-        # Narrow types for the per-cell tables the kernel reads per vehicle: the default
-        # road's 14 plaza lanes make them (lanes x cells); uint8/int32 keep them in cache.
+        # One byte a cell for the per-cell tables the kernel reads per vehicle: the
+        # default road's 14 plaza lanes make them (lanes x cells); so they stay in cache.
         self._lane_ok = lane_ok.astype(np.uint8)
         self._obstacle = _kernel.obstacle_gaps(obstacle_next)
         self._vlimit = np.minimum(vlimit, 255).astype(np.uint8)  # above any vmax: same bound

@@ -331,7 +331,7 @@ def _write_record(
         # spacetime.npz is compressed beside the CSVs: zlib lets go of the interpreter
         # while it works, so where a second core is free the CSVs (0.13 s a default run)
         # are written during its 0.28 s
-        grid = getattr(record, "spacetime_npz", None)
+        grid = record.spacetime_npz if isinstance(record, ColumnRecord) else None
         if grid is None and record.spacetime is not None:
             grid = encode_npz_soon(record.spacetime.arrays())
         write_detectors_csv(record.detectors, staging / DETECTORS_FILE)
