@@ -19,8 +19,11 @@ import time
 
 import numpy as np
 
-from mchca import _kernel, _model, _study, _units, load_topology
-from mchca._model import ModelParams, RoadLayout, Simulation
+from mchca import load_topology, units
+from mchca.ca import kernel as _kernel
+from mchca.ca import model as _model
+from mchca.ca import study as _study
+from mchca.ca.model import ModelParams, RoadLayout, Simulation
 
 WARMUP_STEPS = 60_000
 STEPS_PER_PERIOD = 1_500
@@ -37,7 +40,7 @@ def main() -> None:
 
     def inflows(inflow_veh_h: float) -> dict[str, object]:
         q_on, q_off = _study._ramp_probabilities(topology, inflow_veh_h)  # noqa: SLF001 - the study's own ramp split
-        q_in = _units.veh_h_to_veh_per_step(inflow_veh_h) / topology.entry_lanes
+        q_in = units.veh_h_to_veh_per_step(inflow_veh_h) / topology.entry_lanes
         return {"q_in": q_in, "q_on": q_on, "q_off": q_off}
 
     sim.advance(WARMUP_STEPS, **inflows(topology.demand.periods[0].inflow_veh_h), detectors=False)  # type: ignore[arg-type]

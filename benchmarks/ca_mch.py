@@ -1,7 +1,7 @@
 """The whole default study (Mexico City-Cuernavaca, warm-up 10 L then 6 h): wall seconds and
 vehicle-updates per second of ``mchca run``. Prints figures only.
 
-The toll calibration's result is kept on disk (mchca/_toll.py). ``--toll cold`` (the
+The toll calibration's result is kept on disk (mchca/ca/toll.py). ``--toll cold`` (the
 default) times the study with the calibration run, from an empty cache; ``--toll warm``
 as a second run on the same machine finds it. ``--repeat N`` repeats the timed run.
 """
@@ -15,7 +15,7 @@ import time
 from typing import TYPE_CHECKING
 
 from mchca import load_topology, run_study
-from mchca._toll import calibrate_q_out
+from mchca.ca.toll import calibrate_q_out
 
 if TYPE_CHECKING:
     from mchca import Topology

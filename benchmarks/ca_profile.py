@@ -35,8 +35,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mchca import _kernel, _model, _study, load_topology, run_study
-from mchca._toll import calibrate_q_out
+from mchca import load_topology, run_study
+from mchca.ca import kernel as _kernel
+from mchca.ca import model as _model
+from mchca.ca import study as _study
+from mchca.ca.toll import calibrate_q_out
 
 if TYPE_CHECKING:
     from collections.abc import Callable

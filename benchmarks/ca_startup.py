@@ -3,10 +3,10 @@
 Each repeat starts fresh processes (numba's cache and the toll calibration's cache warm:
 one untimed run first) and prints, in seconds:
 
-* ``import``: ``import mchca._cli`` in a fresh interpreter (what every command pays);
-* a run of ``mchca._cli.main(["run", ...])`` in a child process whose kernel entry
+* ``import``: ``import mchca.cli.main`` in a fresh interpreter (what every command pays);
+* a run of ``mchca.cli.main.main(["run", ...])`` in a child process whose kernel entry
   (``_model._advance_road``) and the run record's writer are wrapped by timers:
-  ``run imports`` (the modules the run needs beyond ``mchca._cli``), ``to kernel`` (from
+  ``run imports`` (the modules the run needs beyond ``mchca.cli.main``), ``to kernel`` (from
   the command's start to the first kernel call: topology, road layout, toll), ``numba load``
   (the first call's dispatch: loading the cached machine code), ``kernel`` (the compiled
   kernel proper, every call), ``driver`` (Python between kernel calls), ``after`` (from the
@@ -39,10 +39,12 @@ _PHASES = ("run imports", "to kernel", "numba load", "kernel", "driver", "after"
 def _child(out: str) -> None:
     """One instrumented ``mchca run``; prints its phases as JSON on stdout's last line."""
     t0 = time.perf_counter()
-    import mchca._cli as cli  # noqa: PLC0415 - the import is what is timed
+    import mchca.cli.main as cli  # noqa: PLC0415 - the import is what is timed
 
     t_import = time.perf_counter()
-    from mchca import _kernel, _model, _record  # noqa: PLC0415 - timed as the run's imports
+    from mchca.ca import kernel as _kernel  # noqa: PLC0415 - timed as the run's imports
+    from mchca.ca import model as _model  # noqa: PLC0415
+    from mchca.record import run as _record  # noqa: PLC0415 - timed as the run's imports
 
     t_modules = time.perf_counter()
     kernel = _kernel.advance_road
@@ -108,7 +110,7 @@ def main() -> None:
         _child(args.child)
         return
     python = sys.executable
-    import_code = "import time; t = time.perf_counter(); import mchca._cli; "
+    import_code = "import time; t = time.perf_counter(); import mchca.cli.main; "
     import_code += "print(time.perf_counter() - t)"
     with tempfile.TemporaryDirectory() as scratch:
         out = str(Path(scratch) / "run")

@@ -10,11 +10,12 @@ import time
 
 import numpy as np
 
-from mchca import _kernel, load_topology, run_study
-from mchca._fd import ring_state
-from mchca._model import ModelParams
-from mchca._toll import calibrate_q_out
-from mchca._topology import EXAMPLE_TOPOLOGY, packaged_topology_path
+from mchca import load_topology, run_study
+from mchca.ca import kernel as _kernel
+from mchca.ca.model import ModelParams
+from mchca.ca.ring import ring_state
+from mchca.ca.toll import calibrate_q_out
+from mchca.topology.schema import EXAMPLE_TOPOLOGY, packaged_topology_path
 
 RING_CELLS = 100_000
 RING_STEPS = 2_000

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from comparison import run_ensemble
-from comparison._ensemble import ensemble_topology
+from comparison.batch.ensemble import ensemble_topology
 from sumo_net import run_sumo_study
 
 TARGET_RATIO = 0.6

@@ -187,8 +187,9 @@ def check_report(report: Path, out_dir: Path, width_px: int = 1280) -> dict[str,
 
 
 def _synthetic_report(directory: Path) -> Path:
+    from synthetic import queue_table, write_run_dir  # noqa: PLC0415
+
     from comparison import report_from_sources  # noqa: PLC0415 - only without a report given
-    from comparison._synthetic import queue_table, write_run_dir  # noqa: PLC0415
     from mchca import load_topology  # noqa: PLC0415
 
     topology = load_topology()

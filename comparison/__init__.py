@@ -8,25 +8,8 @@ Public API; the implementation lives in private modules.
 
 from __future__ import annotations
 
-from comparison._align import Aligned, Source, align, load_source
-from comparison._analysis import Analysis, analyse, comparison_table
-from comparison._capacity import (
-    capacities_parts,
-    measure_capacities,
-    write_capacities,
-)
-from comparison._claims import claims_table
-from comparison._ensemble import (
-    EnsembleResult,
-    Expectation,
-    RunTables,
-    TopologyExpectation,
-    default_expectations,
-    run_ensemble,
-    wilson_interval,
-)
-from comparison._event_checks import queue_clears, queue_forms, tail_reaches
-from comparison._jams import (
+from comparison.analysis.align import Aligned, Source, align, load_source
+from comparison.analysis.jams import (
     FrontFit,
     JamCriteria,
     Queue,
@@ -35,60 +18,97 @@ from comparison._jams import (
     fit_front,
     main_queue,
 )
-from comparison._metrics import PairResult, best_lag, compare_pair, geh, hourly_flows, rmse, theil_u
-from comparison._pair import pair_topology, report_from_sources, run_pair
-from comparison._report import Section, write_report
-from comparison._shockwave import ShockwaveCheck, queue_checks, shockwave_rows
-from comparison._sweep import SweepResult, run_sweep
-from comparison._variants import VARIANTS, applicable_variants, apply_variant
+from comparison.analysis.metrics import (
+    PairResult,
+    best_lag,
+    compare_pair,
+    geh,
+    hourly_flows,
+    rmse,
+    theil_u,
+)
+from comparison.analysis.shockwave import ShockwaveCheck, queue_checks, shockwave_rows
+from comparison.batch.ensemble import (
+    EnsembleResult,
+    Expectation,
+    RunTables,
+    TopologyExpectation,
+    check_model,
+    default_expectations,
+    parse_seeds,
+    run_ensemble,
+    wilson_interval,
+)
+from comparison.batch.sweep import SweepResult, parse_vary, run_sweep
+from comparison.judging.analysis import Analysis, analyse, comparison_table
+from comparison.judging.claims import claims_table
+from comparison.judging.event_checks import queue_clears, queue_forms, tail_reaches
+from comparison.observed.pems import read_station_map
+from comparison.report.pair import Section, write_report
+from comparison.studies.capacity import capacities_parts, measure_capacities, write_capacities
+from comparison.studies.pair import pair_topology, report_from_sources, run_pair
 
-__all__ = [
-    "VARIANTS",
-    "Aligned",
-    "Analysis",
-    "EnsembleResult",
-    "Expectation",
-    "FrontFit",
-    "JamCriteria",
-    "PairResult",
-    "Queue",
-    "RunTables",
-    "Section",
-    "ShockwaveCheck",
-    "Source",
-    "SweepResult",
-    "TopologyExpectation",
+__all__ = [  # noqa: RUF022 - grouped by module
+    # comparison.analysis.align
     "align",
-    "analyse",
-    "applicable_variants",
-    "apply_variant",
-    "best_lag",
-    "capacities_parts",
-    "claims_table",
-    "compare_pair",
-    "comparison_table",
-    "default_expectations",
+    "Aligned",
+    "load_source",
+    "Source",
+    # comparison.analysis.jams
     "detector_jams",
     "find_queues",
     "fit_front",
+    "FrontFit",
+    "JamCriteria",
+    "main_queue",
+    "Queue",
+    # comparison.analysis.metrics
+    "best_lag",
+    "compare_pair",
     "geh",
     "hourly_flows",
-    "load_source",
-    "main_queue",
-    "measure_capacities",
-    "pair_topology",
+    "PairResult",
+    "rmse",
+    "theil_u",
+    # comparison.analysis.shockwave
     "queue_checks",
+    "shockwave_rows",
+    "ShockwaveCheck",
+    # comparison.batch.ensemble
+    "check_model",
+    "default_expectations",
+    "EnsembleResult",
+    "Expectation",
+    "parse_seeds",
+    "run_ensemble",
+    "RunTables",
+    "TopologyExpectation",
+    "wilson_interval",
+    # comparison.batch.sweep
+    "parse_vary",
+    "run_sweep",
+    "SweepResult",
+    # comparison.judging.analysis
+    "analyse",
+    "Analysis",
+    "comparison_table",
+    # comparison.judging.claims
+    "claims_table",
+    # comparison.judging.event_checks
     "queue_clears",
     "queue_forms",
-    "report_from_sources",
-    "rmse",
-    "run_ensemble",
-    "run_pair",
-    "run_sweep",
-    "shockwave_rows",
     "tail_reaches",
-    "theil_u",
-    "wilson_interval",
-    "write_capacities",
+    # comparison.observed.pems
+    "read_station_map",
+    # comparison.report.pair
+    "Section",
     "write_report",
+    # comparison.studies.capacity
+    "capacities_parts",
+    "measure_capacities",
+    "write_capacities",
+    # comparison.studies.pair
+    "pair_topology",
+    "report_from_sources",
+    "run_pair",
 ]

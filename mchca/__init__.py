@@ -20,11 +20,31 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING
 
-from mchca import _jit_cache  # noqa: F401 - first: sets numba's cache before any kernel
+from mchca import units
+
+# First: sets numba's cache directory before any kernel is compiled or loaded.
+from mchca.ca import jit_cache as _jit_cache  # noqa: F401
 
 if TYPE_CHECKING:
-    from mchca._capacity import Bottleneck, ca_discharge, cutout_topology, find_bottlenecks
-    from mchca._errors import (
+    from mchca.ca.capacity import (
+        Bottleneck,
+        Discharge,
+        ca_capacities,
+        ca_discharge,
+        ca_fundamental_diagram,
+        capacity_rows,
+        cutout_topology,
+        discharge_from_detectors,
+        fd_topologies,
+        find_bottlenecks,
+        fundamental_diagram_points,
+        peak_demand_veh_h,
+        relative_gap,
+    )
+    from mchca.ca.model import ModelParams, RoadLayout, Simulation
+    from mchca.ca.ring import fundamental_diagram, ring_flow, write_fd
+    from mchca.ca.study import run_study, run_study_columns
+    from mchca.errors import (
         MchcaError,
         OptionError,
         OutputError,
@@ -33,47 +53,189 @@ if TYPE_CHECKING:
         SumoError,
         TopologyError,
     )
-    from mchca._events import LaneClosure, RampClosure, SpeedLimit, event_timeline
-    from mchca._fd import fundamental_diagram, ring_flow
-    from mchca._model import ModelParams, RoadLayout, Simulation
-    from mchca._output import DETECTOR_COLUMNS, read_detectors_csv
-    from mchca._record import RunMetadata, RunRecord, SpaceTime, read_run
-    from mchca._study import run_study
-    from mchca._topology import Topology, load_topology, topology_from_dict
+    from mchca.figures.plots import (
+        PAPER_DETECTORS,
+        density_figure,
+        paper_detectors,
+        plot_run,
+        source_colour,
+        spacetime_figure,
+    )
+    from mchca.figures.schematic import schematic_figure
+    from mchca.record.output import (
+        DETECTOR_COLUMNS,
+        check_output_dir,
+        package_versions,
+        publish_dir,
+        read_csv_file,
+        read_detectors_csv,
+        scratch_beside,
+        staged_files,
+        write_json,
+    )
+    from mchca.record.run import RunMetadata, RunRecord, SpaceTime, read_run
+    from mchca.record.travel import (
+        ENTRANCE,
+        ROAD_END,
+        TRAVEL_CSV,
+        TRIP_COLUMNS,
+        read_travel_times,
+        run_metrics,
+        travel_times_table,
+    )
+    from mchca.topology.events import (
+        LaneClosure,
+        RampClosure,
+        SpeedLimit,
+        event_boxes,
+        event_steps,
+        event_timeline,
+        ramp_index,
+    )
+    from mchca.topology.expectations import (
+        TOLERANCE_MIN,
+        EventQueueClears,
+        EventQueueForms,
+        EventTailReaches,
+        Expectation,
+        JamReaches,
+        NeverJams,
+        OnsetWindow,
+        RiseReaches,
+        VariantFree,
+        VariantJamRemains,
+    )
+    from mchca.topology.schema import (
+        SHORT_WARMUP_TRAVERSALS,
+        Topology,
+        apply_overrides,
+        check_sumo_twin,
+        load_topology,
+        parse_value,
+        read_topology_dict,
+        sumo_gate_rate,
+        sumo_toll_fault,
+        topology_from_dict,
+    )
+    from mchca.topology.summary import topology_summary
+    from mchca.topology.variants import (
+        VARIANTS,
+        applicable_variants,
+        apply_variant,
+        describe_variant,
+    )
+    from mchca.units import km_h_to_m_s, mph_to_km_h, occupancy_to_veh_km
 
 _MODULE_OF = {
-    "Bottleneck": "_capacity",
-    "ca_discharge": "_capacity",
-    "cutout_topology": "_capacity",
-    "find_bottlenecks": "_capacity",
-    "MchcaError": "_errors",
-    "OptionError": "_errors",
-    "OutputError": "_errors",
-    "OutputExistsError": "_errors",
-    "RunDirError": "_errors",
-    "SumoError": "_errors",
-    "TopologyError": "_errors",
-    "LaneClosure": "_events",
-    "RampClosure": "_events",
-    "SpeedLimit": "_events",
-    "event_timeline": "_events",
-    "fundamental_diagram": "_fd",
-    "ring_flow": "_fd",
-    "ModelParams": "_model",
-    "RoadLayout": "_model",
-    "Simulation": "_model",
-    "DETECTOR_COLUMNS": "_output",
-    "read_detectors_csv": "_output",
-    "RunMetadata": "_record",
-    "RunRecord": "_record",
-    "SpaceTime": "_record",
-    "read_run": "_record",
-    "run_study": "_study",
-    "Topology": "_topology",
-    "load_topology": "_topology",
-    "topology_from_dict": "_topology",
+    # mchca.ca.capacity
+    "Bottleneck": "ca.capacity",
+    "ca_capacities": "ca.capacity",
+    "ca_discharge": "ca.capacity",
+    "ca_fundamental_diagram": "ca.capacity",
+    "capacity_rows": "ca.capacity",
+    "cutout_topology": "ca.capacity",
+    "Discharge": "ca.capacity",
+    "discharge_from_detectors": "ca.capacity",
+    "fd_topologies": "ca.capacity",
+    "find_bottlenecks": "ca.capacity",
+    "fundamental_diagram_points": "ca.capacity",
+    "peak_demand_veh_h": "ca.capacity",
+    "relative_gap": "ca.capacity",
+    # mchca.ca.model
+    "ModelParams": "ca.model",
+    "RoadLayout": "ca.model",
+    "Simulation": "ca.model",
+    # mchca.ca.ring
+    "fundamental_diagram": "ca.ring",
+    "ring_flow": "ca.ring",
+    "write_fd": "ca.ring",
+    # mchca.ca.study
+    "run_study": "ca.study",
+    "run_study_columns": "ca.study",
+    # mchca.errors
+    "MchcaError": "errors",
+    "OptionError": "errors",
+    "OutputError": "errors",
+    "OutputExistsError": "errors",
+    "RunDirError": "errors",
+    "SumoError": "errors",
+    "TopologyError": "errors",
+    # mchca.figures.plots
+    "PAPER_DETECTORS": "figures.plots",
+    "density_figure": "figures.plots",
+    "paper_detectors": "figures.plots",
+    "plot_run": "figures.plots",
+    "source_colour": "figures.plots",
+    "spacetime_figure": "figures.plots",
+    # mchca.figures.schematic
+    "schematic_figure": "figures.schematic",
+    # mchca.record.output
+    "DETECTOR_COLUMNS": "record.output",
+    "check_output_dir": "record.output",
+    "package_versions": "record.output",
+    "publish_dir": "record.output",
+    "read_csv_file": "record.output",
+    "read_detectors_csv": "record.output",
+    "scratch_beside": "record.output",
+    "staged_files": "record.output",
+    "write_json": "record.output",
+    # mchca.record.run
+    "read_run": "record.run",
+    "RunMetadata": "record.run",
+    "RunRecord": "record.run",
+    "SpaceTime": "record.run",
+    # mchca.record.travel
+    "ENTRANCE": "record.travel",
+    "ROAD_END": "record.travel",
+    "TRAVEL_CSV": "record.travel",
+    "TRIP_COLUMNS": "record.travel",
+    "read_travel_times": "record.travel",
+    "run_metrics": "record.travel",
+    "travel_times_table": "record.travel",
+    # mchca.topology.events
+    "event_boxes": "topology.events",
+    "event_steps": "topology.events",
+    "event_timeline": "topology.events",
+    "LaneClosure": "topology.events",
+    "ramp_index": "topology.events",
+    "RampClosure": "topology.events",
+    "SpeedLimit": "topology.events",
+    # mchca.topology.expectations
+    "TOLERANCE_MIN": "topology.expectations",
+    "EventQueueClears": "topology.expectations",
+    "EventQueueForms": "topology.expectations",
+    "EventTailReaches": "topology.expectations",
+    "Expectation": "topology.expectations",
+    "JamReaches": "topology.expectations",
+    "NeverJams": "topology.expectations",
+    "OnsetWindow": "topology.expectations",
+    "RiseReaches": "topology.expectations",
+    "VariantFree": "topology.expectations",
+    "VariantJamRemains": "topology.expectations",
+    # mchca.topology.schema
+    "SHORT_WARMUP_TRAVERSALS": "topology.schema",
+    "apply_overrides": "topology.schema",
+    "check_sumo_twin": "topology.schema",
+    "load_topology": "topology.schema",
+    "parse_value": "topology.schema",
+    "read_topology_dict": "topology.schema",
+    "sumo_gate_rate": "topology.schema",
+    "sumo_toll_fault": "topology.schema",
+    "Topology": "topology.schema",
+    "topology_from_dict": "topology.schema",
+    # mchca.topology.summary
+    "topology_summary": "topology.summary",
+    # mchca.topology.variants
+    "VARIANTS": "topology.variants",
+    "applicable_variants": "topology.variants",
+    "apply_variant": "topology.variants",
+    "describe_variant": "topology.variants",
+    # mchca.units
+    "km_h_to_m_s": "units",
+    "mph_to_km_h": "units",
+    "occupancy_to_veh_km": "units",
 }
-"""Public name -> the private module that defines it."""
+"""Public name -> the module (under ``mchca``) that defines it."""
 
 
 def __getattr__(name: str) -> object:
@@ -92,35 +254,113 @@ def __dir__() -> list[str]:
     return sorted({*globals(), *__all__})
 
 
-__all__ = [
-    "DETECTOR_COLUMNS",
+__all__ = [  # noqa: RUF022 - grouped by module, as the table above
+    "units",
+    # mchca.ca.capacity
     "Bottleneck",
-    "LaneClosure",
-    "MchcaError",
+    "ca_capacities",
+    "ca_discharge",
+    "ca_fundamental_diagram",
+    "capacity_rows",
+    "cutout_topology",
+    "Discharge",
+    "discharge_from_detectors",
+    "fd_topologies",
+    "find_bottlenecks",
+    "fundamental_diagram_points",
+    "peak_demand_veh_h",
+    "relative_gap",
+    # mchca.ca.model
     "ModelParams",
+    "RoadLayout",
+    "Simulation",
+    # mchca.ca.ring
+    "fundamental_diagram",
+    "ring_flow",
+    "write_fd",
+    # mchca.ca.study
+    "run_study",
+    "run_study_columns",
+    # mchca.errors
+    "MchcaError",
     "OptionError",
     "OutputError",
     "OutputExistsError",
-    "RampClosure",
-    "RoadLayout",
     "RunDirError",
+    "SumoError",
+    "TopologyError",
+    # mchca.figures.plots
+    "PAPER_DETECTORS",
+    "density_figure",
+    "paper_detectors",
+    "plot_run",
+    "source_colour",
+    "spacetime_figure",
+    # mchca.figures.schematic
+    "schematic_figure",
+    # mchca.record.output
+    "DETECTOR_COLUMNS",
+    "check_output_dir",
+    "package_versions",
+    "publish_dir",
+    "read_csv_file",
+    "read_detectors_csv",
+    "scratch_beside",
+    "staged_files",
+    "write_json",
+    # mchca.record.run
+    "read_run",
     "RunMetadata",
     "RunRecord",
-    "Simulation",
     "SpaceTime",
-    "SpeedLimit",
-    "SumoError",
-    "Topology",
-    "TopologyError",
-    "ca_discharge",
-    "cutout_topology",
+    # mchca.record.travel
+    "ENTRANCE",
+    "ROAD_END",
+    "TRAVEL_CSV",
+    "TRIP_COLUMNS",
+    "read_travel_times",
+    "run_metrics",
+    "travel_times_table",
+    # mchca.topology.events
+    "event_boxes",
+    "event_steps",
     "event_timeline",
-    "find_bottlenecks",
-    "fundamental_diagram",
+    "LaneClosure",
+    "ramp_index",
+    "RampClosure",
+    "SpeedLimit",
+    # mchca.topology.expectations
+    "TOLERANCE_MIN",
+    "EventQueueClears",
+    "EventQueueForms",
+    "EventTailReaches",
+    "Expectation",
+    "JamReaches",
+    "NeverJams",
+    "OnsetWindow",
+    "RiseReaches",
+    "VariantFree",
+    "VariantJamRemains",
+    # mchca.topology.schema
+    "SHORT_WARMUP_TRAVERSALS",
+    "apply_overrides",
+    "check_sumo_twin",
     "load_topology",
-    "read_detectors_csv",
-    "read_run",
-    "ring_flow",
-    "run_study",
+    "parse_value",
+    "read_topology_dict",
+    "sumo_gate_rate",
+    "sumo_toll_fault",
+    "Topology",
     "topology_from_dict",
+    # mchca.topology.summary
+    "topology_summary",
+    # mchca.topology.variants
+    "VARIANTS",
+    "applicable_variants",
+    "apply_variant",
+    "describe_variant",
+    # mchca.units
+    "km_h_to_m_s",
+    "mph_to_km_h",
+    "occupancy_to_veh_km",
 ]

@@ -1,5 +1,5 @@
 """``python -m mchca`` runs the command line."""
 
-from mchca._cli import main
+from mchca.cli.main import main
 
 raise SystemExit(main())

@@ -4,7 +4,7 @@ Every case checks the exit status, that stderr is exactly one line naming the fi
 option), the entry and the fault, that no traceback is printed and that nothing is
 written: the ``--out`` directory does not exist afterwards, and no staging directory
 ``.NAME.partial-*`` is left beside it. Most cases run in-process through
-``mchca._cli.main``; a few go through ``python -m mchca`` to check the exit status end to
+``mchca.cli.main.main``; a few go through ``python -m mchca`` to check the exit status end to
 end. The topology is the suite's small 3 km toll road (tests/conftest.py).
 """
 
@@ -22,8 +22,8 @@ import pytest
 from conftest import SMALL_TOLL_TOML
 
 from mchca import TopologyError, load_topology
-from mchca._cli import main
-from mchca._topology import (
+from mchca.cli.main import main
+from mchca.topology.schema import (
     MAX_DETECTOR_ROWS,
     MAX_ROAD_M,
     MAX_SCHEDULE_MIN,
@@ -747,7 +747,7 @@ def test_exit_status_end_to_end(argv, write, tmp_path: Path):
 
 
 def test_the_limits_mirror_the_study():
-    from mchca import _study  # noqa: PLC0415 - the numba kernel is only needed here
+    from mchca.ca import study as _study  # noqa: PLC0415 - the numba kernel is only needed here
 
     assert SPACETIME_BIN_M == _study.SPACETIME_BIN_M
     assert SPACETIME_INTERVAL_S == _study.SPACETIME_INTERVAL_S
@@ -821,7 +821,7 @@ def test_sumo_only_fault_is_marked_and_accepted_by_the_ca(case, edits, entry, fr
 
 
 def test_the_packaged_topologies_suit_the_sumo_twin():
-    from mchca._topology import EXAMPLE_TOPOLOGY, packaged_topology_path  # noqa: PLC0415
+    from mchca.topology.schema import EXAMPLE_TOPOLOGY, packaged_topology_path  # noqa: PLC0415
 
     load_topology(sumo_twin=True)
     load_topology(packaged_topology_path(EXAMPLE_TOPOLOGY), sumo_twin=True)

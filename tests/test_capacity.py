@@ -1,4 +1,4 @@
-"""Bottlenecks of a topology and the CA's queue discharge on cut-outs (mchca._capacity)."""
+"""Bottlenecks of a topology and the CA's queue discharge on cut-outs (mchca.ca.capacity)."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
-from mchca import _units, load_topology
-from mchca._capacity import (
+from mchca import load_topology, units
+from mchca.ca.capacity import (
     CUTOUT_DOWNSTREAM_M,
     CUTOUT_UPSTREAM_M,
     DISCHARGE_DETECTOR,
@@ -20,7 +20,7 @@ from mchca._capacity import (
     fd_topologies,
     find_bottlenecks,
 )
-from mchca._study import run_study
+from mchca.ca.study import run_study
 
 LANE_DROP = Path(__file__).parent / "data" / "lane_drop.toml"
 
@@ -84,7 +84,7 @@ def test_ca_discharge_at_a_lane_drop_conserves_vehicles_between_detectors() -> N
     # Between the two detectors the road holds at most one vehicle per cell: the counts
     # that passed them differ by no more than that storage.
     positions = {d.id: d.position_m for d in cut.detectors}
-    cells = _units.m_to_cells(positions[DISCHARGE_DETECTOR] - positions[QUEUE_DETECTOR])
+    cells = units.m_to_cells(positions[DISCHARGE_DETECTOR] - positions[QUEUE_DETECTOR])
     hours = MEASURE_MIN / 60.0
     passed_gap = abs(queue.veh_h - discharge.veh_h) * hours
     assert passed_gap <= 3 * cells

@@ -1,4 +1,4 @@
-"""The capacity-matched SUMO twin (sumo_net._calibrate) and the report's Capacities section.
+"""The capacity-matched SUMO twin (sumo_net.run.calibrate) and the report's Capacities section.
 
 Real SUMO and the real CA on tests/data/lane_drop.toml (6 km, 3 -> 2 lanes at km 4): the
 pair with ``match="capacity"`` and with ``match="none"``, each run once per module, sharing
@@ -17,15 +17,15 @@ import pytest
 from conftest import SMALL_TOLL_TOML
 
 from mchca import load_topology
-from mchca._cli import main
+from mchca.cli.main import main
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
 pytest.importorskip("sumo_net")
 
-from sumo_net._calibrate import STEP_S, capacity_match
-from sumo_net._demand import LITERAL_TWIN
+from sumo_net.net.demand import LITERAL_TWIN
+from sumo_net.run.calibrate import STEP_S, capacity_match
 
 LANE_DROP = Path(__file__).parent / "data" / "lane_drop.toml"
 ISSUE_COLUMNS = "bottleneck,kind,position_m,lanes_before,lanes_after,model,discharge_veh_h,discharge_veh_h_lane,stderr_veh_h"

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from mchca import DETECTOR_COLUMNS
-from mchca._cli import build_parser, main
+from mchca.cli.main import build_parser, main
 
 SHORT = ["--set", "demand.warmup=200", "--set", "demand.periods.1.duration_min=5"]
 

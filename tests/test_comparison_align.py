@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pandas as pd
 import pytest
+from synthetic import queue_table, write_run_dir
 
 from comparison import align, load_source
-from comparison._align import check_table, unique_names
-from comparison._synthetic import queue_table, write_run_dir
+from comparison.analysis.align import check_table, unique_names
 from mchca import OptionError
 
 POSITIONS = {"D1": 500.0, "D2": 2500.0, "D3": 4500.0}

@@ -6,10 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import CLOSURE, closure_road
+from synthetic import queue_table
 
 from comparison import JamCriteria, analyse
-from comparison._align import Source, check_table, source_from_record
-from comparison._claims import (
+from comparison.analysis.align import Source, check_table, source_from_record
+from comparison.judging.claims import (
     _MEASURES,
     FAILS,
     HOLDS,
@@ -17,10 +18,9 @@ from comparison._claims import (
     demand_delay_min,
     scheduled_inflow,
 )
-from comparison._synthetic import queue_table
 from mchca import load_topology, run_study, topology_from_dict
-from mchca._expectations import KINDS
-from mchca._topology import read_topology_dict
+from mchca.topology.expectations import KINDS
+from mchca.topology.schema import read_topology_dict
 
 TODAYS_CLAIMS = (
     "D1 / D2 never jam under Table 1",

@@ -19,9 +19,9 @@ import pandas as pd
 import pytest
 
 from comparison import wilson_interval
-from comparison._ensemble import parse_seeds, run_is_complete, run_tasks
+from comparison.batch.ensemble import parse_seeds, run_is_complete, run_tasks
 from mchca import load_topology, run_study
-from mchca._cli import main
+from mchca.cli.main import main
 
 SEEDS = (1, 2, 3)
 BLOCKED_SEED = 3

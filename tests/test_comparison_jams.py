@@ -8,11 +8,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+from synthetic import FREE_DENSITY, FREE_SPEED, jam_onset_min, queue_table
 
 from comparison import JamCriteria, align, detector_jams, find_queues, main_queue
-from comparison._align import check_table
-from comparison._jams import first_run, fit_front
-from comparison._synthetic import FREE_DENSITY, FREE_SPEED, jam_onset_min, queue_table
+from comparison.analysis.align import check_table
+from comparison.analysis.jams import first_run, fit_front
 from mchca import OptionError
 
 if TYPE_CHECKING:

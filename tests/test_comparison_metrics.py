@@ -7,11 +7,11 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from synthetic import queue_table
 
 from comparison import align, analyse, best_lag, geh, hourly_flows, rmse, theil_u
-from comparison._align import Source, check_table
-from comparison._synthetic import queue_table
-from mchca._output import DETECTOR_COLUMNS
+from comparison.analysis.align import Source, check_table
+from mchca.record.output import DETECTOR_COLUMNS
 
 
 def test_geh_by_hand():

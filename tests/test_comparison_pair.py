@@ -11,9 +11,9 @@ from test_comparison_report import REQUIRED_COLUMNS, check_report
 
 from comparison import pair_topology, run_pair
 from mchca import load_topology
-from mchca._cli import main
-from mchca._study import run_study
-from mchca._topology import packaged_topology_path
+from mchca.ca.study import run_study
+from mchca.cli.main import main
+from mchca.topology.schema import packaged_topology_path
 
 EXAMPLE = packaged_topology_path("example_toll.toml")
 SHORT_EXAMPLE = {

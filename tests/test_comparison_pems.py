@@ -8,14 +8,18 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from synthetic import queue_table
 
 from comparison import load_source
-from comparison._pems import EFFECTIVE_VEHICLE_LENGTH_M, read_pems_stations, read_station_map
-from comparison._synthetic import queue_table
+from comparison.observed.pems import (
+    EFFECTIVE_VEHICLE_LENGTH_M,
+    read_pems_stations,
+    read_station_map,
+)
 from mchca import OptionError, load_topology
-from mchca._cli import main
-from mchca._topology import packaged_topology_path
-from mchca._units import MILE_M
+from mchca.cli.main import main
+from mchca.topology.schema import packaged_topology_path
+from mchca.units import MILE_M
 
 LANES = 3
 START = pd.Timestamp("2024-05-03 16:00:00")

@@ -12,14 +12,14 @@ from typing import TYPE_CHECKING
 import pandas as pd
 import pytest
 from conftest import CLOSURE, closure_road
+from synthetic import lwr_queue_table, queue_table, write_run_dir
 
 from comparison import analyse, report_from_sources
-from comparison._align import Source, check_table
-from comparison._report import build_sections, shockwave_table
-from comparison._synthetic import lwr_queue_table, queue_table, write_run_dir
+from comparison.analysis.align import Source, check_table
+from comparison.report.pair import build_sections, shockwave_table
 from mchca import OptionError, load_topology, topology_from_dict
-from mchca._cli import main
-from mchca._topology import packaged_topology_path
+from mchca.cli.main import main
+from mchca.topology.schema import packaged_topology_path
 
 if TYPE_CHECKING:
     from pathlib import Path

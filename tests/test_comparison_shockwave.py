@@ -7,11 +7,11 @@ import math
 from typing import TYPE_CHECKING, Any
 
 import pytest
+from synthetic import lwr_queue_table
 
-from comparison._align import align
-from comparison._event_checks import queue_clears, queue_forms, tail_reaches
-from comparison._jams import JamCriteria, detector_jams, find_queues, main_queue
-from comparison._shockwave import (
+from comparison.analysis.align import align
+from comparison.analysis.jams import JamCriteria, detector_jams, find_queues, main_queue
+from comparison.analysis.shockwave import (
     MeasuredFront,
     TrafficState,
     check_front,
@@ -23,7 +23,7 @@ from comparison._shockwave import (
     rows_markdown,
     shockwave_rows,
 )
-from comparison._synthetic import lwr_queue_table
+from comparison.judging.event_checks import queue_clears, queue_forms, tail_reaches
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -163,7 +163,7 @@ def test_report_rows_render_in_markdown_and_html() -> None:
     assert "No queue" in rows_markdown([])
 
 
-# -- expectations for events (comparison/_event_checks.py) --------------------------------
+# -- expectations for events (comparison/judging/event_checks.py) --------------------------------
 
 
 def _event_jams() -> pd.DataFrame:

@@ -8,8 +8,8 @@ from typing import TYPE_CHECKING
 import pandas as pd
 import pytest
 
-from comparison._sweep import combination_name, combinations, parse_vary
-from mchca._cli import main
+from comparison.batch.sweep import combination_name, combinations, parse_vary
+from mchca.cli.main import main
 
 if TYPE_CHECKING:
     from pathlib import Path

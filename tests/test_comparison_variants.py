@@ -6,10 +6,17 @@ import json
 
 import pytest
 
-from comparison import VARIANTS, applicable_variants, apply_variant, pair_topology, run_pair
-from mchca import OptionError, load_topology, topology_from_dict
-from mchca._expectations import VARIANT_NEEDS
-from mchca._topology import packaged_topology_path, read_topology_dict
+from comparison import pair_topology, run_pair
+from mchca import (
+    VARIANTS,
+    OptionError,
+    applicable_variants,
+    apply_variant,
+    load_topology,
+    topology_from_dict,
+)
+from mchca.topology.expectations import VARIANT_NEEDS
+from mchca.topology.schema import packaged_topology_path, read_topology_dict
 
 
 def test_no_toll_removes_the_booth_and_keeps_the_road():

@@ -11,12 +11,14 @@ import pytest
 from conftest import LONG_CLOSURE, long_closure_road
 from matplotlib.patches import Rectangle
 
-from comparison._align import align
-from comparison._jams import JamCriteria, detector_jams, find_queues, main_queue
-from comparison._shockwave import MeasuredFront, queue_checks
-from comparison._variants import apply_variant
+from comparison.analysis.align import align
+from comparison.analysis.jams import JamCriteria, detector_jams, find_queues, main_queue
+from comparison.analysis.shockwave import MeasuredFront, queue_checks
 from mchca import RoadLayout, TopologyError, topology_from_dict
-from mchca._events import (
+from mchca.figures.plots import spacetime_figure
+from mchca.figures.schematic import schematic_figure
+from mchca.record.run import SpaceTime
+from mchca.topology.events import (
     LaneClosure,
     RampClosure,
     SpeedLimit,
@@ -24,12 +26,10 @@ from mchca._events import (
     event_boxes,
     event_timeline,
 )
-from mchca._plot import spacetime_figure
-from mchca._record import SpaceTime
-from mchca._schematic import schematic_figure
-from mchca._summary import topology_summary
-from mchca._topology import apply_overrides, read_topology_dict
-from mchca._units import CELL_M, km_h_to_cells_per_step, min_to_steps
+from mchca.topology.schema import apply_overrides, read_topology_dict
+from mchca.topology.summary import topology_summary
+from mchca.topology.variants import apply_variant
+from mchca.units import CELL_M, km_h_to_cells_per_step, min_to_steps
 
 
 def _road(events: list[dict[str, Any]], **extra: Any) -> dict[str, Any]:
@@ -298,8 +298,8 @@ def _ca_closure_topology() -> Any:
 @pytest.fixture(scope="module")
 def ca_closure() -> dict[str, Any]:
     """Run the CA through the closure step by step, checking the closed cells every step."""
-    from mchca._model import ModelParams, Simulation  # noqa: PLC0415 - only this test
-    from mchca._study import _Recorder  # noqa: PLC0415 - the study's own detector sums
+    from mchca.ca.model import ModelParams, Simulation  # noqa: PLC0415 - only this test
+    from mchca.ca.study import _Recorder  # noqa: PLC0415 - the study's own detector sums
 
     topo = _ca_closure_topology()
     layout = RoadLayout.from_topology(topo)

@@ -1,4 +1,4 @@
-"""The CA study runs events (mchca/_study.py + the kernel): a one-lane closure queues
+"""The CA study runs events (mchca/ca/study.py + the kernel): a one-lane closure queues
 traffic behind it and the queue clears after it; no vehicle ever enters a closed cell;
 closed ramps take and give no vehicles; vehicles are conserved."""
 
@@ -11,10 +11,10 @@ import pytest
 from conftest import CLOSURE, UPSTREAM, closure_road
 
 from mchca import ModelParams, RoadLayout, Simulation, run_study
-from mchca._events import event_timeline
-from mchca._study import _Recorder
-from mchca._travel import TRAVEL_CSV
-from mchca._units import min_to_steps, veh_h_to_veh_per_step
+from mchca.ca.study import _Recorder
+from mchca.record.travel import TRAVEL_CSV
+from mchca.topology.events import event_timeline
+from mchca.units import min_to_steps, veh_h_to_veh_per_step
 
 ON_CLOSED = {"kind": "ramp_closure", "ramp": "in", "start_min": 2.0, "end_min": 8.0}
 OFF_CLOSED = {"kind": "ramp_closure", "ramp": "out", "start_min": 10.0, "end_min": 20.0}

@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from mchca import _kernel, fundamental_diagram
-from mchca._fd import ring_state
-from mchca._model import ModelParams
+from mchca import fundamental_diagram
+from mchca.ca import kernel as _kernel
+from mchca.ca.model import ModelParams
+from mchca.ca.ring import ring_state
 
 
 def nasch_vmax1_exact(rho: np.ndarray, R: float) -> np.ndarray:

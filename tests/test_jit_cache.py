@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mchca import _jit_cache
+from mchca.ca import jit_cache as _jit_cache
 
 if TYPE_CHECKING:
     import pytest

@@ -15,7 +15,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("mchca", "sumo_net", "comparison")
-CLI_MODULES = {"mchca._cli", "mchca.__main__"}
+CLI_MODULES = {"mchca.cli.main", "mchca.__main__"}
 FLAG = re.compile(r"(?<![\w-])--[a-z][a-z0-9-]+")
 
 
@@ -59,7 +59,7 @@ def test_sumo_net_does_not_import_comparison(module: str) -> None:
 
 @pytest.mark.parametrize("module", LIBRARY)
 def test_no_library_module_imports_the_cli(module: str) -> None:
-    assert not [n for n in _imports(MODULES[module]) if n.startswith("mchca._cli")]
+    assert not [n for n in _imports(MODULES[module]) if n.startswith("mchca.cli.main")]
 
 
 def _message_strings(tree: ast.Module) -> list[str]:
@@ -91,8 +91,8 @@ def test_library_messages_name_no_command_line_flag(module: str) -> None:
 def test_importing_the_library_leaves_matplotlibs_backend_alone() -> None:
     code = (
         "import matplotlib; matplotlib.use('svg');"
-        "import mchca, mchca._plot, mchca._schematic, sumo_net, comparison;"
-        "import comparison._ensemble_report, comparison._capacity;"
+        "import mchca, mchca.figures.plots, mchca.figures.schematic, sumo_net, comparison;"
+        "import comparison.report.ensemble, comparison.studies.capacity;"
         "print(matplotlib.get_backend())"
     )
     result = subprocess.run(

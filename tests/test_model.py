@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from mchca import ModelParams, RoadLayout, Simulation, topology_from_dict
-from mchca._study import toll_q_out
+from mchca.ca.study import toll_q_out
 
 PAPER = ModelParams(vmax=(5, 3), alpha=(0.75, 0.75), R=0.2, slow_share=0.2)
 

@@ -11,7 +11,7 @@ import pandas as pd
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mchca._output import _VERSIONED, package_versions, write_csv
+from mchca.record.output import _VERSIONED, package_versions, write_csv
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -6,11 +6,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
+from synthetic import queue_table, write_run_dir
 
-from comparison._synthetic import queue_table, write_run_dir
 from mchca import OptionError, load_topology
-from mchca._cli import main
-from mchca._plot import (
+from mchca.cli.main import main
+from mchca.figures.plots import (
     DENSITY_FIGURE,
     SPACETIME_FIGURE,
     density_figure,
@@ -18,7 +18,7 @@ from mchca._plot import (
     plot_run,
     spacetime_figure,
 )
-from mchca._record import read_run
+from mchca.record.run import read_run
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure

@@ -14,8 +14,8 @@ import numpy as np
 import pandas as pd
 import pytest
 from conftest import SMALL_TOLL_TOML, write_topology
+from synthetic import queue_table, synthetic_record
 
-from comparison._synthetic import queue_table, synthetic_record
 from mchca import (
     OutputError,
     OutputExistsError,
@@ -27,10 +27,10 @@ from mchca import (
     run_study,
     topology_from_dict,
 )
-from mchca._output import PARTIAL_MARK, publish_dir
-from mchca._record import DETECTORS_FILE, METADATA_FILE, SPACETIME_FILE
-from mchca._study import run_study_columns
-from mchca._travel import TRAVEL_CSV
+from mchca.ca.study import run_study_columns
+from mchca.record.output import PARTIAL_MARK, publish_dir
+from mchca.record.run import DETECTORS_FILE, METADATA_FILE, SPACETIME_FILE
+from mchca.record.travel import TRAVEL_CSV
 from sumo_net import run_sumo_study
 
 if TYPE_CHECKING:
@@ -226,7 +226,7 @@ def test_the_ca_records_and_writes_a_run_without_loading_pandas(tmp_path: Path) 
     topology = write_topology(tmp_path, SMALL_TOLL_TOML)
     code = f"""
 import sys
-from mchca._cli import main
+from mchca.cli.main import main
 status = main(["run", "--topology", {str(topology)!r}, "--out", {str(tmp_path / "run")!r},
                "--quiet", "--set", "demand.warmup=240"])
 print(status, *sorted({{name.split(".")[0] for name in sys.modules}}))

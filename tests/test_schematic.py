@@ -5,8 +5,8 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 
 from mchca import load_topology
-from mchca._schematic import draw_schematic, main, schematic_figure, write_layout_png
-from mchca._topology import packaged_topology_path
+from mchca.figures.schematic import draw_schematic, main, schematic_figure, write_layout_png
+from mchca.topology.schema import packaged_topology_path
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

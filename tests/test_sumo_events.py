@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from conftest import LONG_CLOSURE, long_closure_road
 
-from comparison._align import align
-from comparison._jams import JamCriteria, detector_jams, find_queues, main_queue
-from comparison._shockwave import MeasuredFront, queue_checks
+from comparison.analysis.align import align
+from comparison.analysis.jams import JamCriteria, detector_jams, find_queues, main_queue
+from comparison.analysis.shockwave import MeasuredFront, queue_checks
 from mchca import read_run, topology_from_dict
-from mchca._units import min_to_steps
+from mchca.units import min_to_steps
 from sumo_net import road_layout, run_sumo_study
-from sumo_net._events import event_plan
+from sumo_net.net.events import event_plan
 
 if TYPE_CHECKING:
     from mchca import RunRecord, Topology

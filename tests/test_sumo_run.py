@@ -12,9 +12,9 @@ import pandas as pd
 import pytest
 
 from mchca import OptionError, OutputError, topology_from_dict
-from mchca._cli import main
-from mchca._output import DETECTOR_COLUMNS
-from mchca._topology import packaged_topology_path
+from mchca.cli.main import main
+from mchca.record.output import DETECTOR_COLUMNS
+from mchca.topology.schema import packaged_topology_path
 from sumo_net import run_sumo_study
 
 RUN_KEYS = {

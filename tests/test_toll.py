@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 from conftest import SMALL_TOLL_TOML
 
-from mchca import ModelParams, RoadLayout, _toll, load_topology, topology_from_dict
-from mchca._study import toll_q_out
-from mchca._toll import calibrate_q_out, plaza_outflow, saturated_outflow_per_lane
+from mchca import ModelParams, RoadLayout, load_topology, topology_from_dict
+from mchca.ca import toll as _toll
+from mchca.ca.study import toll_q_out
+from mchca.ca.toll import calibrate_q_out, plaza_outflow, saturated_outflow_per_lane
 
 PAPER = ModelParams(vmax=(5, 3), alpha=(0.75, 0.75), R=0.2, slow_share=0.2)
 

@@ -1,4 +1,4 @@
-"""Travel time, delay and queues from a trip table (mchca/_travel.py), checked by hand."""
+"""Travel time, delay and queues from a trip table (mchca/record/travel.py), checked by hand."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 from conftest import SMALL_TOLL_TOML
 
 from mchca import topology_from_dict
-from mchca._travel import (
+from mchca.record.travel import (
     QUEUE_MIN_KM,
     TRIP_COLUMNS,
     ca_trip_columns,

@@ -1,4 +1,4 @@
-"""The CA's trips (kernel trip events -> mchca._travel): a lone vehicle's travel time,
+"""The CA's trips (kernel trip events -> mchca.record.travel): a lone vehicle's travel time,
 every inserted vehicle either left once or is still on the road, and the run directory's
 travel_times.csv and run.json travel figures."""
 
@@ -13,9 +13,9 @@ import pytest
 from conftest import SMALL_TOLL_TOML
 
 from mchca import ModelParams, RoadLayout, Simulation, read_run, run_study, topology_from_dict
-from mchca._errors import RunDirError
-from mchca._study import toll_q_out
-from mchca._travel import (
+from mchca.ca.study import toll_q_out
+from mchca.errors import RunDirError
+from mchca.record.travel import (
     TRAVEL_COLUMNS,
     TRAVEL_CSV,
     ca_trips_from_events,

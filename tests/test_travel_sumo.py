@@ -1,4 +1,4 @@
-"""The SUMO twin's trips (sumo_net/_trips.py): every vehicle accounted for, none too fast."""
+"""The SUMO twin's trips (sumo_net/output/trips.py): every vehicle accounted for, none too fast."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 from conftest import SMALL_TOLL_TOML
 
 from mchca import topology_from_dict
-from mchca._travel import TRAVEL_COLUMNS, free_flow_table, read_travel_times
+from mchca.record.travel import TRAVEL_COLUMNS, free_flow_table, read_travel_times
 from sumo_net import run_sumo_study
 
 if TYPE_CHECKING:

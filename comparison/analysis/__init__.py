@@ -1,0 +1,1 @@
+"""Analysis of detector tables and grids: alignment, jams, fronts, shock waves, metrics."""

@@ -1,0 +1,1 @@
+"""Batch runs on Dask: ensembles and sweeps."""

@@ -1,0 +1,1 @@
+"""Reports: the pair, ensemble and capacity reports."""

@@ -1,0 +1,1 @@
+"""Studies that run both models: the pair and the capacity measurement."""

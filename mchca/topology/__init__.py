@@ -1,0 +1,1 @@
+"""The topology: schema, checks, events and expectations as data, loading and variants."""

@@ -1,0 +1,1 @@
+"""Readers of SUMO's outputs."""

@@ -1,0 +1,1 @@
+"""Running SUMO: binaries, the twin study, capacity measurement and matching."""

@@ -1,0 +1,538 @@
+"""Running the SUMO twin through libsumo and writing its outputs like the CA's.
+
+SUMO time starts at 0 with the warm-up, rounded up to whole detector intervals so that the
+schedule starts on an interval boundary (:func:`sumo_net.net.demand.sumo_warmup_s`). Every
+output's time 0 is the start of the schedule.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from dataclasses import replace as replace_fields
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+from tqdm import tqdm
+
+from mchca import (
+    TRAVEL_CSV,
+    OptionError,
+    RunMetadata,
+    RunRecord,
+    SpaceTime,
+    SumoError,
+    check_output_dir,
+    package_versions,
+    run_metrics,
+    scratch_beside,
+    travel_times_table,
+    units,
+)
+from sumo_net.net.demand import (
+    LITERAL_TWIN,
+    TwinTuning,
+    check_car_following,
+    dawdle_sigma,
+    sumo_warmup_s,
+    vehicle_types,
+    write_routes,
+)
+from sumo_net.net.detectors import (
+    DetectorPlan,
+    GateMeasurement,
+    GatePlan,
+    detector_plans,
+    detector_table,
+    gate_measurement,
+    gate_plan,
+    lane_count_per_bin,
+    write_additional,
+)
+from sumo_net.net.events import EventApplier, EventPlan, event_plan
+from sumo_net.net.network import EXIT_EDGE_ID, Layout, build_network, road_layout
+from sumo_net.output.trips import TRIPINFO_FILE, read_trips, tripinfo_options
+from sumo_net.run.binaries import ensure_sumo_home, sumo_binary
+
+if TYPE_CHECKING:
+    from collections.abc import Callable, Mapping
+    from types import ModuleType
+
+    from mchca import Topology
+
+SPACETIME_BIN_M = 100.0
+"""Space bin of ``spacetime.npz`` (m)."""
+
+SPACETIME_STEP_S = 60
+"""Time bin of ``spacetime.npz`` (s); one FCD snapshot in the middle of each."""
+
+PROGRESS_CHUNK_S = 600
+"""Simulated seconds between progress-bar updates."""
+
+OUTPUT_DIR = "output"
+"""Folder (inside ``DIR/sumo``) of SUMO's own detector and statistics outputs."""
+
+
+@dataclass(frozen=True)
+class SumoFiles:
+    """The generated SUMO input files and the timing that goes with them."""
+
+    directory: Path
+    config: Path
+    net: Path
+    routes: Path
+    additional: Path
+    layout: Layout
+    plans: list[DetectorPlan]
+    gate: GatePlan | None
+    begin_s: int
+    schedule_start_s: int
+    end_s: int
+    events: EventPlan = field(default_factory=EventPlan)
+
+
+def sumo_options(
+    topology: Topology, seed: int, step_length_s: float = units.STEP_S
+) -> list[tuple[str, str]]:
+    """SUMO options that carry the CA's rules (written into the .sumocfg)."""
+    overtake_right = "false" if topology.model.overtaking_ban else "true"
+    options = [
+        ("step-length", _fmt(step_length_s)),
+        ("seed", str(seed)),
+        ("time-to-teleport", "-1"),
+        ("time-to-teleport.highways", "-1"),
+        ("lanechange.overtake-right", overtake_right),
+        ("collision.action", "warn"),
+        ("precision", "6"),
+        ("statistic-output", f"{OUTPUT_DIR}/statistics.xml"),
+        ("no-step-log", "true"),
+        ("duration-log.disable", "true"),
+    ]
+    if topology.model.blocked_inflow == "drop":
+        options.append(("max-depart-delay", "0"))
+    options.extend(tripinfo_options(OUTPUT_DIR))
+    return options
+
+
+def _fmt(value: float) -> str:
+    return f"{value:g}"
+
+
+def write_sumo_files(
+    topology: Topology,
+    directory: str | Path,
+    *,
+    seed: int = 1,
+    car_following: str = "krauss",
+    tuning: TwinTuning = LITERAL_TWIN,
+) -> SumoFiles:
+    """Write network, demand, detectors and a ``road.sumocfg`` into ``directory``.
+
+    ``sumo-gui -c directory/road.sumocfg`` replays the run (same seed, same outputs).
+    """
+    check_car_following(car_following)
+    target = Path(directory)
+    target.mkdir(parents=True, exist_ok=True)
+    (target / OUTPUT_DIR).mkdir(exist_ok=True)
+    layout = road_layout(topology)
+    net = build_network(topology, target)
+    begin = 0
+    schedule_start = sumo_warmup_s(topology)
+    end = schedule_start + units.min_to_steps(topology.demand.duration_min)
+    routes = write_routes(
+        topology, layout, target / "road.rou.xml", car_following=car_following, tuning=tuning
+    )
+    plans = detector_plans(topology, layout)
+    gate = gate_plan(layout, topology.detection.interval_s)
+    additional = write_additional(
+        plans, gate, topology.detection.interval_s, target / "road.det.xml", OUTPUT_DIR
+    )
+    root = ET.Element("configuration")
+    inputs = ET.SubElement(root, "input")
+    ET.SubElement(inputs, "net-file", {"value": net.name})
+    ET.SubElement(inputs, "route-files", {"value": routes.name})
+    ET.SubElement(inputs, "additional-files", {"value": additional.name})
+    timing = ET.SubElement(root, "time")
+    ET.SubElement(timing, "begin", {"value": str(begin)})
+    ET.SubElement(timing, "end", {"value": str(end)})
+    processing = ET.SubElement(root, "processing")
+    for key, value in sumo_options(topology, seed, tuning.step_length_s):
+        ET.SubElement(processing, key, {"value": value})
+    config = target / "road.sumocfg"
+    ET.indent(root)
+    ET.ElementTree(root).write(config, encoding="UTF-8", xml_declaration=True)
+    files = SumoFiles(
+        target, config, net, routes, additional, layout, plans, gate, begin, schedule_start, end
+    )
+    return replace_fields(files, events=event_plan(topology, layout, schedule_start))
+
+
+@dataclass
+class _Counters:
+    """What one run counted while stepping (vehicles, vehicle-seconds, wall time)."""
+
+    vehicle_updates: int = 0
+    inserted_entrance: int = 0
+    inserted_on_ramps: int = 0
+    exited_off_ramps: int = 0
+    inserted_during_warmup: int = 0
+    backlog_at_end: int = 0
+    sumo_wall_s: float = 0.0
+    backlog_by_interval: list[dict[str, float]] = field(default_factory=list)
+    leaving_by_ramp: set[str] = field(default_factory=set)
+    events: dict[str, Any] = field(default_factory=dict)
+
+    def count_step(
+        self, sim: ModuleType, off_ramps: set[str], *, warming_up: bool, whole_second: bool = True
+    ) -> None:
+        """Count one step: vehicles present, departures by origin, off-ramp arrivals.
+
+        One aggregate call per step plus one per departing vehicle (its route's last
+        edge), never a call per vehicle per step. Vehicles present are counted once per
+        simulated second (``whole_second``), so ``vehicle_updates`` stays vehicle-seconds
+        with a step shorter than 1 s.
+        """
+        if whole_second:
+            self.vehicle_updates += sim.vehicle.getIDCount()
+        for vehicle in sim.simulation.getDepartedIDList():
+            if vehicle.startswith("entrance_"):
+                self.inserted_entrance += 1
+                if off_ramps and sim.vehicle.getRoute(vehicle)[-1] in off_ramps:
+                    self.leaving_by_ramp.add(vehicle)
+            else:
+                self.inserted_on_ramps += 1
+            self.inserted_during_warmup += int(warming_up)
+        if self.leaving_by_ramp:
+            for vehicle in sim.simulation.getArrivedIDList():
+                if vehicle in self.leaving_by_ramp:
+                    self.leaving_by_ramp.discard(vehicle)
+                    self.exited_off_ramps += 1
+
+
+def _sumo_command(files: SumoFiles, fcd: Path) -> list[str]:
+    """Return the SUMO command line: the config plus FCD snapshots for ``spacetime.npz``."""
+    return [
+        str(sumo_binary("sumo")),
+        "-c",
+        str(files.config),
+        "--fcd-output",
+        str(fcd),
+        "--fcd-output.attributes",
+        "lane,pos,speed",
+        "--device.fcd.begin",
+        str(files.schedule_start_s + SPACETIME_STEP_S // 2),
+        "--device.fcd.period",
+        str(SPACETIME_STEP_S),
+        "--no-warnings",
+        "true",
+    ]
+
+
+def _simulate(
+    files: SumoFiles,
+    fcd: Path,
+    interval_s: int,
+    *,
+    progress: bool,
+    on_progress: Callable[[int, int], None] | None,
+    substeps: int = 1,
+) -> _Counters:
+    """Step SUMO through libsumo from begin to end, counting vehicles in the network.
+
+    ``substeps``: SUMO steps per simulated second (1 / step length).
+    ``on_progress(done_s, total_s)`` is called every ``PROGRESS_CHUNK_S`` simulated seconds
+    (a paired study forwards it to its own progress bar).
+    """
+    ensure_sumo_home()
+    import libsumo  # noqa: PLC0415 - loaded only for a run
+
+    counters = _Counters()
+    off_ramps = {ramp.id for ramp in files.layout.off_ramps}
+    events = EventApplier(files.events, EXIT_EDGE_ID)
+    started = time.perf_counter()
+    try:
+        libsumo.start(_sumo_command(files, fcd))
+    except libsumo.TraCIException as err:
+        msg = f"SUMO could not load the generated files in {files.directory}: {err}"
+        raise SumoError(msg) from None
+    total = files.end_s - files.begin_s
+    bar = tqdm(
+        total=total,
+        unit="s",
+        unit_scale=True,
+        desc="SUMO (simulated time)",
+        file=sys.stderr,
+        disable=not progress,
+        mininterval=0.5,
+    )
+    if on_progress is not None:
+        on_progress(0, total)
+    try:
+        for t in range(files.begin_s + 1, files.end_s + 1):
+            for sub in range(substeps):
+                libsumo.simulationStep()
+                counters.count_step(
+                    libsumo,
+                    off_ramps,
+                    warming_up=t <= files.schedule_start_s,
+                    whole_second=sub == substeps - 1,
+                )
+                if events.active:  # every sub-step: a closed ramp's departures are removed
+                    events.step(libsumo, t, counters)
+            since = t - files.schedule_start_s
+            if since >= 0 and since % interval_s == 0:
+                pending = len(libsumo.simulation.getPendingVehicles())
+                counters.backlog_by_interval.append(
+                    {"t_min": units.steps_to_min(since), "vehicles": pending}
+                )
+            if (t - files.begin_s) % PROGRESS_CHUNK_S == 0:
+                bar.update(PROGRESS_CHUNK_S)
+                if on_progress is not None:
+                    on_progress(t - files.begin_s, total)
+        bar.update(total - bar.n)
+        if on_progress is not None:
+            on_progress(total, total)
+        counters.backlog_at_end = len(libsumo.simulation.getPendingVehicles())
+        counters.events = events.summary() if events.active else {}
+    finally:
+        bar.close()
+        libsumo.close()
+    counters.sumo_wall_s = time.perf_counter() - started
+    return counters
+
+
+def _statistics(path: Path) -> dict[str, dict[str, float]]:
+    """SUMO's ``--statistic-output`` as {element: {attribute: value}}."""
+    root = ET.parse(path).getroot()  # noqa: S314 - a file SUMO has just written
+    out: dict[str, dict[str, float]] = {}
+    for child in root:
+        values: dict[str, float] = {}
+        for key, raw in child.attrib.items():
+            try:
+                values[key] = float(raw)
+            except ValueError:
+                continue
+        out[child.tag] = values
+    return out
+
+
+def spacetime(fcd: Path, layout: Layout, *, schedule_start_s: int, duration_s: int) -> SpaceTime:
+    """Space-time density and speed, all lanes, from the FCD snapshots (one per minute).
+
+    Density: vehicles in the 100 m bin per km per main lane (vehicles on acceleration and
+    deceleration lanes included); speed: their mean, km/h, NaN in an empty bin.
+    """
+    bins = math.ceil(layout.road_length_m / SPACETIME_BIN_M - 1e-9)
+    steps = math.ceil(duration_s / SPACETIME_STEP_S)
+    counts = np.zeros((steps, bins))
+    speed_sum = np.zeros((steps, bins))
+    if fcd.exists() and fcd.stat().st_size > 0:
+        table = pd.read_csv(fcd, sep=";").dropna(subset=["vehicle_id"])
+        edge = table["vehicle_lane"].astype(str).str.rsplit("_", n=1).str[0]
+        start = edge.map(layout.edge_start_m())
+        keep = start.notna()
+        x = (start[keep] + table.loc[keep, "vehicle_pos"]).to_numpy()
+        t = table.loc[keep, "timestep_time"].to_numpy()
+        v = table.loc[keep, "vehicle_speed"].to_numpy()
+        ti = np.floor((t - schedule_start_s) / SPACETIME_STEP_S).astype(int)
+        bi = np.clip(np.floor(x / SPACETIME_BIN_M).astype(int), 0, bins - 1)
+        ok = (ti >= 0) & (ti < steps)
+        np.add.at(counts, (ti[ok], bi[ok]), 1.0)
+        np.add.at(speed_sum, (ti[ok], bi[ok]), v[ok])
+    lanes = lane_count_per_bin(layout, SPACETIME_BIN_M)
+    widths_km = (
+        np.minimum(SPACETIME_BIN_M, layout.road_length_m - np.arange(bins) * SPACETIME_BIN_M)
+        / 1000.0
+    )
+    with np.errstate(invalid="ignore", divide="ignore"):
+        density = counts / (widths_km * lanes)[None, :]
+        speed = np.where(counts > 0, speed_sum / counts / units.km_h_to_m_s(1.0), np.nan)
+    return SpaceTime(
+        position_m=np.arange(bins) * SPACETIME_BIN_M,
+        t_start_min=np.arange(steps) * units.steps_to_min(SPACETIME_STEP_S),
+        density_veh_km_lane=density,
+        speed_km_h=speed,
+    )
+
+
+def _run_json(
+    topology: Topology,
+    files: SumoFiles,
+    *,
+    seed: int,
+    car_following: str,
+    options: Mapping[str, Any] | None,
+    counters: _Counters,
+    stats: dict[str, dict[str, float]],
+    gate: GateMeasurement | None,
+    wall_s: float,
+    tuning: TwinTuning = LITERAL_TWIN,
+    calibration: Mapping[str, Any] | None = None,
+) -> RunMetadata:
+    vehicles = stats.get("vehicles", {})
+    inserted = int(vehicles.get("inserted", 0)) - counters.events.get(
+        "removed_at_closed_on_ramps", 0
+    )
+    running = int(vehicles.get("running", 0))
+    sim_seconds = files.end_s - files.begin_s
+    toll: dict[str, Any] | None = None
+    if files.layout.toll is not None and files.gate is not None and topology.toll is not None:
+        toll = {
+            "capacity_veh_h": topology.toll.capacity_veh_h,
+            "gate_capacity_veh_h": files.layout.toll.capacity_veh_h,
+            "booths": files.layout.toll.booths,
+            "releases_per_cycle": files.layout.toll.releases,
+            "cycle_s": files.layout.toll.cycle_s,
+            "green_s": 1,
+            "yellow_s": 1,
+            "window_s": files.gate.window_s,
+            "saturated_windows": gate.saturated_windows if gate else 0,
+            "saturated_outflow_veh_h": gate.saturated_outflow_veh_h if gate else None,
+            "booth_saturated_windows": gate.booth_saturated_windows if gate else 0,
+            "booth_saturated_outflow_veh_h": (gate.booth_saturated_outflow_veh_h if gate else None),
+            "max_window_outflow_veh_h": (
+                units.veh_per_step_to_veh_h(gate.max_window_passed / gate.window_s)
+                if gate
+                else None
+            ),
+            "passed": gate.passed_total if gate else 0,
+        }
+    sigma = dawdle_sigma(topology.model.R, car_following, tuning.step_length_s)
+    extras = {
+        "car_following": car_following,
+        "sumo_wall_seconds": counters.sumo_wall_s,
+        "sumo_vehicle_updates_per_s": counters.vehicle_updates / max(counters.sumo_wall_s, 1e-9),
+        "backlog_by_interval": counters.backlog_by_interval,
+        "teleports": int(stats.get("teleports", {}).get("total", 0)),
+        "collisions": int(stats.get("safety", {}).get("collisions", 0)),
+        "emergency_braking": int(stats.get("safety", {}).get("emergencyBraking", 0)),
+        "toll": toll,
+        "topology_warmup_steps": topology.warmup_steps,
+        "vehicle_types": vehicle_types(topology, car_following, tuning),
+        "step_length_s": tuning.step_length_s,
+        "calibration": dict(calibration or {"match": "none"}),
+        "dawdling": {
+            "R": topology.model.R,
+            "sigma": sigma,
+            "mapping": {
+                "krauss": "sigma = min(1, 2 R x 1 s / step): equal mean slowdown",
+                "nasch": "sigma = R: dawdle one cell with probability R",
+                "idm": "none: SUMO's IDM has no random term",
+            }[car_following],
+        },
+        "blocked_inflow": topology.model.blocked_inflow,
+        "sumo_files": "sumo/road.sumocfg",
+        "events": counters.events,
+    }
+    return RunMetadata(
+        source="sumo",
+        seed=seed,
+        options=dict(options or {}),
+        topology_name=topology.road.name,
+        topology_sha256=topology.sha256(),
+        topology=topology.model_dump(mode="json"),
+        versions=package_versions(),
+        sim_seconds=sim_seconds,
+        wall_seconds=wall_s,
+        vehicle_updates=counters.vehicle_updates,
+        warmup_steps=files.schedule_start_s - files.begin_s,
+        inserted=inserted,
+        exited=inserted - running,
+        present_at_end=running,
+        inserted_entrance=counters.inserted_entrance,
+        inserted_on_ramps=counters.inserted_on_ramps,
+        inserted_during_warmup=counters.inserted_during_warmup,
+        exited_end=inserted - running - counters.exited_off_ramps,
+        exited_off_ramps=counters.exited_off_ramps,
+        backlog_at_end=counters.backlog_at_end,
+        dropped=max(0, int(vehicles.get("loaded", 0)) - inserted - counters.backlog_at_end),
+        toll_outflow_veh_h=gate.saturated_outflow_veh_h if gate else None,
+        extras=extras,
+    )
+
+
+def run_sumo_study(
+    topology: Topology,
+    out_dir: str | Path,
+    *,
+    seed: int = 1,
+    car_following: str = "krauss",
+    progress: bool = False,
+    options: Mapping[str, Any] | None = None,
+    replace: bool = False,
+    on_progress: Callable[[int, int], None] | None = None,
+    tuning: TwinTuning = LITERAL_TWIN,
+    calibration: Mapping[str, Any] | None = None,
+) -> Path:
+    """Build and run the SUMO twin of ``topology``; write its run directory ``out_dir``.
+
+    ``tuning`` replaces the literal twin's step and vehicle-type parameters (e.g. from
+    :func:`sumo_net.capacity_match`); ``calibration`` is recorded in ``run.json``.
+
+    ``DIR/detectors.csv`` (the CA's columns), ``DIR/run.json``, ``DIR/spacetime.npz`` and
+    the SUMO files in ``DIR/sumo/`` (``sumo-gui -c DIR/sumo/road.sumocfg`` replays it);
+    returns the directory. Written through :class:`~mchca.RunRecord`: staged, and an
+    existing non-empty ``out_dir`` is refused unless ``replace``. ``progress`` shows a bar
+    on stderr; ``on_progress(done_s, total_s)`` reports simulated seconds to a caller.
+    """
+    started = time.perf_counter()
+    check_car_following(car_following)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
+        msg = f"seed {seed!r}: must be a whole number from 0 to {2**31 - 1}"
+        raise OptionError(msg)
+    road_layout(topology)  # fail on an unsupported topology before touching the disk
+    check_output_dir(out_dir, replace=replace)
+    interval_s = units.s_to_steps(topology.detection.interval_s)
+    with scratch_beside(out_dir) as scratch:
+        files = write_sumo_files(
+            topology, scratch / "sumo", seed=seed, car_following=car_following, tuning=tuning
+        )
+        fcd = scratch / "fcd.csv"
+        substeps = round(units.STEP_S / tuning.step_length_s)
+        counters = _simulate(
+            files,
+            fcd,
+            interval_s,
+            progress=progress,
+            on_progress=on_progress,
+            substeps=substeps,
+        )
+        output = files.directory / OUTPUT_DIR
+        table = detector_table(files.plans, output, schedule_start_s=files.schedule_start_s)
+        grid = spacetime(
+            fcd,
+            files.layout,
+            schedule_start_s=files.schedule_start_s,
+            duration_s=files.end_s - files.schedule_start_s,
+        )
+        gate = gate_measurement(files.gate, output) if files.gate is not None else None
+        stats = _statistics(output / "statistics.xml")
+        metadata = _run_json(
+            topology,
+            files,
+            seed=seed,
+            car_following=car_following,
+            options=options,
+            counters=counters,
+            stats=stats,
+            gate=gate,
+            wall_s=time.perf_counter() - started,
+            tuning=tuning,
+            calibration=calibration,
+        )
+        trips = read_trips(
+            output / TRIPINFO_FILE,
+            topology,
+            files.layout,
+            schedule_start_s=files.schedule_start_s,
+            end_s=files.end_s,
+        )
+        travel = run_metrics(trips, grid.arrays(), topology)
+        metadata = replace_fields(metadata, extras={**metadata.extras, "travel": travel})
+        record = RunRecord(table, metadata, grid, tables={TRAVEL_CSV: travel_times_table(trips)})
+        return record.write(out_dir, replace=replace, attachments={"sumo": files.directory})
