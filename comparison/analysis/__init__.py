@@ -1,0 +1,1 @@
+"""Analysis of speed fields: congested regions and the stylized facts of their waves."""

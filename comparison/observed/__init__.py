@@ -1,0 +1,1 @@
+"""Observed loop-detector data: reading, checking and aggregating real detector files."""
