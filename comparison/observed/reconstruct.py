@@ -174,7 +174,9 @@ def reconstruct(
     z = np.stack(planes, axis=-1).astype(np.float64)
     ch = z.shape[-1]
     cutoff_km = p.cutoff_sigmas * p.sigma_km
-    max_shift = cutoff_km / min(abs(p.c_free_km_h), abs(p.c_cong_km_h)) * MIN_PER_H
+    farthest_km = float(np.max(np.abs(x_mid_km[:, None] - x_st[None, :] / M_PER_KM)))
+    reach_km = min(cutoff_km, farthest_km)
+    max_shift = reach_km / min(abs(p.c_free_km_h), abs(p.c_cong_km_h)) * MIN_PER_H
     # Lattice padding so that every shifted index stays inside C and D.
     lead = math.ceil((max_shift + max(0.0, t_data[0] - start)) / dt) + 2
     tail = math.ceil((max_shift + max(0.0, end - t_data[-1])) / dt) + 2
