@@ -143,14 +143,17 @@ def _dilate(mask: npt.NDArray[np.bool_], reach_x: int, reach_t: int) -> npt.NDAr
 
 def bridged_regions(congested: npt.NDArray[np.bool_], reach_x: int, reach_t: int,
                     connectivity: int = 4) -> list[list[tuple[int, int, int]]]:
-    """Components of ``congested`` where cells within ``2 reach_x`` bins and ``2 reach_t``
-    steps of each other (the mask grown by the reaches) join; runs of the original cells."""
+    """Components of ``congested`` with near cells joined, as runs of the original cells.
+
+    Cells within ``2 reach_x`` bins and ``2 reach_t`` steps of each other join: the
+    components are those of the mask grown by the reaches.
+    """
     if reach_x == 0 and reach_t == 0:
         return label_regions(congested, connectivity)
     grown = label_regions(_dilate(congested, reach_x, reach_t), connectivity)
     owner: dict[tuple[int, int], int] = {}
     for label, runs in enumerate(grown):
-        for r, a, b in runs:
+        for r, a, _ in runs:
             owner[r, a] = label
     starts: dict[int, list[int]] = {}
     for r, a in sorted(owner):

@@ -23,6 +23,7 @@ of the capacity); typical motorway values are 5-30 %.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -47,9 +48,11 @@ MIN_PER_H = 60.0
 
 @dataclass(frozen=True, eq=False)
 class WaveSpeeds:
-    """Wave speeds (km/h, positive upstream): median over station pairs, its standard error,
-    the number of pairs, and the pairs (``region, upstream, downstream, distance_m, lag_min,
-    r, speed_km_h``)."""
+    """Wave speeds (km/h, positive upstream) over station pairs.
+
+    The median, its standard error, the number of pairs, and the pairs (``region, upstream,
+    downstream, distance_m, lag_min, r, speed_km_h``).
+    """
 
     median_km_h: float
     stderr_km_h: float
@@ -73,8 +76,10 @@ def _summary(pairs: pd.DataFrame) -> WaveSpeeds:
 
 
 def lagged_correlation(down: FloatArray, up: FloatArray, lag: int) -> tuple[float, int]:
-    """Pearson's r of ``down[t]`` with ``up[t + lag]`` over samples finite in both, and their
-    number; NaN when either is constant or under 3 samples."""
+    """Pearson's r of ``down[t]`` with ``up[t + lag]``, and the number of samples.
+
+    Over the samples finite in both; r is NaN when either is constant or under 3 samples.
+    """
     if abs(lag) >= min(down.size, up.size):
         return math.nan, 0
     if lag >= 0:
@@ -93,8 +98,10 @@ def lagged_correlation(down: FloatArray, up: FloatArray, lag: int) -> tuple[floa
 
 def pair_lag(down: FloatArray, up: FloatArray, lag_min: float, lag_max: float,
              *, min_r: float = 0.5, min_samples: int = 20) -> tuple[float, float] | None:
-    """Lag (in samples, refined) and peak r of the best correlation of ``up`` lagging
-    ``down`` within [lag_min, lag_max] samples; None when no valid peak."""
+    """Refined lag (samples) and peak r of ``up`` lagging ``down``, or None.
+
+    The best correlation within [lag_min, lag_max] samples; None when it is no valid peak.
+    """
     lo, hi = math.floor(lag_min), math.ceil(lag_max)
     lags = range(lo - 1, hi + 2)
     rs = {}
@@ -130,8 +137,11 @@ def wave_speeds(
     max_speed_km_h: float = 40.0,
     min_samples: int = 20,
 ) -> WaveSpeeds:
-    """Upstream wave speeds from station speed series ``[t, station]`` (regular times, min),
-    over neighbouring station pairs inside each region (see the module's notes)."""
+    """Upstream wave speeds (km/h) from station speed series ``[t, station]``.
+
+    Times regular (min); over neighbouring station pairs inside each region (see the
+    module's notes).
+    """
     x = np.asarray(positions_m, dtype=np.float64)
     t = np.asarray(times_min, dtype=np.float64)
     v = np.asarray(speed_km_h, dtype=np.float64)
@@ -141,7 +151,7 @@ def wave_speeds(
     for k, region in enumerate(regions):
         inside = np.flatnonzero((x >= region.tail_min_m) & (x <= region.head_m))
         span = (t >= region.start_min) & (t < region.end_min)
-        for up, down in zip(inside[:-1], inside[1:], strict=True):
+        for up, down in itertools.pairwise(inside):
             distance_km = (x[down] - x[up]) / M_PER_KM
             # Lags (samples) of the plausible wave speeds: slow waves take long.
             lag_lo = distance_km / max_speed_km_h * MIN_PER_H / dt
@@ -165,8 +175,10 @@ def wave_speeds(
 
 @dataclass(frozen=True)
 class Discharge:
-    """A region's discharge and capacity drop at the first station downstream of its head:
-    flows in veh/h (all lanes), the drop also in percent of the capacity."""
+    """A region's discharge and capacity drop at the first station downstream of its head.
+
+    Flows in veh/h (all lanes), the drop also in percent of the capacity.
+    """
 
     region: int
     station: str
@@ -187,9 +199,11 @@ def capacity_drops(
     window_min: float = 15.0,
     before_min: float = 60.0,
 ) -> list[Discharge]:
-    """Discharge and capacity drop of each region (see the module's notes), from station
-    flows ``[t, station]``; regions with no station downstream of their head are left out,
-    the capacity is NaN when the hour before the onset has under ``window_min`` of data."""
+    """Discharge and capacity drop of each region, from station flows ``[t, station]``.
+
+    See the module's notes. Regions with no station downstream of their head are left
+    out; the capacity is NaN when the hour before the onset has under ``window_min`` of data.
+    """
     x = np.asarray(positions_m, dtype=np.float64)
     t = np.asarray(times_min, dtype=np.float64)
     q = np.asarray(flow_veh_h, dtype=np.float64)

@@ -29,7 +29,6 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -38,6 +37,7 @@ import pandas as pd
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
+    from pathlib import Path
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -197,7 +197,7 @@ def _to_matrix(path: Path, names: tuple[str, ...], numbers: list[int], rows: lis
                     _parse_number(cell)
                 except ValueError:
                     raise _fail(path, number, name, f"{cell!r} is not a finite number") from None
-    assert matrix is not None  # noqa: S101 - every bad cell raised above
+    assert matrix is not None  # every bad cell raised above
     return matrix
 
 
@@ -229,7 +229,7 @@ def _check_times(path: Path, t: FloatArray, numbers: list[int], column: str) -> 
     return interval
 
 
-def _check_range(path: Path, numbers: list[int], values: FloatArray, column: str,
+def _check_range(path: Path, numbers: list[int], values: FloatArray, *, column: str,
                  limit: float, what: str) -> None:
     """Values must lie in [0, limit]; the first outside names its line."""
     bad = np.flatnonzero((values < 0) | (values > limit))
@@ -240,8 +240,10 @@ def _check_range(path: Path, numbers: list[int], values: FloatArray, column: str
 
 
 def read_loop_file(path: Path, lanes: int, *, layout: ColumnMap | None = None) -> pd.DataFrame:
-    """One cross-section's file as ``t_start_min, t_end_min, density_veh_km_lane, flow_veh_h,
-    speed_km_h`` (+ ``truck_share``), checked; ``layout`` detected when not given.
+    """One cross-section's file, checked, as a detector table without detector columns.
+
+    Columns ``t_start_min, t_end_min, density_veh_km_lane, flow_veh_h, speed_km_h``
+    (+ ``truck_share``); ``layout`` detected when not given.
 
     A minute with no vehicle (flow 0 and speed 0) has no speed: it reads as NaN, density 0.
     """
@@ -262,10 +264,12 @@ def read_loop_file(path: Path, lanes: int, *, layout: ColumnMap | None = None) -
     t = col[layout.time]
     interval = _check_times(path, t, numbers, layout.time)
     speed = col[layout.speed].copy()
-    _check_range(path, numbers, speed, layout.speed, MAX_SPEED_KM_H, "speed (km/h)")
+    _check_range(path, numbers, speed, column=layout.speed, limit=MAX_SPEED_KM_H,
+                 what="speed (km/h)")
     per_lane = col[layout.flow] * speed if layout.flow_is_density else col[layout.flow]
     flow_name = f"{layout.flow}*{layout.speed}" if layout.flow_is_density else layout.flow
-    _check_range(path, numbers, per_lane, flow_name, MAX_FLOW_VEH_H_LANE, "flow (veh/h/lane)")
+    _check_range(path, numbers, per_lane, column=flow_name, limit=MAX_FLOW_VEH_H_LANE,
+                 what="flow (veh/h/lane)")
     stopped = np.flatnonzero((speed == 0) & (per_lane > 0))
     if stopped.size:
         i = int(stopped[0])
@@ -276,8 +280,8 @@ def read_loop_file(path: Path, lanes: int, *, layout: ColumnMap | None = None) -
     with np.errstate(invalid="ignore", divide="ignore"):
         density = np.where(per_lane > 0, per_lane / speed, 0.0)
     density_name = layout.flow if layout.flow_is_density else f"{layout.flow}/{layout.speed}"
-    _check_range(path, numbers, density, density_name, MAX_DENSITY_VEH_KM_LANE,
-                 "density (veh/km/lane)")
+    _check_range(path, numbers, density, column=density_name,
+                 limit=MAX_DENSITY_VEH_KM_LANE, what="density (veh/km/lane)")
     out = pd.DataFrame({
         "t_start_min": t,
         "t_end_min": t + interval,
@@ -305,9 +309,30 @@ class Station:
     """1-based line of the station table."""
 
 
+def _table_row(table: Path, row: int, record: dict[str, str], file_col: str, data_dir: Path
+               ) -> Station:
+    """One row of a station table, its cells checked (``row``: its 1-based line)."""
+    for column in ("detector", "position_m", "lanes", file_col):
+        if not str(record[column]).strip():
+            raise _fail(table, row, column, "empty cell")
+    try:
+        position = _parse_number(record["position_m"])
+    except ValueError:
+        raise _fail(table, row, "position_m",
+                    f"{record['position_m']!r} is not a finite number") from None
+    lanes_text = record["lanes"].strip()
+    if not _UNSIGNED_INT.fullmatch(lanes_text) or int(lanes_text) == 0:
+        raise _fail(table, row, "lanes", f"{lanes_text!r} is not a positive whole number")
+    path = data_dir / record[file_col].strip()
+    if not path.is_file():
+        raise _fail(table, row, file_col, f"station file {path} is missing")
+    return Station(record["detector"].strip(), position, int(lanes_text), path, row)
+
+
 def read_station_table(table: Path, *, data_dir: Path | None = None) -> list[Station]:
-    """The stations of a table CSV, checked: cells filled, positions increasing, lanes whole
-    and positive, every file present.
+    """The stations of a table CSV, checked.
+
+    Cells filled, positions increasing, lanes whole and positive, every file present.
 
     Files are relative to ``data_dir``; by default the table's folder for a ``file`` column,
     and its ``raw/`` folder for a ``source_file`` column (the project's observed sets keep
@@ -324,29 +349,15 @@ def read_station_table(table: Path, *, data_dir: Path | None = None) -> list[Sta
             raise _fail(table, 1, column, "column is missing from the header")
     stations: list[Station] = []
     for index, record in enumerate(frame.to_dict("records")):
-        row = index + 2  # line 1 is the header
-        for column in ("detector", "position_m", "lanes", file_col):
-            if not str(record[column]).strip():
-                raise _fail(table, row, column, "empty cell")
-        try:
-            position = _parse_number(record["position_m"])
-        except ValueError:
-            raise _fail(table, row, "position_m",
-                        f"{record['position_m']!r} is not a finite number") from None
-        lanes_text = record["lanes"].strip()
-        if not _UNSIGNED_INT.fullmatch(lanes_text) or int(lanes_text) == 0:
-            raise _fail(table, row, "lanes", f"{lanes_text!r} is not a positive whole number")
-        if stations and position <= stations[-1].position_m:
-            raise _fail(table, row, "position_m",
-                        f"position {position:g} m does not increase (previous"
+        # Line 1 is the header.
+        station = _table_row(table, index + 2, record, file_col, data_dir)
+        if stations and station.position_m <= stations[-1].position_m:
+            raise _fail(table, station.row, "position_m",
+                        f"position {station.position_m:g} m does not increase (previous"
                         f" {stations[-1].position_m:g} m, row {stations[-1].row})")
-        if any(s.detector == record["detector"] for s in stations):
-            raise _fail(table, row, "detector", f"detector {record['detector']!r} repeats")
-        path = data_dir / record[file_col].strip()
-        if not path.is_file():
-            raise _fail(table, row, file_col, f"station file {path} is missing")
-        stations.append(Station(record["detector"].strip(), position, int(lanes_text), path,
-                                row))
+        if any(s.detector == station.detector for s in stations):
+            raise _fail(table, station.row, "detector", f"detector {station.detector!r} repeats")
+        stations.append(station)
     if not stations:
         raise _fail(table, None, "detector", "the station table has no stations")
     return stations
@@ -354,9 +365,11 @@ def read_station_table(table: Path, *, data_dir: Path | None = None) -> list[Sta
 
 def read_stations(table: Path, *, data_dir: Path | None = None,
                   layout: ColumnMap | None = None) -> pd.DataFrame:
-    """Every station of a table as one detector table (schema of :data:`SCHEMA`, sorted by
-    station then time); all files must share one interval. ``data_dir``: see
-    :func:`read_station_table`; ``layout`` detected per file when not given."""
+    """Every station of a table as one detector table (:data:`SCHEMA`).
+
+    Sorted by station then time; all files must share one interval. ``data_dir``: see
+    :func:`read_station_table`; ``layout`` detected per file when not given.
+    """
     frames: list[pd.DataFrame] = []
     first: tuple[Station, float] | None = None
     for station in read_station_table(table, data_dir=data_dir):

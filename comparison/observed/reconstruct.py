@@ -128,6 +128,59 @@ def _check_inputs(positions_m: FloatArray, times_min: FloatArray, speed: FloatAr
     return float(steps[0])
 
 
+def _kernel_sums(x_st: FloatArray, t_data: FloatArray, z: FloatArray, *, x_mid_km: FloatArray,
+                 t_grid: FloatArray, p: SmoothingParams) -> tuple[FloatArray, FloatArray]:
+    """Kernel-weighted sums of channels ``z[t, station, channel]`` on the grid ``[t, x, ch]``.
+
+    One along the free, one along the congested characteristics (see the module's notes).
+    """
+    dt = float(t_data[1] - t_data[0])
+    ch = z.shape[-1]
+    cutoff_km = p.cutoff_sigmas * p.sigma_km
+    farthest_km = float(np.max(np.abs(x_mid_km[:, None] - x_st[None, :] / M_PER_KM)))
+    reach_km = min(cutoff_km, farthest_km)
+    max_shift = reach_km / min(abs(p.c_free_km_h), abs(p.c_cong_km_h)) * MIN_PER_H
+    # Lattice padding so that every shifted index stays inside C and D.
+    lead = math.ceil((max_shift + max(0.0, t_data[0] - t_grid[0])) / dt) + 2
+    tail = math.ceil((max_shift + max(0.0, t_grid[-1] - t_data[-1])) / dt) + 2
+    padded = np.concatenate([np.zeros((lead, *z.shape[1:])), z, np.zeros((tail, *z.shape[1:]))])
+    a = dt / p.tau_min
+    causal, anti = _recursions(padded, math.exp(-a))
+    # Channel-major, one contiguous series per (station, channel): numpy's take on these
+    # is several times faster than a fancy index over a short trailing channel axis.
+    # float32 halves the memory traffic of the gathers, which are the whole cost (sums stay
+    # accurate to about 1e-6 relative, far below the data's resolution).
+    c_series = np.ascontiguousarray(np.moveaxis(causal, 0, -1), dtype=np.float32)
+    d_series = np.ascontiguousarray(np.moveaxis(anti, 0, -1), dtype=np.float32)
+    # Lattice coordinate of each grid time, before the shift.
+    base = (t_grid - t_data[0]) / dt + lead
+
+    fields: list[FloatArray] = []
+    for c in (p.c_free_km_h, p.c_cong_km_h):
+        acc = np.zeros((ch, t_grid.size, x_mid_km.size), dtype=np.float32)
+        for i, xi in enumerate(x_st / M_PER_KM):
+            dx = x_mid_km - xi
+            inside = np.flatnonzero(np.abs(dx) <= cutoff_km)
+            if inside.size == 0:
+                continue
+            cols = slice(int(inside[0]), int(inside[-1]) + 1)  # contiguous: |dx| is convex
+            space = np.exp(-np.abs(dx[cols]) / p.sigma_km)
+            shift = dx[cols] / c * MIN_PER_H / dt  # lattice units
+            pos = base[:, None] - shift[None, :]
+            n = np.floor(pos)
+            f = pos - n
+            idx = n.astype(np.intp)
+            w_c = (np.exp(-f * a) * space).astype(np.float32)
+            w_d = (np.exp(f * a) * space).astype(np.float32)
+            for k in range(ch):
+                target = acc[k, :, cols]
+                target += w_c * np.take(c_series[i, k], idx)
+                target += w_d * np.take(d_series[i, k], idx)
+        fields.append(np.moveaxis(acc, 0, -1).astype(np.float64))
+    return fields[0], fields[1]
+
+
+
 def reconstruct(
     positions_m: npt.ArrayLike,
     times_min: npt.ArrayLike,
@@ -172,54 +225,12 @@ def reconstruct(
     planes = [v_ok, np.where(v_ok, v_data, 0.0)]
     planes += [np.where(q_ok, q_data, 0.0)] if shared_mask else [q_ok, np.where(q_ok, q_data, 0.0)]
     z = np.stack(planes, axis=-1).astype(np.float64)
-    ch = z.shape[-1]
-    cutoff_km = p.cutoff_sigmas * p.sigma_km
-    farthest_km = float(np.max(np.abs(x_mid_km[:, None] - x_st[None, :] / M_PER_KM)))
-    reach_km = min(cutoff_km, farthest_km)
-    max_shift = reach_km / min(abs(p.c_free_km_h), abs(p.c_cong_km_h)) * MIN_PER_H
-    # Lattice padding so that every shifted index stays inside C and D.
-    lead = math.ceil((max_shift + max(0.0, t_data[0] - start)) / dt) + 2
-    tail = math.ceil((max_shift + max(0.0, end - t_data[-1])) / dt) + 2
-    padded = np.concatenate([np.zeros((lead, *z.shape[1:])), z, np.zeros((tail, *z.shape[1:]))])
-    a = dt / p.tau_min
-    causal, anti = _recursions(padded, math.exp(-a))
-    # Channel-major, one contiguous series per (station, channel): numpy's take on these
-    # is several times faster than a fancy index over a short trailing channel axis.
-    # float32 halves the memory traffic of the gathers, which are the whole cost (sums stay
-    # accurate to about 1e-6 relative, far below the data's resolution).
-    c_series = np.ascontiguousarray(np.moveaxis(causal, 0, -1), dtype=np.float32)
-    d_series = np.ascontiguousarray(np.moveaxis(anti, 0, -1), dtype=np.float32)
-    # Lattice coordinate of each grid time, before the shift.
-    base = (t_grid - t_data[0]) / dt + lead
-
-    fields: list[FloatArray] = []
-    for c in (p.c_free_km_h, p.c_cong_km_h):
-        acc = np.zeros((ch, n_t, n_x), dtype=np.float32)
-        for i, xi in enumerate(x_st / M_PER_KM):
-            dx = x_mid_km - xi
-            inside = np.flatnonzero(np.abs(dx) <= cutoff_km)
-            if inside.size == 0:
-                continue
-            cols = slice(int(inside[0]), int(inside[-1]) + 1)  # contiguous: |dx| is convex
-            space = np.exp(-np.abs(dx[cols]) / p.sigma_km)
-            shift = dx[cols] / c * MIN_PER_H / dt  # lattice units
-            pos = base[:, None] - shift[None, :]
-            n = np.floor(pos)
-            f = pos - n
-            idx = n.astype(np.intp)
-            w_c = (np.exp(-f * a) * space).astype(np.float32)
-            w_d = (np.exp(f * a) * space).astype(np.float32)
-            for k in range(ch):
-                target = acc[k, :, cols]
-                target += w_c * np.take(c_series[i, k], idx)
-                target += w_d * np.take(d_series[i, k], idx)
-        fields.append(np.moveaxis(acc, 0, -1).astype(np.float64))
+    free, cong = _kernel_sums(x_st, t_data, z, x_mid_km=x_mid_km, t_grid=t_grid, p=p)
 
     def ratio(num: FloatArray, den: FloatArray) -> FloatArray:
         with np.errstate(invalid="ignore", divide="ignore"):
             return np.where(den > 1e-12, num / den, np.nan)  # noqa: PLR2004 - no data
 
-    free, cong = fields
     v_free, v_cong = ratio(free[..., 1], free[..., 0]), ratio(cong[..., 1], cong[..., 0])
     qi, qm = (2, 0) if shared_mask else (3, 2)
     q_free, q_cong = ratio(free[..., qi], free[..., qm]), ratio(cong[..., qi], cong[..., qm])
