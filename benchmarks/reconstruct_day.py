@@ -26,8 +26,10 @@ def main() -> None:
         field = reconstruct(positions, times, speed, flow)
         took = time.perf_counter() - start
         nan_share = float(np.isnan(field.speed_km_h).mean())
-        print(f"repeat {repeat}: {took:.2f} s for a grid of {field.speed_km_h.shape} [t, x]"
-              f" (NaN share {nan_share:.3f})")
+        print(
+            f"repeat {repeat}: {took:.2f} s for a grid of {field.speed_km_h.shape} [t, x]"
+            f" (NaN share {nan_share:.3f})"
+        )
 
 
 if __name__ == "__main__":

@@ -92,8 +92,9 @@ def _runs(mask: npt.NDArray[np.bool_]) -> list[list[tuple[int, int]]]:
     return out
 
 
-def label_regions(congested: npt.NDArray[np.bool_], connectivity: int = 4
-                  ) -> list[list[tuple[int, int, int]]]:
+def label_regions(
+    congested: npt.NDArray[np.bool_], connectivity: int = 4
+) -> list[list[tuple[int, int, int]]]:
     """Connected components of a boolean grid ``[t, x]`` as lists of runs (row, first, end)."""
     if connectivity not in {4, 8}:
         raise ValueError(f"connectivity must be 4 or 8, not {connectivity}")
@@ -141,8 +142,9 @@ def _dilate(mask: npt.NDArray[np.bool_], reach_x: int, reach_t: int) -> npt.NDAr
     return out
 
 
-def bridged_regions(congested: npt.NDArray[np.bool_], reach_x: int, reach_t: int,
-                    connectivity: int = 4) -> list[list[tuple[int, int, int]]]:
+def bridged_regions(
+    congested: npt.NDArray[np.bool_], reach_x: int, reach_t: int, connectivity: int = 4
+) -> list[list[tuple[int, int, int]]]:
     """Components of ``congested`` with near cells joined, as runs of the original cells.
 
     Cells within ``2 reach_x`` bins and ``2 reach_t`` steps of each other join: the
@@ -159,9 +161,9 @@ def bridged_regions(congested: npt.NDArray[np.bool_], reach_x: int, reach_t: int
     for r, a in sorted(owner):
         starts.setdefault(r, []).append(a)
     groups: dict[int, list[tuple[int, int, int]]] = {}
-    for r, runs in enumerate(_runs(congested)):
+    for r, row_runs in enumerate(_runs(congested)):
         row_starts = starts.get(r, [])
-        for a, b in runs:
+        for a, b in row_runs:
             # The grown run holding this one: the last grown start at or before it.
             k = int(np.searchsorted(row_starts, a, side="right")) - 1
             groups.setdefault(owner[r, row_starts[k]], []).append((r, a, b))
@@ -239,24 +241,27 @@ def find_regions(
         front = np.array([downstream[r] for r in rows], dtype=np.float64) * bin_m + x[0]
         times = t[rows]
         start, end = float(times[0]), float(times[-1] + step)
-        regions.append(CongestedRegion(
-            head_m=float(np.median(front)),
-            tail_min_m=float(tail.min()),
-            start_min=start,
-            end_min=end,
-            duration_min=end - start,
-            extent_max_m=float(np.max(front - tail)),
-            tail_speed_km_h=_tail_speed(times, tail),
-            delay_veh_h=delay,
-            area_km_min=area,
-            tail_times_min=tuple(times.tolist()),
-            tail_m=tuple(tail.tolist()),
-        ))
+        regions.append(
+            CongestedRegion(
+                head_m=float(np.median(front)),
+                tail_min_m=float(tail.min()),
+                start_min=start,
+                end_min=end,
+                duration_min=end - start,
+                extent_max_m=float(np.max(front - tail)),
+                tail_speed_km_h=_tail_speed(times, tail),
+                delay_veh_h=delay,
+                area_km_min=area,
+                tail_times_min=tuple(times.tolist()),
+                tail_m=tuple(tail.tolist()),
+            )
+        )
     return sorted(regions, key=lambda reg: (reg.start_min, reg.head_m))
 
 
-def match_regions(a: list[CongestedRegion], b: list[CongestedRegion],
-                  tolerance_m: float = 1000.0) -> list[tuple[CongestedRegion, CongestedRegion]]:
+def match_regions(
+    a: list[CongestedRegion], b: list[CongestedRegion], tolerance_m: float = 1000.0
+) -> list[tuple[CongestedRegion, CongestedRegion]]:
     """One-to-one pairs of regions of two sources with heads within ``tolerance_m`` (m).
 
     Only regions whose time spans overlap can pair (two jams at one bottleneck, morning

@@ -96,8 +96,15 @@ def lagged_correlation(down: FloatArray, up: FloatArray, lag: int) -> tuple[floa
     return (float(a @ b) / den if den > 0 else math.nan), int(a.size)
 
 
-def pair_lag(down: FloatArray, up: FloatArray, lag_min: float, lag_max: float,
-             *, min_r: float = 0.5, min_samples: int = 20) -> tuple[float, float] | None:
+def pair_lag(
+    down: FloatArray,
+    up: FloatArray,
+    lag_min: float,
+    lag_max: float,
+    *,
+    min_r: float = 0.5,
+    min_samples: int = 20,
+) -> tuple[float, float] | None:
     """Refined lag (samples) and peak r of ``up`` lagging ``down``, or None.
 
     The best correlation within [lag_min, lag_max] samples; None when it is no valid peak.
@@ -119,10 +126,10 @@ def pair_lag(down: FloatArray, up: FloatArray, lag_min: float, lag_max: float,
         return None  # the peak lies beyond the plausible range
     curvature = r_prev - 2.0 * r0 + r_next
     offset = 0.5 * (r_prev - r_next) / curvature if curvature < 0 else 0.0
-    lag = best + offset
-    if not lag_min <= lag <= lag_max:
+    refined = best + offset
+    if not lag_min <= refined <= lag_max:
         return None
-    return lag, r0
+    return refined, r0
 
 
 def wave_speeds(
@@ -156,20 +163,23 @@ def wave_speeds(
             # Lags (samples) of the plausible wave speeds: slow waves take long.
             lag_lo = distance_km / max_speed_km_h * MIN_PER_H / dt
             lag_hi = distance_km / min_speed_km_h * MIN_PER_H / dt
-            found = pair_lag(v[span, down], v[span, up], lag_lo, lag_hi,
-                             min_r=min_r, min_samples=min_samples)
+            found = pair_lag(
+                v[span, down], v[span, up], lag_lo, lag_hi, min_r=min_r, min_samples=min_samples
+            )
             if found is None:
                 continue
             lag, r = found
-            rows.append({
-                "region": k,
-                "upstream": labels[up],
-                "downstream": labels[down],
-                "distance_m": float(x[down] - x[up]),
-                "lag_min": lag * dt,
-                "r": r,
-                "speed_km_h": distance_km / (lag * dt / MIN_PER_H),
-            })
+            rows.append(
+                {
+                    "region": k,
+                    "upstream": labels[up],
+                    "downstream": labels[down],
+                    "distance_m": float(x[down] - x[up]),
+                    "lag_min": lag * dt,
+                    "r": r,
+                    "speed_km_h": distance_km / (lag * dt / MIN_PER_H),
+                }
+            )
     return _summary(pd.DataFrame(rows, columns=list(PAIR_COLUMNS)))
 
 
@@ -219,10 +229,20 @@ def capacity_drops(
         during = q[(t >= region.start_min) & (t < region.end_min), s]
         discharge = float(np.nanmean(during)) if np.isfinite(during).any() else math.nan
         before = q[(t >= region.start_min - before_min) & (t < region.start_min), s]
-        rolling = (pd.Series(before).rolling(width, min_periods=width).mean()
-                   .to_numpy(dtype=np.float64))
+        rolling = (
+            pd.Series(before).rolling(width, min_periods=width).mean().to_numpy(dtype=np.float64)
+        )
         capacity = float(np.nanmax(rolling)) if np.isfinite(rolling).any() else math.nan
         drop = capacity - discharge
-        out.append(Discharge(k, labels[s], float(x[s]), discharge, capacity, drop,
-                             100.0 * drop / capacity if capacity > 0 else math.nan))
+        out.append(
+            Discharge(
+                k,
+                labels[s],
+                float(x[s]),
+                discharge,
+                capacity,
+                drop,
+                100.0 * drop / capacity if capacity > 0 else math.nan,
+            )
+        )
     return out

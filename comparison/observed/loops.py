@@ -173,18 +173,24 @@ def _read_rows(path: Path) -> tuple[list[str], list[int], list[list[str]]]:
     return comments, numbers, rows
 
 
-def _to_matrix(path: Path, names: tuple[str, ...], numbers: list[int], rows: list[list[str]]
-               ) -> FloatArray:
+def _to_matrix(
+    path: Path, names: tuple[str, ...], numbers: list[int], rows: list[list[str]]
+) -> FloatArray:
     """The rows as floats [row, column]; a short row or a non-number names its cell."""
     width = len(names)
     for number, fields in zip(numbers, rows, strict=True):
         if len(fields) < width:
             missing = names[len(fields)]
-            raise _fail(path, number, missing,
-                        f"empty cell: the row has {len(fields)} of {width} fields")
+            raise _fail(
+                path, number, missing, f"empty cell: the row has {len(fields)} of {width} fields"
+            )
         if len(fields) > width:
-            raise _fail(path, number, f"#{width + 1}",
-                        f"the row has {len(fields)} fields, {width} expected for this layout")
+            raise _fail(
+                path,
+                number,
+                f"#{width + 1}",
+                f"the row has {len(fields)} fields, {width} expected for this layout",
+            )
     try:
         matrix = np.array(rows, dtype=np.float64).reshape(len(rows), width)
     except ValueError:
@@ -204,15 +210,20 @@ def _to_matrix(path: Path, names: tuple[str, ...], numbers: list[int], rows: lis
 def _check_times(path: Path, t: FloatArray, numbers: list[int], column: str) -> float:
     """The file's interval (min): times strictly increasing, evenly spaced, no gaps."""
     if t.size < 2:  # noqa: PLR2004 - an interval needs two rows
-        raise _fail(path, numbers[0] if numbers else None, column,
-                    f"{t.size} data row(s): at least 2 are needed to know the interval")
+        raise _fail(
+            path,
+            numbers[0] if numbers else None,
+            column,
+            f"{t.size} data row(s): at least 2 are needed to know the interval",
+        )
     steps = np.diff(t)
     bad = np.flatnonzero(steps <= 0)
     if bad.size:
         i = int(bad[0])
         what = "duplicated" if steps[i] == 0 else f"unsorted: it follows t={t[i]:g}"
-        raise _fail(path, numbers[i + 1], column, f"time {t[i + 1]:g} min {what}"
-                    f" (line {numbers[i]})")
+        raise _fail(
+            path, numbers[i + 1], column, f"time {t[i + 1]:g} min {what} (line {numbers[i]})"
+        )
     values, counts = np.unique(steps, return_counts=True)
     interval = float(values[np.argmax(counts)])
     off = np.flatnonzero(~np.isclose(steps, interval, rtol=0.0, atol=1e-9))
@@ -220,17 +231,26 @@ def _check_times(path: Path, t: FloatArray, numbers: list[int], column: str) -> 
         i = int(off[0])
         ratio = steps[i] / interval
         if ratio > 1 and math.isclose(ratio, round(ratio), abs_tol=1e-9):
-            raise _fail(path, numbers[i + 1], column,
-                        f"gap: {round(ratio) - 1} missing interval(s) of {interval:g} min"
-                        f" between t={t[i]:g} and t={t[i + 1]:g}")
-        raise _fail(path, numbers[i + 1], column,
-                    f"mixed intervals: {steps[i]:g} min after t={t[i]:g}, the file's"
-                    f" interval is {interval:g} min")
+            raise _fail(
+                path,
+                numbers[i + 1],
+                column,
+                f"gap: {round(ratio) - 1} missing interval(s) of {interval:g} min"
+                f" between t={t[i]:g} and t={t[i + 1]:g}",
+            )
+        raise _fail(
+            path,
+            numbers[i + 1],
+            column,
+            f"mixed intervals: {steps[i]:g} min after t={t[i]:g}, the file's"
+            f" interval is {interval:g} min",
+        )
     return interval
 
 
-def _check_range(path: Path, numbers: list[int], values: FloatArray, *, column: str,
-                 limit: float, what: str) -> None:
+def _check_range(
+    path: Path, numbers: list[int], values: FloatArray, *, column: str, limit: float, what: str
+) -> None:
     """Values must lie in [0, limit]; the first outside names its line."""
     bad = np.flatnonzero((values < 0) | (values > limit))
     if bad.size:
@@ -254,8 +274,12 @@ def read_loop_file(path: Path, lanes: int, *, layout: ColumnMap | None = None) -
     for line in comments:
         match = _LANES_HEADER.search(line)
         if match and match.group(1) != str(lanes):
-            raise _fail(path, None, "lanes",
-                        f"the header says {match.group(1)} main lanes, the station table {lanes}")
+            raise _fail(
+                path,
+                None,
+                "lanes",
+                f"the header says {match.group(1)} main lanes, the station table {lanes}",
+            )
     if not rows:
         raise _fail(path, None, layout.time, "no data rows")
     names = layout.columns(lanes)
@@ -264,31 +288,50 @@ def read_loop_file(path: Path, lanes: int, *, layout: ColumnMap | None = None) -
     t = col[layout.time]
     interval = _check_times(path, t, numbers, layout.time)
     speed = col[layout.speed].copy()
-    _check_range(path, numbers, speed, column=layout.speed, limit=MAX_SPEED_KM_H,
-                 what="speed (km/h)")
+    _check_range(
+        path, numbers, speed, column=layout.speed, limit=MAX_SPEED_KM_H, what="speed (km/h)"
+    )
     per_lane = col[layout.flow] * speed if layout.flow_is_density else col[layout.flow]
     flow_name = f"{layout.flow}*{layout.speed}" if layout.flow_is_density else layout.flow
-    _check_range(path, numbers, per_lane, column=flow_name, limit=MAX_FLOW_VEH_H_LANE,
-                 what="flow (veh/h/lane)")
+    _check_range(
+        path,
+        numbers,
+        per_lane,
+        column=flow_name,
+        limit=MAX_FLOW_VEH_H_LANE,
+        what="flow (veh/h/lane)",
+    )
     stopped = np.flatnonzero((speed == 0) & (per_lane > 0))
     if stopped.size:
         i = int(stopped[0])
-        raise _fail(path, numbers[i], layout.speed,
-                    f"speed 0 km/h with flow {per_lane[i]:g} veh/h/lane is impossible")
+        raise _fail(
+            path,
+            numbers[i],
+            layout.speed,
+            f"speed 0 km/h with flow {per_lane[i]:g} veh/h/lane is impossible",
+        )
     # No vehicle, no speed: NaN (missing), and the density of an empty road, 0.
     speed[(speed == 0) & (per_lane == 0)] = np.nan
     with np.errstate(invalid="ignore", divide="ignore"):
         density = np.where(per_lane > 0, per_lane / speed, 0.0)
     density_name = layout.flow if layout.flow_is_density else f"{layout.flow}/{layout.speed}"
-    _check_range(path, numbers, density, column=density_name,
-                 limit=MAX_DENSITY_VEH_KM_LANE, what="density (veh/km/lane)")
-    out = pd.DataFrame({
-        "t_start_min": t,
-        "t_end_min": t + interval,
-        "density_veh_km_lane": density,
-        "flow_veh_h": lanes * per_lane,
-        "speed_km_h": speed,
-    })
+    _check_range(
+        path,
+        numbers,
+        density,
+        column=density_name,
+        limit=MAX_DENSITY_VEH_KM_LANE,
+        what="density (veh/km/lane)",
+    )
+    out = pd.DataFrame(
+        {
+            "t_start_min": t,
+            "t_end_min": t + interval,
+            "density_veh_km_lane": density,
+            "flow_veh_h": lanes * per_lane,
+            "speed_km_h": speed,
+        }
+    )
     if layout.truck_flow is not None:
         trucks = sum(col[layout.truck_flow.format(i=i)] for i in range(1, lanes + 1))
         total = lanes * per_lane
@@ -309,8 +352,9 @@ class Station:
     """1-based line of the station table."""
 
 
-def _table_row(table: Path, row: int, record: dict[str, str], file_col: str, data_dir: Path
-               ) -> Station:
+def _table_row(
+    table: Path, row: int, record: dict[str, str], file_col: str, data_dir: Path
+) -> Station:
     """One row of a station table, its cells checked (``row``: its 1-based line)."""
     for column in ("detector", "position_m", "lanes", file_col):
         if not str(record[column]).strip():
@@ -318,8 +362,9 @@ def _table_row(table: Path, row: int, record: dict[str, str], file_col: str, dat
     try:
         position = _parse_number(record["position_m"])
     except ValueError:
-        raise _fail(table, row, "position_m",
-                    f"{record['position_m']!r} is not a finite number") from None
+        raise _fail(
+            table, row, "position_m", f"{record['position_m']!r} is not a finite number"
+        ) from None
     lanes_text = record["lanes"].strip()
     if not _UNSIGNED_INT.fullmatch(lanes_text) or int(lanes_text) == 0:
         raise _fail(table, row, "lanes", f"{lanes_text!r} is not a positive whole number")
@@ -352,9 +397,13 @@ def read_station_table(table: Path, *, data_dir: Path | None = None) -> list[Sta
         # Line 1 is the header.
         station = _table_row(table, index + 2, record, file_col, data_dir)
         if stations and station.position_m <= stations[-1].position_m:
-            raise _fail(table, station.row, "position_m",
-                        f"position {station.position_m:g} m does not increase (previous"
-                        f" {stations[-1].position_m:g} m, row {stations[-1].row})")
+            raise _fail(
+                table,
+                station.row,
+                "position_m",
+                f"position {station.position_m:g} m does not increase (previous"
+                f" {stations[-1].position_m:g} m, row {stations[-1].row})",
+            )
         if any(s.detector == station.detector for s in stations):
             raise _fail(table, station.row, "detector", f"detector {station.detector!r} repeats")
         stations.append(station)
@@ -363,8 +412,9 @@ def read_station_table(table: Path, *, data_dir: Path | None = None) -> list[Sta
     return stations
 
 
-def read_stations(table: Path, *, data_dir: Path | None = None,
-                  layout: ColumnMap | None = None) -> pd.DataFrame:
+def read_stations(
+    table: Path, *, data_dir: Path | None = None, layout: ColumnMap | None = None
+) -> pd.DataFrame:
     """Every station of a table as one detector table (:data:`SCHEMA`).
 
     Sorted by station then time; all files must share one interval. ``data_dir``: see
@@ -378,9 +428,12 @@ def read_stations(table: Path, *, data_dir: Path | None = None,
         if first is None:
             first = (station, interval)
         elif not math.isclose(interval, first[1]):
-            raise _fail(station.file, None, "t",
-                        f"mixed intervals: {interval:g} min here, {first[1]:g} min in"
-                        f" {first[0].file.name}")
+            raise _fail(
+                station.file,
+                None,
+                "t",
+                f"mixed intervals: {interval:g} min here, {first[1]:g} min in {first[0].file.name}",
+            )
         frame.insert(0, "position_m", station.position_m)
         frame.insert(0, "detector", station.detector)
         frames.append(frame)
@@ -397,8 +450,12 @@ def _interval(table: pd.DataFrame) -> float:
         raise _fail("table", None, "t_start_min", "the detector table is empty")
     if not np.allclose(widths, widths[0]):
         i = int(np.flatnonzero(~np.isclose(widths, widths[0]))[0])
-        raise _fail("table", i + 2, "t_end_min",
-                    f"mixed intervals: {widths[i]:g} min here, {widths[0]:g} min in row 2")
+        raise _fail(
+            "table",
+            i + 2,
+            "t_end_min",
+            f"mixed intervals: {widths[i]:g} min here, {widths[0]:g} min in row 2",
+        )
     return float(widths[0])
 
 
@@ -414,8 +471,12 @@ def aggregate(table: pd.DataFrame, interval_min: float) -> pd.DataFrame:
     base = _interval(table)
     ratio = interval_min / base
     if ratio < 1 or not math.isclose(ratio, round(ratio), abs_tol=1e-9):
-        raise _fail("aggregate", None, "t_start_min",
-                    f"{interval_min:g} min is not a whole multiple of the table's {base:g} min")
+        raise _fail(
+            "aggregate",
+            None,
+            "t_start_min",
+            f"{interval_min:g} min is not a whole multiple of the table's {base:g} min",
+        )
     k = round(ratio)
     frame = table.copy()
     frame["_bin"] = np.floor(frame["t_start_min"] / interval_min + 1e-9) * interval_min
@@ -476,8 +537,9 @@ def flag_stations(table: pd.DataFrame) -> dict[str, str]:
     need = math.ceil(CONSTANT_RUN_MIN / interval - 1e-9)
     flags: dict[str, str] = {}
     wide = {
-        name: table.pivot_table(index="t_start_min", columns="detector", values=name,
-                                sort=False, dropna=False)
+        name: table.pivot_table(
+            index="t_start_min", columns="detector", values=name, sort=False, dropna=False
+        )
         for name in ("flow_veh_h", "speed_km_h")
     }
     times = wide["flow_veh_h"].index.to_numpy(dtype=np.float64)
@@ -508,8 +570,9 @@ def flag_stations(table: pd.DataFrame) -> dict[str, str]:
     return flags
 
 
-def _constant_reason(detector: str, wide: dict[str, pd.DataFrame], times: FloatArray,
-                     need: int, interval: float) -> str | None:
+def _constant_reason(
+    detector: str, wide: dict[str, pd.DataFrame], times: FloatArray, need: int, interval: float
+) -> str | None:
     """Why a station's speed or flow looks imputed, or None."""
     for name, label, unit in (("speed_km_h", "speed", "km/h"), ("flow_veh_h", "flow", "veh/h")):
         frame = wide[name]
@@ -521,8 +584,10 @@ def _constant_reason(detector: str, wide: dict[str, pd.DataFrame], times: FloatA
             window = others[start : start + length]
             varying = np.nanmax(window, axis=0) > np.nanmin(window, axis=0)
             if others.shape[1] == 0 or varying.mean() >= 0.5:  # noqa: PLR2004 - half of them
-                return (f"{label} constant at {mine[start]:g} {unit} for {length * interval:g}"
-                        f" min from t={times[start]:g} min while other stations vary")
+                return (
+                    f"{label} constant at {mine[start]:g} {unit} for {length * interval:g}"
+                    f" min from t={times[start]:g} min while other stations vary"
+                )
     return None
 
 
@@ -541,15 +606,23 @@ def combine_days(tables: list[pd.DataFrame]) -> tuple[pd.DataFrame, pd.DataFrame
         if not other.equals(reference):
             mine = set(map(tuple, reference[["detector", "position_m"]].to_numpy()))
             theirs = set(map(tuple, other[["detector", "position_m"]].to_numpy()))
-            what = ("stations differ" if mine != theirs else "intervals differ")
-            raise _fail(f"day {day}", None, "detector",
-                        f"{what} from day 1: {sorted(map(str, mine ^ theirs))[:3]}")
+            what = "stations differ" if mine != theirs else "intervals differ"
+            raise _fail(
+                f"day {day}",
+                None,
+                "detector",
+                f"{what} from day 1: {sorted(map(str, mine ^ theirs))[:3]}",
+            )
     stack = pd.concat(tables, ignore_index=True)
-    spread = stack.groupby(keys, sort=False).agg(
-        flow_mean_veh_h=("flow_veh_h", "mean"),
-        flow_std_veh_h=("flow_veh_h", "std"),
-        speed_mean_km_h=("speed_km_h", "mean"),
-        speed_std_km_h=("speed_km_h", "std"),
-        days=("flow_veh_h", "size"),
-    ).reset_index()
+    spread = (
+        stack.groupby(keys, sort=False)
+        .agg(
+            flow_mean_veh_h=("flow_veh_h", "mean"),
+            flow_std_veh_h=("flow_veh_h", "std"),
+            speed_mean_km_h=("speed_km_h", "mean"),
+            speed_std_km_h=("speed_km_h", "std"),
+            days=("flow_veh_h", "size"),
+        )
+        .reset_index()
+    )
     return tables[0].copy(), spread

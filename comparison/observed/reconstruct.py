@@ -111,12 +111,15 @@ def _recursions(z: FloatArray, decay: float) -> tuple[FloatArray, FloatArray]:
     return causal, anti
 
 
-def _check_inputs(positions_m: FloatArray, times_min: FloatArray, speed: FloatArray,
-                  flow: FloatArray) -> float:
+def _check_inputs(
+    positions_m: FloatArray, times_min: FloatArray, speed: FloatArray, flow: FloatArray
+) -> float:
     """The data interval (min); shapes agree, positions increase, times are regular."""
     if speed.shape != (times_min.size, positions_m.size) or flow.shape != speed.shape:
-        msg = (f"speed {speed.shape} and flow {flow.shape} must be [t, station] ="
-               f" ({times_min.size}, {positions_m.size})")
+        msg = (
+            f"speed {speed.shape} and flow {flow.shape} must be [t, station] ="
+            f" ({times_min.size}, {positions_m.size})"
+        )
         raise ValueError(msg)
     if positions_m.size == 0 or np.any(np.diff(positions_m) <= 0):
         raise ValueError("station positions must be given and strictly increasing")
@@ -128,8 +131,15 @@ def _check_inputs(positions_m: FloatArray, times_min: FloatArray, speed: FloatAr
     return float(steps[0])
 
 
-def _kernel_sums(x_st: FloatArray, t_data: FloatArray, z: FloatArray, *, x_mid_km: FloatArray,
-                 t_grid: FloatArray, p: SmoothingParams) -> tuple[FloatArray, FloatArray]:
+def _kernel_sums(
+    x_st: FloatArray,
+    t_data: FloatArray,
+    z: FloatArray,
+    *,
+    x_mid_km: FloatArray,
+    t_grid: FloatArray,
+    p: SmoothingParams,
+) -> tuple[FloatArray, FloatArray]:
     """Kernel-weighted sums of channels ``z[t, station, channel]`` on the grid ``[t, x, ch]``.
 
     One along the free, one along the congested characteristics (see the module's notes).
@@ -180,7 +190,6 @@ def _kernel_sums(x_st: FloatArray, t_data: FloatArray, z: FloatArray, *, x_mid_k
     return fields[0], fields[1]
 
 
-
 def reconstruct(
     positions_m: npt.ArrayLike,
     times_min: npt.ArrayLike,
@@ -205,16 +214,19 @@ def reconstruct(
     x_st = np.asarray(positions_m, dtype=np.float64)
     t_data = np.asarray(times_min, dtype=np.float64)
     v_data = np.asarray(speed_km_h, dtype=np.float64)
-    q_data = (np.full_like(v_data, np.nan) if flow_veh_h is None
-              else np.asarray(flow_veh_h, dtype=np.float64))
+    q_data = (
+        np.full_like(v_data, np.nan)
+        if flow_veh_h is None
+        else np.asarray(flow_veh_h, dtype=np.float64)
+    )
     dt = _check_inputs(x_st, t_data, v_data, q_data)
     length = float(x_st[-1]) if length_m is None else length_m
     n_x = max(1, math.ceil(length / bin_m - 1e-9))
     start = float(t_data[0]) if start_min is None else start_min
     end = float(t_data[-1] + dt) if end_min is None else end_min
     n_t = max(1, math.ceil((end - start) / step_min - 1e-9))
-    x_grid = np.arange(n_x) * bin_m
-    t_grid = start + np.arange(n_t) * step_min
+    x_grid = np.arange(n_x, dtype=np.float64) * bin_m
+    t_grid = start + np.arange(n_t, dtype=np.float64) * step_min
     x_mid_km = (x_grid + 0.5 * bin_m) / M_PER_KM
 
     # Channels: speed mask, masked speed, flow mask, masked flow (NaN = missing = weight 0);
@@ -242,26 +254,28 @@ def reconstruct(
     return Reconstruction(x_grid, t_grid, speed, flow, density, w, bin_m, step_min)
 
 
-def station_matrices(table: pd.DataFrame) -> tuple[FloatArray, FloatArray, FloatArray,
-                                                     FloatArray]:
+def station_matrices(table: pd.DataFrame) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """A detector table as (positions_m, times_min, speed [t, station], flow [t, station]).
 
     Stations in order of position; times every interval from the first to the last start,
     NaN where a station has no row.
     """
-    order = (table[["detector", "position_m"]].drop_duplicates()
-             .sort_values("position_m", kind="stable"))
+    order = (
+        table[["detector", "position_m"]].drop_duplicates().sort_values("position_m", kind="stable")
+    )
     widths = (table["t_end_min"] - table["t_start_min"]).to_numpy(dtype=np.float64)
     dt = float(np.median(widths))
     t0 = float(table["t_start_min"].min())
     n_t = round((float(table["t_start_min"].max()) - t0) / dt) + 1
-    times = t0 + np.arange(n_t) * dt
+    times = t0 + np.arange(n_t, dtype=np.float64) * dt
 
     def wide(column: str) -> FloatArray:
-        frame = table.pivot_table(index="t_start_min", columns="detector", values=column,
-                                  dropna=False)
+        frame = table.pivot_table(
+            index="t_start_min", columns="detector", values=column, dropna=False
+        )
         frame = frame.reindex(index=times, columns=order["detector"])
-        return frame.to_numpy(dtype=np.float64)
+        values: FloatArray = frame.to_numpy(dtype=np.float64)
+        return values
 
-    positions = order["position_m"].to_numpy(dtype=np.float64)
+    positions: FloatArray = order["position_m"].to_numpy(dtype=np.float64)
     return positions, times, wide("speed_km_h"), wide("flow_veh_h")

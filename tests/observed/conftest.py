@@ -9,13 +9,16 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
 import pytest
 
 from comparison.analysis.regions import CongestedRegion, find_regions
 from comparison.observed.loops import read_stations
 from comparison.observed.reconstruct import Reconstruction, reconstruct, station_matrices
+
+if TYPE_CHECKING:
+    import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 OBSERVED = ROOT.parent / "shared" / "observed"
@@ -64,11 +67,14 @@ def real_set(name: str) -> RealSet:
         table = read_stations(folder / "stations.csv")
         positions, times, speed, flow = station_matrices(table)
         field = reconstruct(positions, times, speed, flow)
-        regions = find_regions(field.speed_km_h, field.positions_m, field.times_min,
-                               density_veh_km_lane=field.density_veh_km)
+        regions = find_regions(
+            field.speed_km_h,
+            field.positions_m,
+            field.times_min,
+            density_veh_km_lane=field.density_veh_km,
+        )
         names = table.drop_duplicates("detector")["detector"].tolist()
-        _CACHE[name] = RealSet(name, folder, names, positions, times, speed, flow, field,
-                               regions)
+        _CACHE[name] = RealSet(name, folder, names, positions, times, speed, flow, field, regions)
     return _CACHE[name]
 
 

@@ -96,17 +96,24 @@ def test_a5_keeps_the_clock_and_a_plausible_truck_share(observed_root):
 def minute_table(flows, speeds, detector="D1", t0=0, lanes=2):
     flows, speeds = np.asarray(flows, float), np.asarray(speeds, float)
     t = t0 + np.arange(flows.size)
-    return pd.DataFrame({
-        "detector": detector, "position_m": 0.0, "t_start_min": t, "t_end_min": t + 1,
-        "density_veh_km_lane": flows / (lanes * speeds), "flow_veh_h": flows,
-        "speed_km_h": speeds,
-    })
+    return pd.DataFrame(
+        {
+            "detector": detector,
+            "position_m": 0.0,
+            "t_start_min": t,
+            "t_end_min": t + 1,
+            "density_veh_km_lane": flows / (lanes * speeds),
+            "flow_veh_h": flows,
+            "speed_km_h": speeds,
+        }
+    )
 
 
 def test_aggregate_takes_the_flow_weighted_harmonic_speed_and_keeps_q_equals_k_v():
     lanes = 2
-    table = minute_table([1000, 3000, 2000, 2000, 2000, 2000], [100, 20, 50, 50, 50, 50],
-                         lanes=lanes)
+    table = minute_table(
+        [1000, 3000, 2000, 2000, 2000, 2000], [100, 20, 50, 50, 50, 50], lanes=lanes
+    )
     out = aggregate(table, 2)
     assert len(out) == 3
     first = out.iloc[0]
@@ -114,7 +121,8 @@ def test_aggregate_takes_the_flow_weighted_harmonic_speed_and_keeps_q_equals_k_v
     # 4000 vehicles-per-hour-minutes over 10 + 150 hours-per-km: the space-mean speed.
     assert first["speed_km_h"] == pytest.approx(4000 / (1000 / 100 + 3000 / 20))
     assert first["density_veh_km_lane"] == pytest.approx(
-        first["flow_veh_h"] / (lanes * first["speed_km_h"]))
+        first["flow_veh_h"] / (lanes * first["speed_km_h"])
+    )
     assert (out["t_end_min"] - out["t_start_min"] == 2).all()
 
 
@@ -135,11 +143,13 @@ def test_a_speed_stuck_for_half_an_hour_while_others_vary_is_flagged():
     q2, v2 = varying(120, 2)
     v2[40:75] = 88.0  # 35 min of one value
     q3, v3 = varying(120, 3)
-    table = pd.concat([minute_table(q1, v1, "D1"), minute_table(q2, v2, "D2"),
-                       minute_table(q3, v3, "D3")])
+    table = pd.concat(
+        [minute_table(q1, v1, "D1"), minute_table(q2, v2, "D2"), minute_table(q3, v3, "D3")]
+    )
     flags = flag_stations(table)
     assert set(flags) == {"D2"}
-    assert "speed constant" in flags["D2"] and "35 min" in flags["D2"]
+    assert "speed constant" in flags["D2"]
+    assert "35 min" in flags["D2"]
 
 
 def test_a_short_repeat_and_a_road_standing_still_everywhere_are_not_flagged():
@@ -155,7 +165,8 @@ def test_zero_flow_with_a_speed_is_flagged():
     q[20] = 0.0
     table = pd.concat([minute_table(q, v, "D1"), minute_table(*varying(60, 5), "D2")])
     flags = flag_stations(table)
-    assert list(flags) == ["D1"] and "flow 0" in flags["D1"]
+    assert list(flags) == ["D1"]
+    assert "flow 0" in flags["D1"]
 
 
 def test_combine_days_keeps_the_first_day_and_gives_mean_and_spread():
@@ -190,17 +201,29 @@ BAD_FILES = {
     "unsorted time": (rows_with(3, a9_row(301.5)), 6, "t", "unsorted"),
     "duplicated time": (rows_with(3, a9_row(302)), 6, "t", "duplicated"),
     "gap": (A9_HEADER + "".join(a9_row(t) for t in (300, 301, 302, 304, 305)), 6, "t", "gap"),
-    "mixed intervals": (A9_HEADER + "".join(a9_row(t) for t in (300, 305, 310, 315, 316, 317)),
-                        7, "t", "mixed intervals"),
+    "mixed intervals": (
+        A9_HEADER + "".join(a9_row(t) for t in (300, 305, 310, 315, 316, 317)),
+        7,
+        "t",
+        "mixed intervals",
+    ),
     "negative value": (rows_with(2, a9_row(302, r=-1.0)), 5, "r*v", "negative"),
     "flow over 4000": (rows_with(2, a9_row(302, r=50, v=100)), 5, "r*v", "impossible"),
     "speed over 300": (rows_with(2, a9_row(302, r=1, v=350)), 5, "v", "impossible"),
     "density over 300": (rows_with(2, a9_row(302, r=350, v=5)), 5, "r", "impossible"),
     "empty cell": (rows_with(1, "301\t10\t90\t10\t90\t0\t0\t10\n"), 4, "v_1", "empty"),
-    "non-number": (rows_with(1, a9_row(301).replace("\t90\t", "\tfast\t", 1)), 4, "v",
-                   "not a finite number"),
-    "not a number (nan)": (rows_with(1, a9_row(301).replace("\t10\t", "\tnan\t", 1)), 4, "r",
-                           "not a finite number"),
+    "non-number": (
+        rows_with(1, a9_row(301).replace("\t90\t", "\tfast\t", 1)),
+        4,
+        "v",
+        "not a finite number",
+    ),
+    "not a number (nan)": (
+        rows_with(1, a9_row(301).replace("\t10\t", "\tnan\t", 1)),
+        4,
+        "r",
+        "not a finite number",
+    ),
 }
 
 
@@ -227,9 +250,8 @@ def test_a_bad_a5_file_is_named_too(tmp_path):
 
 def test_a5_header_lanes_must_agree_with_the_table(tmp_path):
     text = A5_HEADER + "".join(a5_row(60 + i) for i in range(3))
-    table = write_set(tmp_path, {"x.dat": text},
-                      "detector,position_m,lanes,file\nD01,0,2,x.dat\n")
-    with pytest.raises(ObservedDataError, match="column 'lanes'.*header says 1"):
+    table = write_set(tmp_path, {"x.dat": text}, "detector,position_m,lanes,file\nD01,0,2,x.dat\n")
+    with pytest.raises(ObservedDataError, match=r"column 'lanes'.*header says 1"):
         read_stations(table)
 
 
@@ -244,10 +266,18 @@ def test_a5_layout_is_detected_and_gives_flow_speed_and_trucks(tmp_path):
 
 BAD_TABLES = {
     "station file missing": ("D00,0,1,good.dat\nD01,1000,1,absent.dat\n", 3, "file", "missing"),
-    "positions not increasing": ("D00,1000,1,good.dat\nD01,1000,1,good2.dat\n", 3,
-                                 "position_m", "does not increase"),
-    "position not a number": ("D00,0,1,good.dat\nD01,far,1,good2.dat\n", 3, "position_m",
-                              "not a finite number"),
+    "positions not increasing": (
+        "D00,1000,1,good.dat\nD01,1000,1,good2.dat\n",
+        3,
+        "position_m",
+        "does not increase",
+    ),
+    "position not a number": (
+        "D00,0,1,good.dat\nD01,far,1,good2.dat\n",
+        3,
+        "position_m",
+        "not a finite number",
+    ),
     "empty cell": ("D00,0,1,good.dat\nD01,,1,good2.dat\n", 3, "position_m", "empty"),
     "lanes one": ("D00,0,one,good.dat\n", 2, "lanes", "positive whole"),
     "lanes 2.5": ("D00,0,2.5,good.dat\n", 2, "lanes", "positive whole"),
@@ -258,8 +288,11 @@ BAD_TABLES = {
 @pytest.mark.parametrize("case", list(BAD_TABLES))
 def test_a_bad_station_table_names_file_row_and_column(tmp_path, case):
     rows, line, column, what = BAD_TABLES[case]
-    table = write_set(tmp_path, {"good.dat": good_a9(), "good2.dat": good_a9()},
-                      "detector,position_m,lanes,file\n" + rows)
+    table = write_set(
+        tmp_path,
+        {"good.dat": good_a9(), "good2.dat": good_a9()},
+        "detector,position_m,lanes,file\n" + rows,
+    )
     with pytest.raises(ObservedDataError) as info:
         read_stations(table)
     message = str(info.value)

@@ -49,8 +49,10 @@ def test_grid_is_t_by_x_with_bin_starts_and_interval_starts():
     v = np.full((30, 3), 100.0)
     field = reconstruct(x_st, t_st, v, 2000.0 * np.ones((30, 3)))
     assert field.speed_km_h.shape == (30, 50)
-    assert field.positions_m[0] == 0 and field.positions_m[1] == 100.0
-    assert field.times_min[0] == 300.0 and field.times_min[-1] == 329.0
+    assert field.positions_m[0] == 0
+    assert field.positions_m[1] == 100.0
+    assert field.times_min[0] == 300.0
+    assert field.times_min[-1] == 329.0
     np.testing.assert_allclose(field.speed_km_h, 100.0, rtol=1e-5)
     np.testing.assert_allclose(field.flow_veh_h, 2000.0, rtol=1e-5)
     np.testing.assert_allclose(field.density_veh_km, 20.0, rtol=1e-5)
@@ -80,7 +82,6 @@ def test_stop_and_go_is_reconstructed_far_better_than_a_step_fill():
     inside = centres <= stations[-1]
     err_asm = np.sqrt(np.nanmean((field.speed_km_h - truth)[:, inside] ** 2))
     err_step = np.sqrt(np.mean((step - truth)[:, inside] ** 2))
-    print(f"RMSE adaptive smoothing {err_asm:.2f} km/h, step fill {err_step:.2f} km/h")
     assert err_asm <= 0.7 * err_step, (err_asm, err_step)
 
 

@@ -19,7 +19,7 @@ def growing_queue(head_m=20000.0, start=60.0, grow_until=120.0, end=180.0, tail_
     for i, t in enumerate(T):
         if start <= t < end:
             reach = tail_speed * (min(t, grow_until) - start + 1) / 60.0 * 1000.0
-            speed[i, (X >= head_m - reach) & (X < head_m)] = 20.0
+            speed[i, (head_m - reach <= X) & (head_m > X)] = 20.0
     return speed
 
 
@@ -29,7 +29,9 @@ def test_a_growing_queue_has_its_head_tail_duration_speed_and_delay():
     (region,) = find_regions(speed, X, T, density_veh_km_lane=density, lanes=2)
     assert region.head_m == 20000.0
     assert region.tail_min_m == pytest.approx(10000.0, abs=BIN)
-    assert region.start_min == 60 and region.end_min == 180 and region.duration_min == 120
+    assert region.start_min == 60
+    assert region.end_min == 180
+    assert region.duration_min == 120
     assert region.extent_max_m == pytest.approx(10000.0, abs=BIN)
     assert region.tail_speed_km_h == pytest.approx(10.0, rel=0.02)
     assert region.tail_m[0] > region.tail_m[-1]
@@ -50,8 +52,10 @@ def test_lanes_per_bin_weigh_the_delay():
 
 
 def test_two_queues_are_two_regions_and_a_dip_is_none():
-    speed = np.minimum(growing_queue(head_m=20000.0), growing_queue(head_m=8000.0, start=150,
-                                                                      end=250, grow_until=170))
+    speed = np.minimum(
+        growing_queue(head_m=20000.0),
+        growing_queue(head_m=8000.0, start=150, end=250, grow_until=170),
+    )
     speed[10:12, 250:253] = 10.0  # 2 min x 300 m: 0.6 km.min, below the minimum area
     regions = find_regions(speed, X, T)
     assert [r.head_m for r in regions] == [20000.0, 8000.0]
@@ -77,8 +81,7 @@ def test_four_connectivity_does_not_join_cells_touching_at_a_corner():
 
 
 def test_regions_match_by_head_and_only_when_they_overlap_in_time():
-    a = find_regions(np.minimum(growing_queue(20000.0), growing_queue(8000.0, 200, 230, 280)),
-                     X, T)
+    a = find_regions(np.minimum(growing_queue(20000.0), growing_queue(8000.0, 200, 230, 280)), X, T)
     b = find_regions(growing_queue(20600.0), X, T)
     late = find_regions(growing_queue(20000.0, start=200, grow_until=220, end=280), X, T)
     pairs = match_regions(a, b)
@@ -107,8 +110,11 @@ def test_a5_has_morning_queues_at_km_470_7_and_481_3_and_a_midday_one_at_482_487
     morning_heads = [a5.km(r.head_m) for r in a5.regions if r.start_min < 11 * 60]
     assert any(abs(h - 470.7) <= 0.5 for h in morning_heads), morning_heads
     assert any(abs(h - 481.3) <= 0.5 for h in morning_heads), morning_heads
-    midday = [r for r in a5.regions if 11 * 60 <= r.start_min < 14 * 60
-              and 482.0 <= a5.km(r.head_m) <= 487.0]
+    midday = [
+        r
+        for r in a5.regions
+        if 11 * 60 <= r.start_min < 14 * 60 and 482.0 <= a5.km(r.head_m) <= 487.0
+    ]
     assert midday, [(a5.km(r.head_m), r.start_min) for r in a5.regions]
     assert max(r.duration_min for r in midday) >= 90  # 11:15-14:10 in the README
     assert all(r.start_min >= 6 * 60 + 30 and r.end_min <= 14 * 60 + 30 for r in a5.regions)

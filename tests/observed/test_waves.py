@@ -10,10 +10,19 @@ from comparison.analysis.waves import capacity_drops, pair_lag, wave_speeds
 
 
 def region(head_m, tail_m, start, end):
-    return CongestedRegion(head_m=head_m, tail_min_m=tail_m, start_min=start, end_min=end,
-                           duration_min=end - start, extent_max_m=head_m - tail_m,
-                           tail_speed_km_h=np.nan, delay_veh_h=np.nan, area_km_min=0.0,
-                           tail_times_min=(), tail_m=())
+    return CongestedRegion(
+        head_m=head_m,
+        tail_min_m=tail_m,
+        start_min=start,
+        end_min=end,
+        duration_min=end - start,
+        extent_max_m=head_m - tail_m,
+        tail_speed_km_h=np.nan,
+        delay_veh_h=np.nan,
+        area_km_min=0.0,
+        tail_times_min=(),
+        tail_m=(),
+    )
 
 
 def station_waves(positions_m, wave_km_h, seed=0, period=(9.0, 17.0), noise=3.0):
@@ -67,8 +76,13 @@ def test_waves_beyond_the_plausible_range_are_not_taken():
 def test_stations_outside_the_region_are_left_out():
     positions = np.arange(10) * 1000.0
     times, speed = station_waves(positions, 15.0)
-    result = wave_speeds(positions, times, speed, [region(4000.0, 1000.0, 20, 220)],
-                         names=[f"D{i}" for i in range(10)])
+    result = wave_speeds(
+        positions,
+        times,
+        speed,
+        [region(4000.0, 1000.0, 20, 220)],
+        names=[f"D{i}" for i in range(10)],
+    )
     assert set(result.pairs["upstream"]) <= {"D1", "D2", "D3"}
     assert set(result.pairs["downstream"]) <= {"D2", "D3", "D4"}
 
@@ -79,8 +93,9 @@ def test_capacity_drop_is_the_best_quarter_hour_before_minus_the_discharge():
     flow[60:75, 2] = 4000.0  # 15 min at capacity before the breakdown
     flow[100:200, 2] = 3400.0  # the queue's discharge
     flow[100:200, 1] = 1000.0  # inside the queue
-    (drop,) = capacity_drops([0.0, 5000.0, 10000.0], t, flow,
-                             [region(9000.0, 2000.0, 100, 200)], names=["A", "B", "C"])
+    (drop,) = capacity_drops(
+        [0.0, 5000.0, 10000.0], t, flow, [region(9000.0, 2000.0, 100, 200)], names=["A", "B", "C"]
+    )
     assert drop.station == "C"
     assert drop.capacity_veh_h == pytest.approx(4000.0)
     assert drop.discharge_veh_h == pytest.approx(3400.0)
@@ -89,8 +104,9 @@ def test_capacity_drop_is_the_best_quarter_hour_before_minus_the_discharge():
 
 
 def test_real_congested_waves_move_upstream_at_about_15_km_h(real):
-    result = wave_speeds(real.positions_m, real.times_min, real.speed, real.regions,
-                         names=real.names)
+    result = wave_speeds(
+        real.positions_m, real.times_min, real.speed, real.regions, names=real.names
+    )
     # The README's medians over neighbouring stations (integer lags, the whole window).
     readme = {"A9South_1998_10_29": 14.3, "A5S_2001_06_11": 16.5}[real.name]
     assert result.n_pairs >= 13
@@ -102,8 +118,9 @@ def test_real_congested_waves_move_upstream_at_about_15_km_h(real):
 
 
 def test_real_queues_discharge_below_the_flow_before_the_breakdown(real):
-    drops = capacity_drops(real.positions_m, real.times_min, real.flow, real.regions,
-                           names=real.names)
+    drops = capacity_drops(
+        real.positions_m, real.times_min, real.flow, real.regions, names=real.names
+    )
     main = max(drops, key=lambda d: real.regions[d.region].area_km_min)
     # The largest jam of each road discharges below the best flow before it broke down
     # (the capacity drop; motorways show some 5-30 %, more where an incident narrows it).
