@@ -15,7 +15,7 @@ from mchca.ca import kernel as _kernel
 from mchca.ca.model import ModelParams
 from mchca.ca.ring import ring_state
 from mchca.ca.toll import calibrate_q_out
-from mchca.topology.schema import EXAMPLE_TOPOLOGY, packaged_topology_path
+from mchca.topology.load import EXAMPLE_TOPOLOGY, packaged_topology_path
 
 RING_CELLS = 100_000
 RING_STEPS = 2_000

@@ -44,6 +44,7 @@ if TYPE_CHECKING:
     from mchca.ca.model import ModelParams, RoadLayout, Simulation
     from mchca.ca.ring import fundamental_diagram, ring_flow, write_fd
     from mchca.ca.study import run_study, run_study_columns
+    from mchca.ca.timeline import event_timeline
     from mchca.errors import (
         MchcaError,
         OptionError,
@@ -53,6 +54,7 @@ if TYPE_CHECKING:
         SumoError,
         TopologyError,
     )
+    from mchca.figures.boxes import event_boxes
     from mchca.figures.plots import (
         PAPER_DETECTORS,
         density_figure,
@@ -62,18 +64,19 @@ if TYPE_CHECKING:
         spacetime_figure,
     )
     from mchca.figures.schematic import schematic_figure
-    from mchca.record.output import (
-        DETECTOR_COLUMNS,
-        check_output_dir,
-        package_versions,
-        publish_dir,
-        read_csv_file,
-        read_detectors_csv,
-        scratch_beside,
-        staged_files,
-        write_json,
+    from mchca.record.codec import read_csv_file, write_json
+    from mchca.record.detectors import DETECTOR_COLUMNS, read_detectors_csv
+    from mchca.record.names import (
+        DETECTORS_FILE,
+        METADATA_FILE,
+        REPORT_HTML,
+        SPACETIME_BIN_M,
+        SPACETIME_FILE,
+        SPACETIME_INTERVAL_S,
+        SUMMARY_JSON,
     )
     from mchca.record.run import RunMetadata, RunRecord, SpaceTime, read_run
+    from mchca.record.staging import check_output_dir, publish_dir, scratch_beside, staged_files
     from mchca.record.travel import (
         ENTRANCE,
         ROAD_END,
@@ -83,15 +86,8 @@ if TYPE_CHECKING:
         run_metrics,
         travel_times_table,
     )
-    from mchca.topology.events import (
-        LaneClosure,
-        RampClosure,
-        SpeedLimit,
-        event_boxes,
-        event_steps,
-        event_timeline,
-        ramp_index,
-    )
+    from mchca.record.versions import package_versions
+    from mchca.topology.events import LaneClosure, RampClosure, SpeedLimit, event_steps, ramp_index
     from mchca.topology.expectations import (
         TOLERANCE_MIN,
         EventQueueClears,
@@ -105,18 +101,15 @@ if TYPE_CHECKING:
         VariantFree,
         VariantJamRemains,
     )
-    from mchca.topology.schema import (
-        SHORT_WARMUP_TRAVERSALS,
-        Topology,
+    from mchca.topology.feasibility import check_sumo_twin, sumo_gate_rate, sumo_toll_fault
+    from mchca.topology.load import (
         apply_overrides,
-        check_sumo_twin,
         load_topology,
         parse_value,
         read_topology_dict,
-        sumo_gate_rate,
-        sumo_toll_fault,
         topology_from_dict,
     )
+    from mchca.topology.schema import SHORT_WARMUP_TRAVERSALS, Topology
     from mchca.topology.summary import topology_summary
     from mchca.topology.variants import (
         VARIANTS,
@@ -152,6 +145,8 @@ _MODULE_OF = {
     # mchca.ca.study
     "run_study": "ca.study",
     "run_study_columns": "ca.study",
+    # mchca.ca.timeline
+    "event_timeline": "ca.timeline",
     # mchca.errors
     "MchcaError": "errors",
     "OptionError": "errors",
@@ -160,6 +155,8 @@ _MODULE_OF = {
     "RunDirError": "errors",
     "SumoError": "errors",
     "TopologyError": "errors",
+    # mchca.figures.boxes
+    "event_boxes": "figures.boxes",
     # mchca.figures.plots
     "PAPER_DETECTORS": "figures.plots",
     "density_figure": "figures.plots",
@@ -169,21 +166,30 @@ _MODULE_OF = {
     "spacetime_figure": "figures.plots",
     # mchca.figures.schematic
     "schematic_figure": "figures.schematic",
-    # mchca.record.output
-    "DETECTOR_COLUMNS": "record.output",
-    "check_output_dir": "record.output",
-    "package_versions": "record.output",
-    "publish_dir": "record.output",
-    "read_csv_file": "record.output",
-    "read_detectors_csv": "record.output",
-    "scratch_beside": "record.output",
-    "staged_files": "record.output",
-    "write_json": "record.output",
+    # mchca.record.codec
+    "read_csv_file": "record.codec",
+    "write_json": "record.codec",
+    # mchca.record.detectors
+    "DETECTOR_COLUMNS": "record.detectors",
+    "read_detectors_csv": "record.detectors",
+    # mchca.record.names
+    "DETECTORS_FILE": "record.names",
+    "METADATA_FILE": "record.names",
+    "REPORT_HTML": "record.names",
+    "SPACETIME_BIN_M": "record.names",
+    "SPACETIME_FILE": "record.names",
+    "SPACETIME_INTERVAL_S": "record.names",
+    "SUMMARY_JSON": "record.names",
     # mchca.record.run
     "read_run": "record.run",
     "RunMetadata": "record.run",
     "RunRecord": "record.run",
     "SpaceTime": "record.run",
+    # mchca.record.staging
+    "check_output_dir": "record.staging",
+    "publish_dir": "record.staging",
+    "scratch_beside": "record.staging",
+    "staged_files": "record.staging",
     # mchca.record.travel
     "ENTRANCE": "record.travel",
     "ROAD_END": "record.travel",
@@ -192,10 +198,10 @@ _MODULE_OF = {
     "read_travel_times": "record.travel",
     "run_metrics": "record.travel",
     "travel_times_table": "record.travel",
+    # mchca.record.versions
+    "package_versions": "record.versions",
     # mchca.topology.events
-    "event_boxes": "topology.events",
     "event_steps": "topology.events",
-    "event_timeline": "topology.events",
     "LaneClosure": "topology.events",
     "ramp_index": "topology.events",
     "RampClosure": "topology.events",
@@ -212,17 +218,19 @@ _MODULE_OF = {
     "RiseReaches": "topology.expectations",
     "VariantFree": "topology.expectations",
     "VariantJamRemains": "topology.expectations",
+    # mchca.topology.feasibility
+    "check_sumo_twin": "topology.feasibility",
+    "sumo_gate_rate": "topology.feasibility",
+    "sumo_toll_fault": "topology.feasibility",
+    # mchca.topology.load
+    "apply_overrides": "topology.load",
+    "load_topology": "topology.load",
+    "parse_value": "topology.load",
+    "read_topology_dict": "topology.load",
+    "topology_from_dict": "topology.load",
     # mchca.topology.schema
     "SHORT_WARMUP_TRAVERSALS": "topology.schema",
-    "apply_overrides": "topology.schema",
-    "check_sumo_twin": "topology.schema",
-    "load_topology": "topology.schema",
-    "parse_value": "topology.schema",
-    "read_topology_dict": "topology.schema",
-    "sumo_gate_rate": "topology.schema",
-    "sumo_toll_fault": "topology.schema",
     "Topology": "topology.schema",
-    "topology_from_dict": "topology.schema",
     # mchca.topology.summary
     "topology_summary": "topology.summary",
     # mchca.topology.variants
@@ -281,6 +289,8 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     # mchca.ca.study
     "run_study",
     "run_study_columns",
+    # mchca.ca.timeline
+    "event_timeline",
     # mchca.errors
     "MchcaError",
     "OptionError",
@@ -289,6 +299,8 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "RunDirError",
     "SumoError",
     "TopologyError",
+    # mchca.figures.boxes
+    "event_boxes",
     # mchca.figures.plots
     "PAPER_DETECTORS",
     "density_figure",
@@ -298,21 +310,30 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "spacetime_figure",
     # mchca.figures.schematic
     "schematic_figure",
-    # mchca.record.output
-    "DETECTOR_COLUMNS",
-    "check_output_dir",
-    "package_versions",
-    "publish_dir",
+    # mchca.record.codec
     "read_csv_file",
-    "read_detectors_csv",
-    "scratch_beside",
-    "staged_files",
     "write_json",
+    # mchca.record.detectors
+    "DETECTOR_COLUMNS",
+    "read_detectors_csv",
+    # mchca.record.names
+    "DETECTORS_FILE",
+    "METADATA_FILE",
+    "REPORT_HTML",
+    "SPACETIME_BIN_M",
+    "SPACETIME_FILE",
+    "SPACETIME_INTERVAL_S",
+    "SUMMARY_JSON",
     # mchca.record.run
     "read_run",
     "RunMetadata",
     "RunRecord",
     "SpaceTime",
+    # mchca.record.staging
+    "check_output_dir",
+    "publish_dir",
+    "scratch_beside",
+    "staged_files",
     # mchca.record.travel
     "ENTRANCE",
     "ROAD_END",
@@ -321,10 +342,10 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "read_travel_times",
     "run_metrics",
     "travel_times_table",
+    # mchca.record.versions
+    "package_versions",
     # mchca.topology.events
-    "event_boxes",
     "event_steps",
-    "event_timeline",
     "LaneClosure",
     "ramp_index",
     "RampClosure",
@@ -341,17 +362,19 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "RiseReaches",
     "VariantFree",
     "VariantJamRemains",
-    # mchca.topology.schema
-    "SHORT_WARMUP_TRAVERSALS",
-    "apply_overrides",
+    # mchca.topology.feasibility
     "check_sumo_twin",
+    "sumo_gate_rate",
+    "sumo_toll_fault",
+    # mchca.topology.load
+    "apply_overrides",
     "load_topology",
     "parse_value",
     "read_topology_dict",
-    "sumo_gate_rate",
-    "sumo_toll_fault",
-    "Topology",
     "topology_from_dict",
+    # mchca.topology.schema
+    "SHORT_WARMUP_TRAVERSALS",
+    "Topology",
     # mchca.topology.summary
     "topology_summary",
     # mchca.topology.variants

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
-from mchca.record.output import DETECTOR_COLUMNS
+from mchca.record.detectors import DETECTOR_COLUMNS
 from mchca.record.run import RunMetadata, RunRecord, SpaceTime
 
 if TYPE_CHECKING:

@@ -23,15 +23,13 @@ from conftest import SMALL_TOLL_TOML
 
 from mchca import TopologyError, load_topology
 from mchca.cli.main import main
-from mchca.topology.schema import (
+from mchca.record.names import SPACETIME_BIN_M, SPACETIME_INTERVAL_S
+from mchca.topology.feasibility import SUMO_ONLY, check_sumo_twin
+from mchca.topology.fields import (
     MAX_DETECTOR_ROWS,
     MAX_ROAD_M,
     MAX_SCHEDULE_MIN,
     MAX_SPACETIME_VALUES,
-    SPACETIME_BIN_M,
-    SPACETIME_INTERVAL_S,
-    SUMO_ONLY,
-    check_sumo_twin,
 )
 
 if TYPE_CHECKING:
@@ -821,7 +819,7 @@ def test_sumo_only_fault_is_marked_and_accepted_by_the_ca(case, edits, entry, fr
 
 
 def test_the_packaged_topologies_suit_the_sumo_twin():
-    from mchca.topology.schema import EXAMPLE_TOPOLOGY, packaged_topology_path  # noqa: PLC0415
+    from mchca.topology.load import EXAMPLE_TOPOLOGY, packaged_topology_path  # noqa: PLC0415
 
     load_topology(sumo_twin=True)
     load_topology(packaged_topology_path(EXAMPLE_TOPOLOGY), sumo_twin=True)

@@ -20,7 +20,7 @@ from comparison.judging.claims import (
 )
 from mchca import load_topology, run_study, topology_from_dict
 from mchca.topology.expectations import KINDS
-from mchca.topology.schema import read_topology_dict
+from mchca.topology.load import read_topology_dict
 
 TODAYS_CLAIMS = (
     "D1 / D2 never jam under Table 1",

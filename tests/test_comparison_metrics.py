@@ -11,7 +11,7 @@ from synthetic import queue_table
 
 from comparison import align, analyse, best_lag, geh, hourly_flows, rmse, theil_u
 from comparison.analysis.align import Source, check_table
-from mchca.record.output import DETECTOR_COLUMNS
+from mchca.record.detectors import DETECTOR_COLUMNS
 
 
 def test_geh_by_hand():

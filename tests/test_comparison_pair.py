@@ -13,7 +13,7 @@ from comparison import pair_topology, run_pair
 from mchca import load_topology
 from mchca.ca.study import run_study
 from mchca.cli.main import main
-from mchca.topology.schema import packaged_topology_path
+from mchca.topology.load import packaged_topology_path
 
 EXAMPLE = packaged_topology_path("example_toll.toml")
 SHORT_EXAMPLE = {

@@ -18,7 +18,7 @@ from comparison.observed.pems import (
 )
 from mchca import OptionError, load_topology
 from mchca.cli.main import main
-from mchca.topology.schema import packaged_topology_path
+from mchca.topology.load import packaged_topology_path
 from mchca.units import MILE_M
 
 LANES = 3

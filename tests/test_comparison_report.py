@@ -19,7 +19,7 @@ from comparison.analysis.align import Source, check_table
 from comparison.report.pair import build_sections, shockwave_table
 from mchca import OptionError, load_topology, topology_from_dict
 from mchca.cli.main import main
-from mchca.topology.schema import packaged_topology_path
+from mchca.topology.load import packaged_topology_path
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -16,7 +16,7 @@ from mchca import (
     topology_from_dict,
 )
 from mchca.topology.expectations import VARIANT_NEEDS
-from mchca.topology.schema import packaged_topology_path, read_topology_dict
+from mchca.topology.load import packaged_topology_path, read_topology_dict
 
 
 def test_no_toll_removes_the_booth_and_keeps_the_road():

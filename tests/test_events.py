@@ -15,18 +15,13 @@ from comparison.analysis.align import align
 from comparison.analysis.jams import JamCriteria, detector_jams, find_queues, main_queue
 from comparison.analysis.shockwave import MeasuredFront, queue_checks
 from mchca import RoadLayout, TopologyError, topology_from_dict
+from mchca.ca.timeline import cell_range, event_timeline
+from mchca.figures.boxes import event_boxes
 from mchca.figures.plots import spacetime_figure
 from mchca.figures.schematic import schematic_figure
 from mchca.record.run import SpaceTime
-from mchca.topology.events import (
-    LaneClosure,
-    RampClosure,
-    SpeedLimit,
-    cell_range,
-    event_boxes,
-    event_timeline,
-)
-from mchca.topology.schema import apply_overrides, read_topology_dict
+from mchca.topology.events import LaneClosure, RampClosure, SpeedLimit
+from mchca.topology.load import apply_overrides, read_topology_dict
 from mchca.topology.summary import topology_summary
 from mchca.topology.variants import apply_variant
 from mchca.units import CELL_M, km_h_to_cells_per_step, min_to_steps

@@ -12,8 +12,8 @@ from conftest import CLOSURE, UPSTREAM, closure_road
 
 from mchca import ModelParams, RoadLayout, Simulation, run_study
 from mchca.ca.study import _Recorder
+from mchca.ca.timeline import event_timeline
 from mchca.record.travel import TRAVEL_CSV
-from mchca.topology.events import event_timeline
 from mchca.units import min_to_steps, veh_h_to_veh_per_step
 
 ON_CLOSED = {"kind": "ramp_closure", "ramp": "in", "start_min": 2.0, "end_min": 8.0}

@@ -11,7 +11,7 @@ from conftest import SMALL_TOLL_TOML, write_topology
 from mchca import TopologyError, load_topology, topology_from_dict
 from mchca.cli.main import main
 from mchca.topology.expectations import KINDS, NeverJams
-from mchca.topology.schema import packaged_topology_path, read_topology_dict
+from mchca.topology.load import packaged_topology_path, read_topology_dict
 
 ONE_OF_EACH = """
 [[expectations]]

@@ -11,7 +11,8 @@ import pandas as pd
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mchca.record.output import _VERSIONED, package_versions, write_csv
+from mchca.record.codec import write_csv
+from mchca.record.versions import _VERSIONED, package_versions
 
 if TYPE_CHECKING:
     from pathlib import Path

@@ -28,8 +28,8 @@ from mchca import (
     topology_from_dict,
 )
 from mchca.ca.study import run_study_columns
-from mchca.record.output import PARTIAL_MARK, publish_dir
-from mchca.record.run import DETECTORS_FILE, METADATA_FILE, SPACETIME_FILE
+from mchca.record.names import DETECTORS_FILE, METADATA_FILE, SPACETIME_FILE
+from mchca.record.staging import PARTIAL_MARK, publish_dir
 from mchca.record.travel import TRAVEL_CSV
 from sumo_net import run_sumo_study
 

@@ -6,7 +6,7 @@ import matplotlib.pyplot as plt
 
 from mchca import load_topology
 from mchca.figures.schematic import draw_schematic, main, schematic_figure, write_layout_png
-from mchca.topology.schema import packaged_topology_path
+from mchca.topology.load import packaged_topology_path
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

@@ -11,8 +11,8 @@ import pytest
 from conftest import SMALL_TOLL_TOML
 
 from mchca import DETECTOR_COLUMNS, OptionError, read_run, run_study, topology_from_dict
-from mchca.record.output import read_detectors_csv
-from mchca.topology.schema import load_topology, packaged_topology_path
+from mchca.record.detectors import read_detectors_csv
+from mchca.topology.load import load_topology, packaged_topology_path
 
 
 def small_topology(**changes):

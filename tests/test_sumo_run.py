@@ -13,8 +13,8 @@ import pytest
 
 from mchca import OptionError, OutputError, topology_from_dict
 from mchca.cli.main import main
-from mchca.record.output import DETECTOR_COLUMNS
-from mchca.topology.schema import packaged_topology_path
+from mchca.record.detectors import DETECTOR_COLUMNS
+from mchca.topology.load import packaged_topology_path
 from sumo_net import run_sumo_study
 
 RUN_KEYS = {

@@ -6,7 +6,7 @@ import pytest
 from conftest import SMALL_TOLL_TOML, write_topology
 
 from mchca import Topology, TopologyError, load_topology, topology_from_dict
-from mchca.topology.schema import EXAMPLE_TOPOLOGY, apply_overrides, packaged_topology_path
+from mchca.topology.load import EXAMPLE_TOPOLOGY, apply_overrides, packaged_topology_path
 
 
 def small() -> dict:

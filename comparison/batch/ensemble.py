@@ -45,6 +45,8 @@ from comparison.judging.claims import HOLDS as CLAIM_HOLDS
 from comparison.judging.claims import NOT_APPLICABLE, NOT_MEASURABLE, SourceView, evaluate
 from comparison.studies.pair import pair_topology
 from mchca import (
+    REPORT_HTML,
+    SUMMARY_JSON,
     TRAVEL_CSV,
     MchcaError,
     OptionError,
@@ -78,8 +80,6 @@ RUN_DIR_MODE = 0o755
 INPUTS_JSON = "inputs.json"
 ENSEMBLE_CSV = "ensemble.csv"
 BANDS_CSV = "bands.csv"
-SUMMARY_JSON = "summary.json"
-REPORT_HTML = "report.html"
 
 BAND_QUANTILES = (0.05, 0.5, 0.95)
 """The band of every distribution: 5th percentile, median, 95th percentile."""

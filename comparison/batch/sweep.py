@@ -31,14 +31,20 @@ from comparison.batch.ensemble import (
     failures,
     run_tasks,
 )
-from mchca import OptionError, package_versions, parse_value, staged_files, write_json
+from mchca import (
+    REPORT_HTML,
+    SUMMARY_JSON,
+    OptionError,
+    package_versions,
+    parse_value,
+    staged_files,
+    write_json,
+)
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
 
 SWEEP_CSV = "sweep.csv"
-SUMMARY_JSON = "summary.json"
-REPORT_HTML = "report.html"
 
 SWEEP_OUTCOMES = (
     "total_delay_veh_h",

@@ -39,6 +39,8 @@ from comparison.judging.claims import AS_GIVEN, FAILS, HOLDS, NOT_APPLICABLE, NO
 from comparison.studies.capacity import FD_FIGURE, capacities_parts
 from mchca import (
     PAPER_DETECTORS,
+    REPORT_HTML,
+    SUMMARY_JSON,
     TOLERANCE_MIN,
     SpaceTime,
     density_figure,
@@ -62,10 +64,8 @@ if TYPE_CHECKING:
     from comparison.analysis.jams import Queue
     from mchca import Topology
 
-REPORT_HTML = "report.html"
 REPORT_MD = "report.md"
 COMPARISON_CSV = "comparison.csv"
-SUMMARY_JSON = "summary.json"
 FIGURES_DIR = "figures"
 
 FIGURE_WIDTH_IN = 11.0

@@ -35,7 +35,6 @@ from mchca import (
     apply_overrides,
     apply_variant,
     check_output_dir,
-    check_sumo_twin,
     describe_variant,
     load_topology,
     publish_dir,
@@ -60,8 +59,7 @@ def pair_topology(
     data = apply_overrides(data, overrides, source)
     data = apply_variant(data, variant)
     where = f"{source} (variant {variant})" if variant else source
-    topology = topology_from_dict(data, where)
-    check_sumo_twin(topology, where)
+    topology = topology_from_dict(data, where, sumo_twin=True)
     note: dict[str, Any] = {"variant": variant, "warmup_steps": topology.warmup_steps}
     shorter = topology.short_warmup_steps
     if (

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 
 from mchca import units
-from mchca.topology.schema import topology_from_dict
+from mchca.topology.load import topology_from_dict
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Sequence

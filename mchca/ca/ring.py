@@ -18,7 +18,9 @@ from mchca import units
 from mchca.ca import kernel as _kernel
 from mchca.ca.model import FAST, ModelParams
 from mchca.errors import OptionError
-from mchca.record.output import package_versions, publish_dir, write_json
+from mchca.record.codec import write_json
+from mchca.record.staging import publish_dir
+from mchca.record.versions import package_versions
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence

@@ -14,9 +14,11 @@ import numpy as np
 from mchca import units
 from mchca.ca import kernel as _kernel
 from mchca.ca.model import ModelParams, RoadLayout, Simulation
+from mchca.ca.timeline import event_timeline
 from mchca.ca.toll import CALIBRATION_SEED, calibrate_q_out
 from mchca.errors import OptionError, TopologyError
-from mchca.record.output import package_versions, progress_bar
+from mchca.record.names import SPACETIME_BIN_M, SPACETIME_INTERVAL_S
+from mchca.record.progress import progress_bar
 from mchca.record.run import ColumnRecord, RunMetadata, RunRecord, SpaceTime, encode_npz_soon
 from mchca.record.travel import (
     TRAVEL_CSV,
@@ -24,19 +26,16 @@ from mchca.record.travel import (
     run_metrics,
     travel_times_columns,
 )
-from mchca.topology.events import describe_event, event_timeline
+from mchca.record.versions import package_versions
+from mchca.topology.events import describe_event
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
 
-    from mchca.record.output import ProgressBar
-    from mchca.topology.events import RoadState
+    from mchca.ca.timeline import RoadState
+    from mchca.record.progress import ProgressBar
     from mchca.topology.schema import Topology
 
-SPACETIME_BIN_M = 100.0
-"""Space-time grid: bin length (m)."""
-SPACETIME_INTERVAL_S = 60.0
-"""Space-time grid: interval (s)."""
 PROGRESS_CHUNK_STEPS = 2_000
 """Warm-up steps between progress-bar updates."""
 

@@ -19,9 +19,9 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
 from mchca.errors import OptionError
-from mchca.record.output import staged_files
+from mchca.figures.boxes import EventBox, event_boxes
 from mchca.record.run import SpaceTime, read_run
-from mchca.topology.events import EventBox, event_boxes
+from mchca.record.staging import staged_files
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence

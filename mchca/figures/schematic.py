@@ -18,13 +18,16 @@ from typing import TYPE_CHECKING
 from matplotlib.figure import Figure
 from matplotlib.patches import FancyArrowPatch, Rectangle
 
-from mchca.topology.events import LaneClosure, RampClosure, event_boxes, ramp_index
-from mchca.topology.schema import Ramp, Topology, load_topology
+from mchca.figures.boxes import event_boxes
+from mchca.topology.events import LaneClosure, RampClosure, ramp_index
+from mchca.topology.load import load_topology
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
     from matplotlib.axes import Axes
+
+    from mchca.topology.schema import Ramp, Topology
 
 LANE_HEIGHT = 1.0
 """Height of one lane in the drawing (axis units)."""

@@ -13,7 +13,7 @@ calls :meth:`RunRecord.write`; every consumer (plots, the comparison, ensembles)
   written as CSV with their checksums in ``run.json`` and read back by :func:`read_run`;
 - attachments a producer adds (SUMO's input and output files in ``sumo/``).
 
-Writing is staged (:func:`mchca.record.output.publish_dir`): the directory appears whole or not
+Writing is staged (:func:`mchca.record.staging.publish_dir`): the directory appears whole or not
 at all, and an existing one is replaced whole only when asked.
 """
 
@@ -33,37 +33,29 @@ import numpy as np
 import numpy.typing as npt
 
 from mchca.errors import MchcaError, RunDirError
-from mchca.record.output import (
+from mchca.record.codec import TABLE_FLOAT_FORMAT, read_csv_file, write_csv, write_json
+from mchca.record.detectors import (
     DETECTOR_COLUMNS,
-    TABLE_FLOAT_FORMAT,
     check_detector_table,
-    publish_dir,
-    read_csv_file,
     read_detectors_csv,
-    write_csv,
     write_detectors_csv,
-    write_json,
 )
-from mchca.topology.schema import Topology, topology_from_dict
+from mchca.record.names import DETECTORS_FILE, METADATA_FILE, SPACETIME_BIN_M, SPACETIME_FILE
+from mchca.record.staging import publish_dir
+from mchca.topology.load import topology_from_dict
 
 if TYPE_CHECKING:
     from collections.abc import Iterator
 
     import pandas as pd
 
-    from mchca.record.output import Table
+    from mchca.record.codec import Table
+    from mchca.topology.schema import Topology
 
 FloatArray = npt.NDArray[np.floating[Any]]
 
 RECORD_VERSION: Final = 1
 """Format version of a run directory, stored in ``run.json`` as ``record_version``."""
-
-DETECTORS_FILE: Final = "detectors.csv"
-SPACETIME_FILE: Final = "spacetime.npz"
-METADATA_FILE: Final = "run.json"
-
-SOURCES: Final = ("ca", "sumo", "synthetic")
-"""Producers of run directories (``observed`` data are bare CSV files, not records)."""
 
 _SPACETIME_REQUIRED = ("position_m", "t_start_min", "density_veh_km_lane", "speed_km_h")
 _SPACETIME_LANES = ("lane_density_veh_km", "lane_speed_km_h")
@@ -101,8 +93,8 @@ class SpaceTime:
 
     @property
     def bin_m(self) -> float:
-        """Bin length (m); 100 for a single bin."""
-        return _step(self.position_m, 100.0)
+        """Bin length (m); the recorded runs' own for a single bin."""
+        return _step(self.position_m, SPACETIME_BIN_M)
 
     def arrays(self) -> dict[str, FloatArray]:
         """The arrays by name, as stored in ``spacetime.npz`` (absent lane arrays left out)."""

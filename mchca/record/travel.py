@@ -30,7 +30,7 @@ import numpy as np
 
 from mchca import units
 from mchca.errors import OptionError
-from mchca.record.output import TABLE_FLOAT_FORMAT, read_csv_file, write_csv
+from mchca.record.codec import TABLE_FLOAT_FORMAT, read_csv_file, write_csv
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence

@@ -4,46 +4,25 @@ An event lives in the topology file's ``[[events]]`` list, keyed by ``kind``. Ti
 minutes from the start of the first demand period (the warm-up never has events),
 positions metres from the entrance, lanes numbered from the right (0 = rightmost).
 
-:func:`event_timeline` turns the events into what the CA needs, in pure numpy: the sorted
-steps at which the road changes and, from each, the closed cells of every lane, the cell
-speed limits and which ramps are open. Nothing here runs a model or touches a file.
+Here are the events' schema and their checks against the rest of the topology; the CA's
+road timeline is :mod:`mchca.ca.timeline`, the figures' boxes :mod:`mchca.figures.boxes`.
 """
 
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Annotated, Literal
 
-import numpy as np
-from pydantic import BaseModel, ConfigDict, Discriminator, Field, Strict, Tag, model_validator
+from pydantic import Discriminator, Field, Strict, Tag, model_validator
 
 from mchca import units
+from mchca.topology.fields import POSITION_TOLERANCE_M, Frozen, Int, Number
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
-
-    from mchca.ca.model import RoadLayout
     from mchca.topology.schema import Topology
 
-FAR = 1 << 40
-""""No obstacle ahead" in an obstacle array (the kernel's own FAR)."""
 
-_EPS_M = 1e-6
-"""Tolerance on positions (m) when comparing ranges with sections and the road."""
-
-
-class _Frozen(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-Number = Annotated[float, Strict()]
-"""A number: a whole number is fine, strings and booleans are not (nor inf, nan)."""
-Whole = Annotated[int, Strict()]
-"""A whole number (floats, strings and booleans are refused)."""
-
-
-class _Timed(_Frozen):
+class _Timed(Frozen):
     """What every event has: an optional name and its time window (min)."""
 
     name: Annotated[str, Strict()] = ""
@@ -90,7 +69,7 @@ class LaneClosure(_Ranged):
     """
 
     kind: Literal["lane_closure"]
-    lanes: Annotated[tuple[Annotated[Whole, Field(ge=0)], ...], Field(min_length=1)]
+    lanes: Annotated[tuple[Annotated[Int, Field(ge=0)], ...], Field(min_length=1)]
 
     @model_validator(mode="after")
     def _distinct_lanes(self) -> LaneClosure:
@@ -202,11 +181,11 @@ def _check_range(topology: Topology, event: LaneClosure | SpeedLimit, entry: str
     if event.to_m - event.from_m < units.CELL_M:
         msg = f"{entry}.to_m: the range is shorter than one cell ({units.CELL_M:g} m)"
         raise ValueError(msg)
-    if event.to_m > length + _EPS_M:
+    if event.to_m > length + POSITION_TOLERANCE_M:
         msg = f"{entry}.to_m: {event.to_m:g} m is past the road end ({length:g} m)"
         raise ValueError(msg)
     plaza = topology.toll_plaza
-    if plaza is not None and event.to_m > plaza.start_m + _EPS_M:
+    if plaza is not None and event.to_m > plaza.start_m + POSITION_TOLERANCE_M:
         msg = (
             f"{entry}.to_m: the event reaches into the toll plaza (from {plaza.start_m:g} m); "
             "events must end before it"
@@ -219,7 +198,8 @@ def _sections_over(topology: Topology, event: _Ranged) -> list[tuple[int, int]]:
     return [
         (k, s.lanes)
         for k, s in enumerate(topology.sections)
-        if s.start_m < event.to_m - _EPS_M and s.end_m > event.from_m + _EPS_M
+        if s.start_m < event.to_m - POSITION_TOLERANCE_M
+        and s.end_m > event.from_m + POSITION_TOLERANCE_M
     ]
 
 
@@ -237,8 +217,8 @@ def _check_closed_lanes(topology: Topology, event: LaneClosure, entry: str) -> N
             end = ramp.position_m + ramp.length_m
             if (
                 ramp.lane in event.lanes
-                and event.from_m < end - _EPS_M
-                and ramp.position_m < event.to_m - _EPS_M
+                and event.from_m < end - POSITION_TOLERANCE_M
+                and ramp.position_m < event.to_m - POSITION_TOLERANCE_M
             ):
                 msg = (
                     f"{entry}.lanes: closing lane {ramp.lane} over {kind}[{r}] "
@@ -318,135 +298,9 @@ def _check_one_lane_open(topology: Topology) -> None:
                 raise ValueError(msg)
 
 
-# -- the CA's event timeline ------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class RoadState:
-    """The road from one change step on: what the CA kernel must use until the next one.
-
-    ``step`` counts steps from the start of the first demand period.
-    """
-
-    step: int
-    closed: np.ndarray
-    """closed[l, x] = 1 where lane l is closed at cell x, shape (lanes, cells), int64."""
-    vlimit: np.ndarray
-    """Speed limit of each cell in force (cells/step), the layout's where no event acts."""
-    on_ramp_open: np.ndarray
-    """1 for each on-ramp that is open (layout order), 0 while it is closed."""
-    off_ramp_open: np.ndarray
-    """1 for each off-ramp that is open, 0 while it is closed."""
-    active: tuple[int, ...]
-    """Indices (in ``topology.events``) of the events in force."""
-
-    def lane_ok(self, layout: RoadLayout) -> np.ndarray:
-        """The layout's ``lane_ok`` with the closed cells taken out (no one stands there)."""
-        ok: np.ndarray = layout.lane_ok() * (1 - self.closed)
-        return ok
-
-    def obstacle_next(self, layout: RoadLayout) -> np.ndarray:
-        """The layout's ``obstacle_next`` with the first cell of every closed stretch added.
-
-        out[l, x] is the first obstacle cell >= x on lane l (FAR if none), shape
-        (lanes, cells + 2): a closure is a standing obstacle at its upstream end, like a
-        lane end. A vehicle inside a closed stretch (there when it began) reads the entry
-        at x + 1 and so sees no obstacle behind it: it drives on out.
-        """
-        out: np.ndarray = np.minimum(layout.obstacle_next(), closure_obstacles(self.closed))
-        return out
-
-
-def closure_obstacles(closed: np.ndarray) -> np.ndarray:
-    """First cell >= x of a closed stretch on each lane (FAR if none), shape (lanes, cells + 2).
-
-    A closed stretch begins where a closed cell follows an open one (or the entrance).
-    """
-    lanes, cells = closed.shape
-    before = np.zeros_like(closed)
-    before[:, 1:] = closed[:, :-1]
-    starts = (closed == 1) & (before == 0)
-    index = np.where(starts, np.arange(cells)[None, :], FAR)
-    out = np.full((lanes, cells + 2), FAR, np.int64)
-    out[:, :cells] = np.minimum.accumulate(index[:, ::-1], axis=1)[:, ::-1]
-    return out
-
-
-def cell_range(from_m: float, to_m: float, cells: int) -> tuple[int, int]:
-    """Cells [a, b) of the range [from_m, to_m): its ends rounded to the nearest cell edge.
-
-    Ranges that touch in metres never share a cell; a range at least one cell long gets
-    at least one cell.
-    """
-    half = 0.5 * units.CELL_M
-    a = units.m_to_cell(from_m + half)
-    b = max(a + 1, units.m_to_cell(to_m + half))
-    return min(a, cells - 1), min(b, cells)
-
-
 def event_steps(event: _Timed) -> tuple[int, int]:
     """[first step, end step) of an event, in steps from the schedule start."""
     return units.min_to_steps(event.start_min), units.min_to_steps(event.end_min)
-
-
-@dataclass(frozen=True)
-class EventTimeline:
-    """The road's states in order of their first step; ``states[0]`` starts at step 0."""
-
-    states: tuple[RoadState, ...]
-
-    @property
-    def change_steps(self) -> tuple[int, ...]:
-        """Steps (from the schedule start) at which the road changes; 0 first."""
-        return tuple(s.step for s in self.states)
-
-    def state_at(self, step: int) -> RoadState:
-        """The state in force at ``step``."""
-        index = int(np.searchsorted(self.change_steps, step, side="right")) - 1
-        return self.states[max(index, 0)]
-
-    def next_change(self, step: int) -> int | None:
-        """The first change step after ``step``; None when the road no longer changes."""
-        steps = self.change_steps
-        index = int(np.searchsorted(steps, step, side="right"))
-        return steps[index] if index < len(steps) else None
-
-
-def event_timeline(topology: Topology, layout: RoadLayout) -> EventTimeline:
-    """The road's states over the schedule, one from step 0 and one per change step.
-
-    Each closure closes the cells of its range (:func:`cell_range`) on its lanes, each
-    limit caps its cells at ``floor(limit / 27 km/h)`` cells/step (never above the
-    layout's own limit), each ramp closure shuts its ramp. A state is built only at steps where
-    some event starts or ends, and two events that change at one step give one state.
-    """
-    windows = [event_steps(e) for e in topology.events]
-    steps = sorted({0} | {s for w in windows for s in w})
-    states = [_state(topology, layout, step, windows) for step in steps]
-    return EventTimeline(tuple(states))
-
-
-def _state(
-    topology: Topology, layout: RoadLayout, step: int, windows: Sequence[tuple[int, int]]
-) -> RoadState:
-    closed = np.zeros((layout.lanes, layout.cells), np.int64)
-    vlimit = layout.vlimit.copy()
-    on_open = np.ones(layout.on_ramps.shape[0], np.int64)
-    off_open = np.ones(layout.off_ramps.shape[0], np.int64)
-    active = tuple(i for i, (s, e) in enumerate(windows) if s <= step < e)
-    for i in active:
-        event = topology.events[i]
-        if isinstance(event, RampClosure):
-            side, index = ramp_index(topology, event, f"events[{i}]")
-            (on_open if side == "on" else off_open)[index] = 0
-            continue
-        a, b = cell_range(event.from_m, event.to_m, layout.cells)
-        if isinstance(event, LaneClosure):
-            closed[list(event.lanes), a:b] = 1
-        else:
-            limit = units.km_h_to_cells_per_step(event.speed_limit_km_h)
-            vlimit[a:b] = np.minimum(vlimit[a:b], limit)
-    return RoadState(step, closed, vlimit, on_open, off_open, active)
 
 
 def describe_event(event: LaneClosure | SpeedLimit | RampClosure) -> str:
@@ -463,44 +317,3 @@ def describe_event(event: LaneClosure | SpeedLimit | RampClosure) -> str:
         side = f"{event.ramp_type}-ramp" if event.ramp_type else "ramp"
         what = f"{side} {event.ramp!r} closed"
     return f"{event.kind}: {what}, {when}{name}"
-
-
-@dataclass(frozen=True)
-class EventBox:
-    """An event as a box in space (m) and time (min), for figures."""
-
-    from_m: float
-    to_m: float
-    start_min: float
-    end_min: float
-    kind: str
-    label: str
-
-
-def event_boxes(topology: Topology | None) -> tuple[EventBox, ...]:
-    """One box per event of ``topology`` (none without one); a ramp's covers its stretch."""
-    if topology is None:
-        return ()
-    boxes = []
-    for event in topology.events:
-        if isinstance(event, RampClosure):
-            side, index = ramp_index(topology, event)
-            ramp = (topology.on_ramps if side == "on" else topology.off_ramps)[index]
-            span = ramp.position_m, ramp.position_m + ramp.length_m
-            label = f"{side}-ramp {ramp.id} closed"
-        elif isinstance(event, LaneClosure):
-            span = event.from_m, event.to_m
-            label = "lane " + ", ".join(str(lane) for lane in event.lanes) + " closed"
-        else:
-            span = event.from_m, event.to_m
-            label = f"{event.speed_limit_km_h:g} km/h"
-        if event.name:
-            label = f"{event.name}: {label}"
-        boxes.append(EventBox(*span, event.start_min, event.end_min, event.kind, label))
-    return tuple(boxes)
-
-
-def is_closed(state: RoadState, lane: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Element-wise: is (lane, x) a closed cell in ``state``? For per-step invariant checks."""
-    result: np.ndarray = state.closed[np.asarray(lane), np.asarray(x)] == 1
-    return result

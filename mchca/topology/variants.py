@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 from mchca.errors import MchcaError, OptionError
 from mchca.topology.expectations import VARIANT_NEEDS, variant_fault
-from mchca.topology.schema import topology_from_dict
+from mchca.topology.load import topology_from_dict
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping

@@ -21,6 +21,7 @@ import pandas as pd
 from tqdm import tqdm
 
 from mchca import (
+    SPACETIME_BIN_M,
     TRAVEL_CSV,
     OptionError,
     RunMetadata,
@@ -64,9 +65,6 @@ if TYPE_CHECKING:
     from types import ModuleType
 
     from mchca import Topology
-
-SPACETIME_BIN_M = 100.0
-"""Space bin of ``spacetime.npz`` (m)."""
 
 SPACETIME_STEP_S = 60
 """Time bin of ``spacetime.npz`` (s); one FCD snapshot in the middle of each."""
