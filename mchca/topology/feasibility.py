@@ -27,8 +27,21 @@ SUMO_CAPACITY_TOLERANCE = 1e-3
 SUMO_ONLY = " (SUMO twin only; the CA accepts it)"
 """Ends the message of every fault that only the SUMO twin refuses."""
 
-_FIT_FOR_THE_TWIN: weakref.WeakSet[Topology] = weakref.WeakSet()
-"""Topologies that passed :func:`check_sumo_twin` (by content: an equal one has passed)."""
+_FIT_FOR_THE_TWIN: dict[int, weakref.ref[Topology]] = {}
+"""The topologies that passed :func:`check_sumo_twin`, by identity, while they live.
+
+By identity, not content: hashing a topology costs as much as checking it.
+"""
+
+
+def _passed(topology: Topology) -> bool:
+    known = _FIT_FOR_THE_TWIN.get(id(topology))
+    return known is not None and known() is topology
+
+
+def _remember(topology: Topology) -> None:
+    key = id(topology)
+    _FIT_FOR_THE_TWIN[key] = weakref.ref(topology, lambda _gone: _FIT_FOR_THE_TWIN.pop(key, None))
 
 
 def sumo_gate_rate(capacity_veh_h: float, booths: int) -> Fraction | None:
@@ -113,10 +126,10 @@ def check_sumo_twin(topology: Topology, source: str = "<topology>") -> None:
 
     A topology that has passed once (loaded with ``sumo_twin=True``) is not checked again.
     """
-    if topology in _FIT_FOR_THE_TWIN:
+    if _passed(topology):
         return
     faults = sumo_twin_faults(topology)
     if faults:
         entry, message = faults[0]
         raise TopologyError(source, entry, message + SUMO_ONLY)
-    _FIT_FOR_THE_TWIN.add(topology)
+    _remember(topology)

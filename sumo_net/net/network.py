@@ -174,7 +174,7 @@ def toll_gate(capacity_veh_h: float, booths: int) -> TollGate:
     """Build the static gate program whose capacity is ``capacity_veh_h`` (veh/h, all booths).
 
     Releases per second per booth lane, rho = capacity / (3600 booths), is approximated by
-    a fraction k / C with whole seconds C <= 3600 (:func:`mchca.topology.schema.sumo_gate_rate`);
+    a fraction k / C with whole seconds C <= 3600 (:func:`mchca.sumo_gate_rate`);
     each release takes 2 s (green and yellow), so rho may be at most 1/2 (1800 veh/h per
     booth). The topology's SUMO-twin check refuses what cannot be matched, with this
     function's message.
@@ -215,7 +215,7 @@ def _section_speed_m_s(topology: Topology, position_m: float) -> tuple[float, st
 def _aux_stretches(topology: Topology) -> list[tuple[float, float, AuxKind, int]]:
     """List the auxiliary-lane stretches (start m, end m, kind, ramp index), sorted.
 
-    The topology's SUMO-twin check (:func:`mchca.topology.schema.check_sumo_twin`, run by
+    The topology's SUMO-twin check (:func:`mchca.check_sumo_twin`, run by
     :func:`road_layout`) has made sure they are on lane 0, end before the plaza and the
     road end, and do not overlap.
     """
