@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import os
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import pytest
-
-from mchca import topology_from_dict
+from roads import SMALL_TOLL_TOML, write_topology
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
     from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -20,148 +18,6 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 def _private_cache(tmp_path_factory: pytest.TempPathFactory) -> None:
     """The capacity match caches in $XDG_CACHE_HOME: a session's own, not the user's."""
     os.environ["XDG_CACHE_HOME"] = str(tmp_path_factory.mktemp("cache"))
-
-
-SMALL_TOLL_TOML = """
-[road]
-name = "test road"
-length_m = 3000.0
-
-[[sections]]
-start_m = 0.0
-end_m = 1500.0
-lanes = 2
-
-[[sections]]
-start_m = 1500.0
-end_m = 2700.0
-lanes = 1
-
-[[sections]]
-start_m = 2700.0
-end_m = 3000.0
-lanes = 2
-speed_limit_km_h = 81.0
-
-[[on_ramps]]
-id = "in"
-position_m = 600.0
-share = 0.1
-
-[[off_ramps]]
-id = "out"
-position_m = 300.0
-share = 0.05
-
-[toll]
-capacity_veh_h = 1500.0
-booths = 2
-
-[[detectors]]
-id = "A"
-position_m = 150.0
-
-[[detectors]]
-id = "B"
-position_m = 2000.0
-
-[demand]
-warmup = 500
-
-[[demand.periods]]
-duration_min = 10.0
-inflow_veh_h = 900.0
-
-[[demand.periods]]
-duration_min = 10.0
-inflow_veh_h = 1600.0
-"""
-
-
-CLOSURE = {
-    "kind": "lane_closure",
-    "lanes": [1],
-    "from_m": 3000.0,
-    "to_m": 3200.0,
-    "start_min": 5.0,
-    "end_min": 15.0,
-}
-"""The closure road's closure: lane 1 of 2 over 3000-3200 m from 5 to 15 min."""
-UPSTREAM = ("U1", "U2", "U3")
-"""The closure road's detectors 125, 375 and 625 m before its closure at 3000 m."""
-
-
-def closure_road(events: list[dict[str, Any]], expectations: Sequence[dict[str, Any]] = ()) -> Any:
-    """A 4 km two-lane road with a ramp each way, detectors before and after 3000 m, and
-    ``events``: 15 min at 3600 veh/h (what one lane cannot carry), then 20 at 1000."""
-    length = 4000.0
-    upstream = [2875.0, 2625.0, 2375.0]
-    return topology_from_dict(
-        {
-            "road": {"name": "CA closure", "length_m": length},
-            "sections": [{"start_m": 0.0, "end_m": length, "lanes": 2}],
-            "on_ramps": [{"id": "in", "position_m": 500.0, "share": 0.05}],
-            "off_ramps": [{"id": "out", "position_m": 2000.0, "share": 0.05}],
-            "detection": {"interval_s": 60.0},
-            "detectors": [
-                *({"id": i, "position_m": x} for i, x in zip(UPSTREAM, upstream, strict=True)),
-                {"id": "DOWN", "position_m": 3600.0},
-            ],
-            "demand": {
-                "warmup": 300,
-                "periods": [
-                    {"duration_min": 15.0, "inflow_veh_h": 3600.0},
-                    {"duration_min": 20.0, "inflow_veh_h": 1000.0},
-                ],
-            },
-            "events": events,
-            "expectations": list(expectations),
-        }
-    )
-
-
-LONG_CLOSURE = {
-    "kind": "lane_closure",
-    "name": "crash",
-    "lanes": [1],
-    "from_m": 4000.0,
-    "to_m": 4200.0,
-    "start_min": 5.0,
-    "end_min": 20.0,
-}
-"""The 5 km closure road's closure: lane 1 of 2 over 4.0-4.2 km from 5 to 20 min."""
-
-
-def long_closure_road(peak_veh_h: float) -> Any:
-    """Two lanes, 5 km, detectors every 250 m, :data:`LONG_CLOSURE`; 25 min at
-    ``peak_veh_h`` (more than one lane carries), then 15 min at 1200 veh/h."""
-    length = 5000.0
-    return topology_from_dict(
-        {
-            "road": {"name": "closure test", "length_m": length},
-            "sections": [{"start_m": 0.0, "end_m": length, "lanes": 2}],
-            "detection": {"interval_s": 60.0},
-            "detectors": [
-                {"id": f"D{k:02d}", "position_m": float(x)}
-                for k, x in enumerate(range(250, 4800, 250))
-            ],
-            "demand": {
-                "warmup": 300,
-                "periods": [
-                    {"duration_min": 25.0, "inflow_veh_h": peak_veh_h},
-                    {"duration_min": 15.0, "inflow_veh_h": 1200.0},
-                ],
-            },
-            "events": [LONG_CLOSURE],
-        },
-        "closure test",
-    )
-
-
-def write_topology(directory: Path, text: str, name: str = "topology.toml") -> Path:
-    path = directory / name
-    path.write_text(text, encoding="utf-8")
-    return path
 
 
 @pytest.fixture

@@ -8,7 +8,7 @@ SUMO run for far longer than the whole study. When the topology asks for ``"10L"
 ``--set demand.warmup=...`` is given, the pair gives both models the same shorter warm-up
 of ``SHORT_WARMUP_TRAVERSALS`` crossings of the road by a slow vehicle at its top speed
 (rounded up to a whole minute): long enough for the first period's flow to fill the road
-and settle (tests/test_comparison_pair.py checks it), short enough for ``make demo``.
+and settle (tests/comparison/studies/test_pair.py checks it), short enough for ``make demo``.
 """
 
 from __future__ import annotations

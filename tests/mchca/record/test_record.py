@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import SMALL_TOLL_TOML, write_topology
+from roads import SMALL_TOLL_TOML, write_topology
 from synthetic import queue_table, synthetic_record
 
 from mchca import (

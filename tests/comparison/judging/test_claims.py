@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import CLOSURE, closure_road
+from roads import CLOSURE, closure_road
 from synthetic import queue_table
 
 from comparison import JamCriteria, analyse

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 import pytest
-from conftest import SMALL_TOLL_TOML
+from roads import DATA, SMALL_TOLL_TOML
 
 from mchca import load_topology
 from mchca.cli.main import main
@@ -27,7 +27,7 @@ pytest.importorskip("sumo_net")
 from sumo_net.net.demand import LITERAL_TWIN
 from sumo_net.run.calibrate import STEP_S, capacity_match
 
-LANE_DROP = Path(__file__).parent / "data" / "lane_drop.toml"
+LANE_DROP = DATA / "lane_drop.toml"
 ISSUE_COLUMNS = "bottleneck,kind,position_m,lanes_before,lanes_after,model,discharge_veh_h,discharge_veh_h_lane,stderr_veh_h"
 UPSTREAM_DETECTOR = "D4"
 DROP_M = 4000.0

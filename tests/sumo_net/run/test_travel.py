@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
-from conftest import SMALL_TOLL_TOML
+from roads import SMALL_TOLL_TOML
 
 from mchca import topology_from_dict
 from mchca.record.travel import TRAVEL_COLUMNS, free_flow_table, read_travel_times

@@ -6,7 +6,7 @@ from __future__ import annotations
 import copy
 
 import pytest
-from conftest import SMALL_TOLL_TOML, write_topology
+from roads import SMALL_TOLL_TOML, write_topology
 
 from mchca import TopologyError, load_topology, topology_from_dict
 from mchca.cli.main import main

@@ -6,9 +6,9 @@ import tomllib
 
 import numpy as np
 import pytest
-from conftest import SMALL_TOLL_TOML
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from roads import SMALL_TOLL_TOML
 
 from mchca import ModelParams, RoadLayout, Simulation, topology_from_dict
 from mchca.ca.study import toll_q_out

@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
-from conftest import LONG_CLOSURE, long_closure_road
+from roads import LONG_CLOSURE, long_closure_road
 
 from comparison.analysis.align import align
 from comparison.analysis.jams import JamCriteria, detector_jams, find_queues, main_queue

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import CLOSURE, UPSTREAM, closure_road
+from roads import CLOSURE, UPSTREAM, closure_road
 
 from mchca import ModelParams, RoadLayout, Simulation, run_study
 from mchca.ca.study import _Recorder

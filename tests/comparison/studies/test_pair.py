@@ -7,7 +7,7 @@ import json
 
 import pandas as pd
 import pytest
-from test_comparison_report import REQUIRED_COLUMNS, check_report
+from report_checks import REQUIRED_COLUMNS, check_report
 
 from comparison import pair_topology, run_pair
 from mchca import load_topology

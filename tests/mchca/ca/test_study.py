@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import SMALL_TOLL_TOML
+from roads import SMALL_TOLL_TOML
 
 from mchca import DETECTOR_COLUMNS, OptionError, read_run, run_study, topology_from_dict
 from mchca.record.detectors import read_detectors_csv

@@ -8,7 +8,7 @@ import tomllib
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import SMALL_TOLL_TOML
+from roads import SMALL_TOLL_TOML
 
 from mchca import topology_from_dict
 from mchca.record.travel import (

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
+from roads import DATA
 
 from mchca import load_topology, units
 from mchca.ca.capacity import (
@@ -22,7 +23,10 @@ from mchca.ca.capacity import (
 )
 from mchca.ca.study import run_study
 
-LANE_DROP = Path(__file__).parent / "data" / "lane_drop.toml"
+if TYPE_CHECKING:
+    from pathlib import Path
+
+LANE_DROP = DATA / "lane_drop.toml"
 
 
 def test_default_topology_bottlenecks_are_found_in_order() -> None:

@@ -6,7 +6,7 @@ import tomllib
 
 import numpy as np
 import pytest
-from conftest import SMALL_TOLL_TOML
+from roads import SMALL_TOLL_TOML
 
 from mchca import ModelParams, RoadLayout, load_topology, topology_from_dict
 from mchca.ca import toll as _toll

@@ -3,7 +3,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from conftest import SMALL_TOLL_TOML, write_topology
+from roads import SMALL_TOLL_TOML, write_topology
 
 from mchca import Topology, TopologyError, load_topology, topology_from_dict
 from mchca.topology.load import EXAMPLE_TOPOLOGY, apply_overrides, packaged_topology_path
@@ -162,7 +162,7 @@ def test_topology_is_immutable(small_toll_file: Path):
 
 
 def test_the_documented_example_is_a_valid_topology():
-    text = (Path(__file__).parent.parent / "docs" / "topology.md").read_text()
+    text = (Path(__file__).resolve().parents[3] / "docs" / "topology.md").read_text()
     block = re.search(r"```toml\n(.*?)```", text, re.DOTALL)
     assert block is not None
     topo = topology_from_dict(tomllib.loads(block.group(1)), "docs/topology.md")

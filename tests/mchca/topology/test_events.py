@@ -8,8 +8,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import LONG_CLOSURE, long_closure_road
 from matplotlib.patches import Rectangle
+from roads import LONG_CLOSURE, long_closure_road
 
 from comparison.analysis.align import align
 from comparison.analysis.jams import JamCriteria, detector_jams, find_queues, main_queue

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
-from conftest import SMALL_TOLL_TOML
+from roads import SMALL_TOLL_TOML
 
 from mchca import TopologyError, load_topology
 from mchca.cli.main import main

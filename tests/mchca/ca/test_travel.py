@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
-from conftest import SMALL_TOLL_TOML
+from roads import SMALL_TOLL_TOML
 
 from mchca import ModelParams, RoadLayout, Simulation, read_run, run_study, topology_from_dict
 from mchca.ca.study import toll_q_out
