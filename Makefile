@@ -4,7 +4,7 @@ PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed-stamp
 DEMO    ?= results/demo
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test test-fast lint bench clean
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -16,12 +16,17 @@ demo: $(STAMP)
 	$(VENV)/bin/mchca pair --out $(DEMO) --force
 
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest --durations=10
+
+# All but the tests that run SUMO, start a Dask cluster or take long (markers: pyproject.toml).
+test-fast: $(STAMP)
+	$(PY) -m pytest -m "not sumo and not dask and not slow"
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/mypy
+	$(VENV)/bin/lint-imports
 
 bench: $(STAMP)
 	$(PY) benchmarks/ca_throughput.py
