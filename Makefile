@@ -33,4 +33,4 @@ bench: $(STAMP)
 	$(PY) benchmarks/ca_mch.py
 
 clean:
-	rm -rf $(VENV) results .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) results .pytest_cache .mypy_cache .ruff_cache .import_linter_cache .grimp_cache

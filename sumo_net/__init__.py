@@ -21,6 +21,7 @@ from sumo_net.net.network import Layout, TollGate, build_network, road_layout, t
 from sumo_net.run.binaries import sumo_binary
 from sumo_net.run.calibrate import (
     CALIBRATION_SEED,
+    MATCH_CHOICES,
     CapacityMatch,
     cache_dir,
     capacity_match,
@@ -56,6 +57,7 @@ __all__ = [  # noqa: RUF022 - grouped by module
     "cache_dir",
     "capacity_match",
     "CapacityMatch",
+    "MATCH_CHOICES",
     "run_sumo_twin",
     # sumo_net.run.capacity
     "sumo_capacities",

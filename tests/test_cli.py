@@ -145,10 +145,27 @@ def test_fd_rejects_bad_densities(tmp_path: Path):
     assert "--densities" in done.stderr
 
 
-@pytest.mark.parametrize("command", ["run", "fd", "plot", "sumo", "pair", "report", "topology"])
+COMMANDS = ["topology", "run", "fd", "plot", "sumo", "pair", "capacity", "report"]
+
+
+@pytest.mark.parametrize("command", [*COMMANDS, "ensemble", "sweep"])
 def test_every_command_has_help_with_examples(command, capsys):
     parser = build_parser()
     with pytest.raises(SystemExit) as caught:
         parser.parse_args([command, "--help"])
     assert caught.value.code == 0
     assert "examples:" in capsys.readouterr().out
+
+
+def test_the_parser_loads_no_package_but_mchca():
+    """``mchca --help`` and ``mchca run`` stay fast: sumo_net, comparison and pandas load
+    only with a command that uses them (a test in test_record.py runs the whole run)."""
+    code = (
+        "import sys; from mchca.cli.main import build_parser;"
+        "build_parser().parse_args(['run']);"
+        "print(*sorted({name.split('.')[0] for name in sys.modules}))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    loaded = set(done.stdout.split())
+    assert "mchca" in loaded
+    assert loaded.isdisjoint({"sumo_net", "comparison", "pandas", "matplotlib", "dask", "numba"})

@@ -1,11 +1,15 @@
-"""The package layers: the CLI on top, the library below it, and no arrow pointing up.
+"""The package layers: what the import contracts (pyproject.toml, lint-imports) cannot say.
 
-Read from the source with ``ast``, so a new module is checked without being listed.
+The contracts hold the layers themselves: the CLI on top, nothing importing it, comparison
+above sumo_net above the mchca library, the kernel on numpy and numba alone, public names only
+across packages, no import cycles. The checks here read the source with ``ast`` (so a new
+module is checked without being listed) or run it.
 """
 
 from __future__ import annotations
 
 import ast
+import os
 import re
 import subprocess
 import sys
@@ -15,7 +19,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("mchca", "sumo_net", "comparison")
-CLI_MODULES = {"mchca.cli.main", "mchca.__main__"}
 FLAG = re.compile(r"(?<![\w-])--[a-z][a-z0-9-]+")
 
 
@@ -41,25 +44,27 @@ def _imports(tree: ast.Module) -> set[str]:
 
 
 MODULES = _modules()
-LIBRARY = sorted(set(MODULES) - CLI_MODULES)
+LIBRARY = sorted(m for m in MODULES if not m.startswith(("mchca.cli", "mchca.__main__")))
+"""Every module but the command line's."""
 
 
-@pytest.mark.parametrize("module", [m for m in LIBRARY if m.startswith("mchca")])
-def test_mchca_library_imports_neither_sumo_net_nor_comparison(module: str) -> None:
-    upward = sorted(
-        n for n in _imports(MODULES[module]) if n.split(".")[0] in {"sumo_net", "comparison"}
+def test_the_import_contracts_hold() -> None:
+    """``make lint``'s contracts, on this tree, so that ``make test`` holds them too."""
+    pytest.importorskip("importlinter")
+    code = (
+        "import sys; from importlinter.cli import lint_imports;"
+        f"sys.exit(lint_imports({str(ROOT / 'pyproject.toml')!r}, no_cache=True))"
     )
-    assert upward == [], f"{module} imports {upward}"
-
-
-@pytest.mark.parametrize("module", [m for m in LIBRARY if m.startswith("sumo_net")])
-def test_sumo_net_does_not_import_comparison(module: str) -> None:
-    assert not [n for n in _imports(MODULES[module]) if n.startswith("comparison")]
-
-
-@pytest.mark.parametrize("module", LIBRARY)
-def test_no_library_module_imports_the_cli(module: str) -> None:
-    assert not [n for n in _imports(MODULES[module]) if n.startswith("mchca.cli.main")]
+    result = subprocess.run(  # PYTHONPATH: this tree's packages, whatever is installed
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=False,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert " 0 broken" in result.stdout
 
 
 def _message_strings(tree: ast.Module) -> list[str]:
@@ -111,7 +116,7 @@ def test_test_modules_import_siblings_as_plain_pytest_does(path: Path) -> None:
 def test_no_file_points_outside_the_repository() -> None:
     """A clone has no ../shared: code, data and docs cite docs/model.md, never MODEL.md."""
     found = []
-    for pattern in ("mchca/**/*.py", "mchca/data/*.toml", "sumo_net/*.py", "comparison/*.py"):
+    for pattern in ("mchca/**/*.py", "mchca/data/*.toml", "sumo_net/**/*.py", "comparison/**/*.py"):
         found += [p for p in ROOT.glob(pattern) if "MODEL.md" in p.read_text("utf-8")]
     found += [
         p
@@ -127,7 +132,9 @@ def test_every_public_name_of_mchca_is_the_object_its_module_defines() -> None:
     import mchca  # noqa: PLC0415
 
     lazy = mchca._MODULE_OF  # the package's own lazy-import table
-    assert set(mchca.__all__) == set(lazy)
+    assert set(lazy) <= set(mchca.__all__)
+    for name in set(mchca.__all__) - set(lazy):  # a public module, imported with the package
+        assert vars(mchca)[name] is importlib.import_module(f"mchca.{name}"), name
     typed = {  # the names the package imports for type checkers, by module
         f"{node.module}.{alias.name}"
         for node in ast.walk(_modules()["mchca"])
