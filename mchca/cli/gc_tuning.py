@@ -1,9 +1,10 @@
 """Garbage-collector settings of the ``mchca`` process.
 
-Why: a command loads numba, pydantic and its topology (millions of objects) and keeps them
-until the process ends. Python's collector would walk them again and again during the run and
-once more at exit, and find nothing to free: the default ``mchca run`` spent 0.081 s in
-collections, 0.011 s with its loaded objects frozen, and 0.2 s in the collection at exit.
+Why: a command loads numba, pydantic (most commands pandas too) and its topology, millions
+of objects that live until the process ends. Python's collector would walk them again and
+again during the run and once more at exit, to free nothing: the default ``mchca run`` spent
+0.081 s in collections during the run (0.011 s with what it loaded first frozen) and 0.2 s in
+the collection at exit.
 """
 
 from __future__ import annotations
