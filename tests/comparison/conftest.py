@@ -20,7 +20,7 @@ from comparison.observed.reconstruct import Reconstruction, reconstruct, station
 if TYPE_CHECKING:
     import numpy as np
 
-ROOT = Path(__file__).resolve().parents[3]
+ROOT = Path(__file__).resolve().parents[2]
 OBSERVED = ROOT.parent / "shared" / "observed"
 A9 = "A9South_1998_10_29"
 A5 = "A5S_2001_06_11"
