@@ -62,6 +62,7 @@ if TYPE_CHECKING:
         spacetime_figure,
     )
     from mchca.figures.schematic import schematic_figure
+    from mchca.record.metadata import VehicleCounts, run_metadata
     from mchca.record.output import (
         DETECTOR_COLUMNS,
         check_output_dir,
@@ -169,6 +170,9 @@ _MODULE_OF = {
     "spacetime_figure": "figures.plots",
     # mchca.figures.schematic
     "schematic_figure": "figures.schematic",
+    # mchca.record.metadata
+    "run_metadata": "record.metadata",
+    "VehicleCounts": "record.metadata",
     # mchca.record.output
     "DETECTOR_COLUMNS": "record.output",
     "check_output_dir": "record.output",
@@ -298,6 +302,9 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "spacetime_figure",
     # mchca.figures.schematic
     "schematic_figure",
+    # mchca.record.metadata
+    "run_metadata",
+    "VehicleCounts",
     # mchca.record.output
     "DETECTOR_COLUMNS",
     "check_output_dir",

@@ -15,9 +15,10 @@ from sumo_net.net.demand import (
     vehicle_types,
     write_routes,
 )
-from sumo_net.net.detectors import detector_plans, detector_table
+from sumo_net.net.detectors import detector_plans
 from sumo_net.net.events import EventPlan, event_plan
 from sumo_net.net.network import Layout, TollGate, build_network, road_layout, toll_gate
+from sumo_net.output.detectors import detector_table
 from sumo_net.run.binaries import sumo_binary
 from sumo_net.run.calibrate import (
     CALIBRATION_SEED,
@@ -39,7 +40,6 @@ __all__ = [  # noqa: RUF022 - grouped by module
     "write_routes",
     # sumo_net.net.detectors
     "detector_plans",
-    "detector_table",
     # sumo_net.net.events
     "event_plan",
     "EventPlan",
@@ -49,6 +49,8 @@ __all__ = [  # noqa: RUF022 - grouped by module
     "road_layout",
     "toll_gate",
     "TollGate",
+    # sumo_net.output.detectors
+    "detector_table",
     # sumo_net.run.binaries
     "sumo_binary",
     # sumo_net.run.calibrate

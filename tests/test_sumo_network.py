@@ -11,7 +11,7 @@ import sumolib
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mchca import OptionError, SumoError, Topology, TopologyError, topology_from_dict
+from mchca import SumoError, Topology, TopologyError, topology_from_dict
 from sumo_net import build_network, detector_plans, road_layout, sumo_binary, toll_gate
 from sumo_net.net.network import EXIT_EDGE_ID, MAX_EDGE_M, TOLL_TLS_ID
 from sumo_net.run.binaries import run_tool
@@ -212,7 +212,7 @@ def test_gate_capacity_matches_any_topology_capacity(capacity: float, booths: in
 
 
 def test_gate_refuses_more_than_one_release_per_two_seconds() -> None:
-    with pytest.raises(OptionError, match="1800 veh/h per booth"):
+    with pytest.raises(TopologyError, match=r"toll\.capacity_veh_h: .*1800 veh/h per booth"):
         toll_gate(2000.0, 1)
 
 

@@ -14,10 +14,11 @@ import numpy as np
 from mchca import units
 from mchca.ca import kernel as _kernel
 from mchca.ca.model import ModelParams, RoadLayout, Simulation
-from mchca.ca.toll import CALIBRATION_SEED, calibrate_q_out
+from mchca.ca.toll import TOLL_CALIBRATION_SEED, calibrate_q_out
 from mchca.errors import OptionError, TopologyError
-from mchca.record.output import package_versions, progress_bar
-from mchca.record.run import ColumnRecord, RunMetadata, RunRecord, SpaceTime, encode_npz_soon
+from mchca.record.metadata import VehicleCounts, run_metadata
+from mchca.record.output import progress_bar
+from mchca.record.run import ColumnRecord, RunRecord, SpaceTime, encode_npz_soon
 from mchca.record.travel import (
     TRAVEL_CSV,
     ca_trip_columns_from_events,
@@ -30,6 +31,7 @@ if TYPE_CHECKING:
     from collections.abc import Mapping
 
     from mchca.record.output import ProgressBar
+    from mchca.record.run import RunMetadata
     from mchca.topology.events import RoadState
     from mchca.topology.schema import Topology
 
@@ -365,7 +367,7 @@ def _metadata(
             "slow_share": params.slow_share,
             "toll_calibration": "simulated",
             "toll_q_out": q_out,
-            "toll_calibration_seed": CALIBRATION_SEED,
+            "toll_calibration_seed": TOLL_CALIBRATION_SEED,
             "plaza_keep_right": topology.model.plaza_keep_right,
         },
         "cells": sim.layout.cells,
@@ -381,18 +383,8 @@ def _metadata(
         "road_changes": road_changes,
         "travel": travel,
     }
-    return RunMetadata(
-        source="ca",
-        seed=seed if isinstance(seed, int) else None,
-        options=dict(options or {}),
-        topology_name=topology.road.name,
-        topology_sha256=topology.sha256(),
-        topology=topology.model_dump(mode="json"),
-        versions=package_versions(),
-        sim_seconds=total * units.STEP_S,
-        wall_seconds=wall,
+    counts = VehicleCounts(
         vehicle_updates=c("VEHICLE_UPDATES"),
-        warmup_steps=warmup,
         inserted=c("INSERTED_ENTRANCE") + c("INSERTED_RAMPS"),
         exited=c("EXITED_END") + c("EXITED_RAMPS"),
         present_at_end=sim.present,
@@ -405,6 +397,16 @@ def _metadata(
         exited_off_ramps=c("EXITED_RAMPS"),
         backlog_at_end=int(sim.entry_backlog.sum() + sim.on_backlog.sum()),
         dropped=c("DROPPED_ENTRANCE") + c("DROPPED_RAMPS"),
+    )
+    return run_metadata(
+        "ca",
+        topology,
+        seed=seed if isinstance(seed, int) else None,
+        options=options,
+        sim_seconds=total * units.STEP_S,
+        wall_seconds=wall,
+        warmup_steps=warmup,
+        counts=counts,
         toll_outflow_veh_h=saturated if topology.toll is not None else None,
         extras=extras,
     )

@@ -46,7 +46,8 @@ if TYPE_CHECKING:
 CALIBRATION_CELLS = 40
 CALIBRATION_WARMUP = 2_000
 CALIBRATION_STEPS = 100_000
-CALIBRATION_SEED = 20_240_601
+TOLL_CALIBRATION_SEED = 20_240_601
+"""Seed of the booth-lane runs that calibrate the toll's q_out (``toll_calibration_seed``)."""
 CALIBRATION_ROUNDS = 12
 CALIBRATION_TOLERANCE = 0.01
 """Stop within 1 % of the target: about the noise of one 100,000-step measurement."""
@@ -57,7 +58,7 @@ def saturated_outflow_per_lane(
     params: ModelParams,
     vlimit: int,
     steps: int = CALIBRATION_STEPS,
-    seed: int = CALIBRATION_SEED,
+    seed: int = TOLL_CALIBRATION_SEED,
 ) -> float:
     """Measured outflow (veh/h) of one booth lane with a queue always waiting."""
     layout = RoadLayout.uniform(CALIBRATION_CELLS, 1, vlimit)
@@ -84,7 +85,7 @@ def _cache_key(capacity_per_lane_veh_h: float, params: ModelParams, vlimit: int)
         CALIBRATION_CELLS,
         CALIBRATION_WARMUP,
         CALIBRATION_STEPS,
-        CALIBRATION_SEED,
+        TOLL_CALIBRATION_SEED,
         CALIBRATION_ROUNDS,
         CALIBRATION_TOLERANCE,
         np.__version__,
@@ -178,7 +179,7 @@ def plaza_outflow(
     *,
     steps: int = 15_000,
     warmup: int = 3_000,
-    seed: int = CALIBRATION_SEED,
+    seed: int = TOLL_CALIBRATION_SEED,
 ) -> float:
     """Outflow (veh/h) of ``layout`` (a road ending at the toll) fed without limit."""
     queued = dataclasses.replace(params, blocked_inflow="queue")

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from mchca import OptionError, units
+from sumo_net.net.xml import write_xml, xml_number
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -182,10 +183,6 @@ def demand_periods(topology: Topology) -> list[DemandPeriod]:
     return periods
 
 
-def _fmt(value: float) -> str:
-    return f"{value:.10g}"
-
-
 def _routes(root: ET.Element, topology: Topology, layout: Layout) -> None:
     """Add the entrance's route choice (off-ramps by share, else the end), on-ramp routes."""
     off_total = sum(r.share for r in topology.off_ramps)  # <= 1: checked by road_layout
@@ -195,7 +192,7 @@ def _routes(root: ET.Element, topology: Topology, layout: Layout) -> None:
         edges = [*layout.main_route(0, layout.edge_index(ramp.main_edge)), ramp.id]
         choices.append((f"entrance_to_{ramp.id}", edges, topology.off_ramps[ramp.index].share))
     for route_id, edges, probability in choices:
-        attrs = {"id": route_id, "edges": " ".join(edges), "probability": _fmt(probability)}
+        attrs = {"id": route_id, "edges": " ".join(edges), "probability": xml_number(probability)}
         ET.SubElement(routes, "route", attrs)
     for ramp in layout.on_ramps:
         edges = [ramp.id, *layout.main_route(layout.edge_index(ramp.main_edge))]
@@ -244,7 +241,7 @@ def _flows(root: ET.Element, topology: Topology, layout: Layout) -> None:
                 "id": flow_id,
                 "route": route,
                 "departLane": str(lane),
-                "probability": _fmt(probability),
+                "probability": xml_number(probability),
             }
             ET.SubElement(root, "flow", attrs | common)
 
@@ -263,10 +260,8 @@ def write_routes(
     for name, attrs in vehicle_types(topology, car_following, tuning).items():
         if attrs["probability"] <= 0:
             continue
-        values = {k: _fmt(v) if isinstance(v, float) else str(v) for k, v in attrs.items()}
+        values = {k: xml_number(v) if isinstance(v, float) else str(v) for k, v in attrs.items()}
         ET.SubElement(dist, "vType", {"id": name} | values)
     _routes(root, topology, layout)
     _flows(root, topology, layout)
-    ET.indent(root)
-    ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)
-    return path
+    return write_xml(root, path)

@@ -1,8 +1,9 @@
 """The topology's events in the SUMO twin, applied through libsumo at the CA's seconds.
 
 - A lane closure disallows every vehicle class on its lanes of the edges that make up its
-  range (the network is split at every event boundary, :func:`event_split_points`, so the
-  closure covers exactly [from_m, to_m)). Every vehicle then recomputes its preferred lanes
+  range (the network is split at every event boundary,
+  :func:`sumo_net.net.network.event_split_points`, so the closure covers exactly
+  [from_m, to_m)). Every vehicle then recomputes its preferred lanes
   (``vehicle.updateBestLanes``): upstream of the closure the closed lane now leads nowhere,
   so drivers merge before it as before a lane end; a vehicle already inside drives on out.
   At the end the lanes get their permissions back and the vehicles recompute again.
@@ -25,7 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol
 
-from mchca import LaneClosure, RampClosure, SpeedLimit, event_steps, ramp_index, units
+from mchca import LaneClosure, RampClosure, event_steps, ramp_index, units
 
 if TYPE_CHECKING:
     from types import ModuleType
@@ -43,15 +44,6 @@ class RunCounts(Protocol):
 
 _EPS_M = 1e-6
 """Tolerance (m) when matching edges to an event's range."""
-
-
-def event_split_points(topology: Topology) -> set[float]:
-    """Positions (m) where the main road must be split so each event covers whole edges."""
-    points: set[float] = set()
-    for event in topology.events:
-        if isinstance(event, LaneClosure | SpeedLimit):
-            points.update((event.from_m, event.to_m))
-    return points
 
 
 @dataclass(frozen=True)

@@ -27,8 +27,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
-from mchca import OptionError, check_sumo_twin, sumo_gate_rate, sumo_toll_fault, units
-from sumo_net.net.events import event_split_points
+from mchca import (
+    LaneClosure,
+    SpeedLimit,
+    TopologyError,
+    check_sumo_twin,
+    sumo_gate_rate,
+    sumo_toll_fault,
+    units,
+)
+from sumo_net.net.xml import write_xml, xml_number
 from sumo_net.run.binaries import run_tool
 
 if TYPE_CHECKING:
@@ -176,14 +184,13 @@ def toll_gate(capacity_veh_h: float, booths: int) -> TollGate:
     Releases per second per booth lane, rho = capacity / (3600 booths), is approximated by
     a fraction k / C with whole seconds C <= 3600 (:func:`mchca.topology.schema.sumo_gate_rate`);
     each release takes 2 s (green and yellow), so rho may be at most 1/2 (1800 veh/h per
-    booth). The topology's SUMO-twin check refuses what cannot be matched, with this
-    function's message.
+    booth). What cannot be matched is a :class:`~mchca.TopologyError` on
+    ``toll.capacity_veh_h``, as from the topology's SUMO-twin check.
     """
     rate = sumo_gate_rate(capacity_veh_h, booths)
     fault = sumo_toll_fault(capacity_veh_h, booths)
     if rate is None or fault:
-        msg = f"toll.capacity_veh_h: {fault}"
-        raise OptionError(msg)
+        raise TopologyError("<topology>", "toll.capacity_veh_h", fault)
     releases, cycle = rate.numerator, rate.denominator
     red_total = cycle - 2 * releases
     # Spread the red time as evenly as possible over the releases (Bresenham).
@@ -225,6 +232,15 @@ def _aux_stretches(topology: Topology) -> list[tuple[float, float, AuxKind, int]
             end = ramp.position_m + ramp.length_m
             stretches.append((ramp.position_m, end, kind, i))  # type: ignore[arg-type]
     return sorted(stretches)
+
+
+def event_split_points(topology: Topology) -> set[float]:
+    """Positions (m) where the main road must be split so each event covers whole edges."""
+    points: set[float] = set()
+    for event in topology.events:
+        if isinstance(event, LaneClosure | SpeedLimit):
+            points.update((event.from_m, event.to_m))
+    return points
 
 
 def _split_long(points: list[float], max_edge_m: float) -> list[float]:
@@ -304,10 +320,6 @@ def road_layout(topology: Topology, max_edge_m: float = MAX_EDGE_M) -> Layout:
 # -- plain XML -------------------------------------------------------------------------------
 
 
-def _fmt(value: float) -> str:
-    return f"{value:.6g}" if abs(value) < 1e5 else f"{value:.2f}"  # noqa: PLR2004
-
-
 def _node_id(position_m: float) -> str:
     return f"x{position_m:.2f}".rstrip("0").rstrip(".")
 
@@ -337,30 +349,25 @@ def _connections(layout: Layout) -> list[dict[str, str]]:
     return out
 
 
-def _write_xml(root: ET.Element, path: Path) -> None:
-    ET.indent(root)
-    ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)
-
-
 def _nodes_xml(layout: Layout) -> ET.Element:
     """Build the nodes: every main edge boundary (the toll's is a traffic light), ramp ends."""
     nodes = ET.Element("nodes")
     for x in [e.start_m for e in layout.edges] + [layout.road_length_m]:
-        attrs = {"id": _node_id(x), "x": _fmt(x), "y": "0", "type": "priority"}
+        attrs = {"id": _node_id(x), "x": xml_number(x), "y": "0", "type": "priority"}
         if layout.toll is not None and math.isclose(x, layout.road_length_m):
             attrs.update(type="traffic_light", tl=TOLL_TLS_ID)
         ET.SubElement(nodes, "node", attrs)
     end_x = layout.road_length_m + EXIT_EDGE_M
-    ET.SubElement(nodes, "node", {"id": "exit_end", "x": _fmt(end_x), "y": "0"})
+    ET.SubElement(nodes, "node", {"id": "exit_end", "x": xml_number(end_x), "y": "0"})
     edge_start = layout.edge_start_m()
     edge_end = {e.id: e.end_m for e in layout.edges}
     for ramp in layout.on_ramps:
         x = edge_start[ramp.main_edge] - RAMP_EDGE_M
-        attrs = {"id": f"{ramp.id}_start", "x": _fmt(x), "y": _fmt(-RAMP_OFFSET_M)}
+        attrs = {"id": f"{ramp.id}_start", "x": xml_number(x), "y": xml_number(-RAMP_OFFSET_M)}
         ET.SubElement(nodes, "node", attrs)
     for ramp in layout.off_ramps:
         x = edge_end[ramp.main_edge] + RAMP_EDGE_M
-        attrs = {"id": f"{ramp.id}_end", "x": _fmt(x), "y": _fmt(-RAMP_OFFSET_M)}
+        attrs = {"id": f"{ramp.id}_end", "x": xml_number(x), "y": xml_number(-RAMP_OFFSET_M)}
         ET.SubElement(nodes, "node", attrs)
     return nodes
 
@@ -384,8 +391,8 @@ def _edge(
             "from": ends[0],
             "to": ends[1],
             "numLanes": str(lanes),
-            "speed": _fmt(speed_m_s),
-            "length": _fmt(length_m),
+            "speed": xml_number(speed_m_s),
+            "length": xml_number(length_m),
             "priority": "1" if edge_id.startswith(("onramp", "offramp")) else "2",
             "name": name,
         },
@@ -478,7 +485,7 @@ def write_plain_xml(layout: Layout, directory: Path, name: str = "road") -> dict
     files: dict[str, Path] = {}
     for key, (root, suffix) in roots.items():
         files[key] = directory / f"{name}.{suffix}.xml"
-        _write_xml(root, files[key])
+        write_xml(root, files[key])
     return files
 
 

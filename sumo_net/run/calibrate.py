@@ -36,7 +36,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 from mchca import (
     Bottleneck,
@@ -61,7 +61,6 @@ if TYPE_CHECKING:
 
     from mchca import Topology
 
-Match = Literal["capacity", "none"]
 MATCH_CHOICES: tuple[str, ...] = ("capacity", "none")
 
 PROCEDURE_VERSION = 4
@@ -82,8 +81,9 @@ left for the measurement noise, about 1 % on a cut-out)."""
 MAX_RUNS = 5
 """Most SUMO runs of the search."""
 CALIBRATION_SEED = 1
-"""Seed of every calibration run (both models)."""
-MATCHED_KINDS = ("lane_drop", "merge")
+"""Seed of every capacity measurement, the CA's and SUMO's alike: the cut-outs' discharges
+and the fundamental diagrams of the match and of its report (the CA's toll has its own,
+``toll_calibration_seed`` in ``run.json``)."""
 UNREACHED_MARGIN = 0.05
 """A bottleneck whose peak demand stays this far below both models' discharge never
 queues in either: it decides nothing, and is not matched."""
@@ -141,12 +141,7 @@ def _read_cache(path: Path) -> dict[str, Any] | None:
     """The cached record, or None when it is missing, unreadable or malformed."""
     try:
         record = json.loads(path.read_text("utf-8"))
-        tuning = record["tuning"]
-        TwinTuning(
-            step_length_s=float(tuning["step_length_s"]),
-            tau_s=float(tuning["tau_s"]),
-            vtype=tuple((str(k), float(v)) for k, v in dict(tuning["vtype"]).items()),
-        )
+        _tuning_from_record(record)
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
     return record if isinstance(record, dict) else None

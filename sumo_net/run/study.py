@@ -7,7 +7,6 @@ output's time 0 is the start of the schedule.
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 import xml.etree.ElementTree as ET
@@ -16,19 +15,16 @@ from dataclasses import replace as replace_fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-import pandas as pd
 from tqdm import tqdm
 
 from mchca import (
     TRAVEL_CSV,
     OptionError,
-    RunMetadata,
     RunRecord,
-    SpaceTime,
     SumoError,
+    VehicleCounts,
     check_output_dir,
-    package_versions,
+    run_metadata,
     run_metrics,
     scratch_beside,
     travel_times_table,
@@ -45,17 +41,17 @@ from sumo_net.net.demand import (
 )
 from sumo_net.net.detectors import (
     DetectorPlan,
-    GateMeasurement,
     GatePlan,
     detector_plans,
-    detector_table,
-    gate_measurement,
     gate_plan,
-    lane_count_per_bin,
     write_additional,
 )
 from sumo_net.net.events import EventApplier, EventPlan, event_plan
 from sumo_net.net.network import EXIT_EDGE_ID, Layout, build_network, road_layout
+from sumo_net.net.xml import write_xml, xml_number
+from sumo_net.output.detectors import GateMeasurement, detector_table, gate_measurement
+from sumo_net.output.fcd import fcd_options, spacetime
+from sumo_net.output.statistics import STATISTICS_FILE, read_statistics
 from sumo_net.output.trips import TRIPINFO_FILE, read_trips, tripinfo_options
 from sumo_net.run.binaries import ensure_sumo_home, sumo_binary
 
@@ -63,13 +59,7 @@ if TYPE_CHECKING:
     from collections.abc import Callable, Mapping
     from types import ModuleType
 
-    from mchca import Topology
-
-SPACETIME_BIN_M = 100.0
-"""Space bin of ``spacetime.npz`` (m)."""
-
-SPACETIME_STEP_S = 60
-"""Time bin of ``spacetime.npz`` (s); one FCD snapshot in the middle of each."""
+    from mchca import RunMetadata, Topology
 
 PROGRESS_CHUNK_S = 600
 """Simulated seconds between progress-bar updates."""
@@ -102,14 +92,14 @@ def sumo_options(
     """SUMO options that carry the CA's rules (written into the .sumocfg)."""
     overtake_right = "false" if topology.model.overtaking_ban else "true"
     options = [
-        ("step-length", _fmt(step_length_s)),
+        ("step-length", xml_number(step_length_s)),
         ("seed", str(seed)),
         ("time-to-teleport", "-1"),
         ("time-to-teleport.highways", "-1"),
         ("lanechange.overtake-right", overtake_right),
         ("collision.action", "warn"),
         ("precision", "6"),
-        ("statistic-output", f"{OUTPUT_DIR}/statistics.xml"),
+        ("statistic-output", f"{OUTPUT_DIR}/{STATISTICS_FILE}"),
         ("no-step-log", "true"),
         ("duration-log.disable", "true"),
     ]
@@ -117,10 +107,6 @@ def sumo_options(
         options.append(("max-depart-delay", "0"))
     options.extend(tripinfo_options(OUTPUT_DIR))
     return options
-
-
-def _fmt(value: float) -> str:
-    return f"{value:g}"
 
 
 def write_sumo_files(
@@ -164,8 +150,7 @@ def write_sumo_files(
     for key, value in sumo_options(topology, seed, tuning.step_length_s):
         ET.SubElement(processing, key, {"value": value})
     config = target / "road.sumocfg"
-    ET.indent(root)
-    ET.ElementTree(root).write(config, encoding="UTF-8", xml_declaration=True)
+    write_xml(root, config)
     files = SumoFiles(
         target, config, net, routes, additional, layout, plans, gate, begin, schedule_start, end
     )
@@ -220,14 +205,7 @@ def _sumo_command(files: SumoFiles, fcd: Path) -> list[str]:
         str(sumo_binary("sumo")),
         "-c",
         str(files.config),
-        "--fcd-output",
-        str(fcd),
-        "--fcd-output.attributes",
-        "lane,pos,speed",
-        "--device.fcd.begin",
-        str(files.schedule_start_s + SPACETIME_STEP_S // 2),
-        "--device.fcd.period",
-        str(SPACETIME_STEP_S),
+        *fcd_options(fcd, files.schedule_start_s),
         "--no-warnings",
         "true",
     ]
@@ -306,58 +284,30 @@ def _simulate(
     return counters
 
 
-def _statistics(path: Path) -> dict[str, dict[str, float]]:
-    """SUMO's ``--statistic-output`` as {element: {attribute: value}}."""
-    root = ET.parse(path).getroot()  # noqa: S314 - a file SUMO has just written
-    out: dict[str, dict[str, float]] = {}
-    for child in root:
-        values: dict[str, float] = {}
-        for key, raw in child.attrib.items():
-            try:
-                values[key] = float(raw)
-            except ValueError:
-                continue
-        out[child.tag] = values
-    return out
-
-
-def spacetime(fcd: Path, layout: Layout, *, schedule_start_s: int, duration_s: int) -> SpaceTime:
-    """Space-time density and speed, all lanes, from the FCD snapshots (one per minute).
-
-    Density: vehicles in the 100 m bin per km per main lane (vehicles on acceleration and
-    deceleration lanes included); speed: their mean, km/h, NaN in an empty bin.
-    """
-    bins = math.ceil(layout.road_length_m / SPACETIME_BIN_M - 1e-9)
-    steps = math.ceil(duration_s / SPACETIME_STEP_S)
-    counts = np.zeros((steps, bins))
-    speed_sum = np.zeros((steps, bins))
-    if fcd.exists() and fcd.stat().st_size > 0:
-        table = pd.read_csv(fcd, sep=";").dropna(subset=["vehicle_id"])
-        edge = table["vehicle_lane"].astype(str).str.rsplit("_", n=1).str[0]
-        start = edge.map(layout.edge_start_m())
-        keep = start.notna()
-        x = (start[keep] + table.loc[keep, "vehicle_pos"]).to_numpy()
-        t = table.loc[keep, "timestep_time"].to_numpy()
-        v = table.loc[keep, "vehicle_speed"].to_numpy()
-        ti = np.floor((t - schedule_start_s) / SPACETIME_STEP_S).astype(int)
-        bi = np.clip(np.floor(x / SPACETIME_BIN_M).astype(int), 0, bins - 1)
-        ok = (ti >= 0) & (ti < steps)
-        np.add.at(counts, (ti[ok], bi[ok]), 1.0)
-        np.add.at(speed_sum, (ti[ok], bi[ok]), v[ok])
-    lanes = lane_count_per_bin(layout, SPACETIME_BIN_M)
-    widths_km = (
-        np.minimum(SPACETIME_BIN_M, layout.road_length_m - np.arange(bins) * SPACETIME_BIN_M)
-        / 1000.0
-    )
-    with np.errstate(invalid="ignore", divide="ignore"):
-        density = counts / (widths_km * lanes)[None, :]
-        speed = np.where(counts > 0, speed_sum / counts / units.km_h_to_m_s(1.0), np.nan)
-    return SpaceTime(
-        position_m=np.arange(bins) * SPACETIME_BIN_M,
-        t_start_min=np.arange(steps) * units.steps_to_min(SPACETIME_STEP_S),
-        density_veh_km_lane=density,
-        speed_km_h=speed,
-    )
+def _toll_extras(
+    topology: Topology, files: SumoFiles, gate: GateMeasurement | None
+) -> dict[str, Any] | None:
+    """The toll gate's program and what it let through, for ``run.json`` (None: no toll)."""
+    if files.layout.toll is None or files.gate is None or topology.toll is None:
+        return None
+    return {
+        "capacity_veh_h": topology.toll.capacity_veh_h,
+        "gate_capacity_veh_h": files.layout.toll.capacity_veh_h,
+        "booths": files.layout.toll.booths,
+        "releases_per_cycle": files.layout.toll.releases,
+        "cycle_s": files.layout.toll.cycle_s,
+        "green_s": 1,
+        "yellow_s": 1,
+        "window_s": files.gate.window_s,
+        "saturated_windows": gate.saturated_windows if gate else 0,
+        "saturated_outflow_veh_h": gate.saturated_outflow_veh_h if gate else None,
+        "booth_saturated_windows": gate.booth_saturated_windows if gate else 0,
+        "booth_saturated_outflow_veh_h": (gate.booth_saturated_outflow_veh_h if gate else None),
+        "max_window_outflow_veh_h": (
+            units.veh_per_step_to_veh_h(gate.max_window_passed / gate.window_s) if gate else None
+        ),
+        "passed": gate.passed_total if gate else 0,
+    }
 
 
 def _run_json(
@@ -379,29 +329,6 @@ def _run_json(
         "removed_at_closed_on_ramps", 0
     )
     running = int(vehicles.get("running", 0))
-    sim_seconds = files.end_s - files.begin_s
-    toll: dict[str, Any] | None = None
-    if files.layout.toll is not None and files.gate is not None and topology.toll is not None:
-        toll = {
-            "capacity_veh_h": topology.toll.capacity_veh_h,
-            "gate_capacity_veh_h": files.layout.toll.capacity_veh_h,
-            "booths": files.layout.toll.booths,
-            "releases_per_cycle": files.layout.toll.releases,
-            "cycle_s": files.layout.toll.cycle_s,
-            "green_s": 1,
-            "yellow_s": 1,
-            "window_s": files.gate.window_s,
-            "saturated_windows": gate.saturated_windows if gate else 0,
-            "saturated_outflow_veh_h": gate.saturated_outflow_veh_h if gate else None,
-            "booth_saturated_windows": gate.booth_saturated_windows if gate else 0,
-            "booth_saturated_outflow_veh_h": (gate.booth_saturated_outflow_veh_h if gate else None),
-            "max_window_outflow_veh_h": (
-                units.veh_per_step_to_veh_h(gate.max_window_passed / gate.window_s)
-                if gate
-                else None
-            ),
-            "passed": gate.passed_total if gate else 0,
-        }
     sigma = dawdle_sigma(topology.model.R, car_following, tuning.step_length_s)
     extras = {
         "car_following": car_following,
@@ -411,7 +338,7 @@ def _run_json(
         "teleports": int(stats.get("teleports", {}).get("total", 0)),
         "collisions": int(stats.get("safety", {}).get("collisions", 0)),
         "emergency_braking": int(stats.get("safety", {}).get("emergencyBraking", 0)),
-        "toll": toll,
+        "toll": _toll_extras(topology, files, gate),
         "topology_warmup_steps": topology.warmup_steps,
         "vehicle_types": vehicle_types(topology, car_following, tuning),
         "step_length_s": tuning.step_length_s,
@@ -429,18 +356,8 @@ def _run_json(
         "sumo_files": "sumo/road.sumocfg",
         "events": counters.events,
     }
-    return RunMetadata(
-        source="sumo",
-        seed=seed,
-        options=dict(options or {}),
-        topology_name=topology.road.name,
-        topology_sha256=topology.sha256(),
-        topology=topology.model_dump(mode="json"),
-        versions=package_versions(),
-        sim_seconds=sim_seconds,
-        wall_seconds=wall_s,
+    counts = VehicleCounts(
         vehicle_updates=counters.vehicle_updates,
-        warmup_steps=files.schedule_start_s - files.begin_s,
         inserted=inserted,
         exited=inserted - running,
         present_at_end=running,
@@ -451,6 +368,16 @@ def _run_json(
         exited_off_ramps=counters.exited_off_ramps,
         backlog_at_end=counters.backlog_at_end,
         dropped=max(0, int(vehicles.get("loaded", 0)) - inserted - counters.backlog_at_end),
+    )
+    return run_metadata(
+        "sumo",
+        topology,
+        seed=seed,
+        options=options,
+        sim_seconds=files.end_s - files.begin_s,
+        wall_seconds=wall_s,
+        warmup_steps=files.schedule_start_s - files.begin_s,
+        counts=counts,
         toll_outflow_veh_h=gate.saturated_outflow_veh_h if gate else None,
         extras=extras,
     )
@@ -511,7 +438,7 @@ def run_sumo_study(
             duration_s=files.end_s - files.schedule_start_s,
         )
         gate = gate_measurement(files.gate, output) if files.gate is not None else None
-        stats = _statistics(output / "statistics.xml")
+        stats = read_statistics(output / STATISTICS_FILE)
         metadata = _run_json(
             topology,
             files,
