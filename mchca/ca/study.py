@@ -14,12 +14,20 @@ import numpy as np
 from mchca import units
 from mchca.ca import kernel as _kernel
 from mchca.ca.model import ModelParams, RoadLayout, Simulation
+<<<<<<< HEAD
 from mchca.ca.timeline import event_timeline
 from mchca.ca.toll import CALIBRATION_SEED, calibrate_q_out
 from mchca.errors import OptionError, TopologyError
 from mchca.record.names import SPACETIME_BIN_M, SPACETIME_INTERVAL_S
 from mchca.record.progress import progress_bar
 from mchca.record.run import ColumnRecord, RunMetadata, RunRecord, SpaceTime, encode_npz_soon
+=======
+from mchca.ca.toll import TOLL_CALIBRATION_SEED, calibrate_q_out
+from mchca.errors import OptionError, TopologyError
+from mchca.record.metadata import VehicleCounts, run_metadata
+from mchca.record.output import progress_bar
+from mchca.record.run import ColumnRecord, RunRecord, SpaceTime, encode_npz_soon
+>>>>>>> house-sumo
 from mchca.record.travel import (
     TRAVEL_CSV,
     ca_trip_columns_from_events,
@@ -32,8 +40,14 @@ from mchca.topology.events import describe_event
 if TYPE_CHECKING:
     from collections.abc import Mapping
 
+<<<<<<< HEAD
     from mchca.ca.timeline import RoadState
     from mchca.record.progress import ProgressBar
+=======
+    from mchca.record.output import ProgressBar
+    from mchca.record.run import RunMetadata
+    from mchca.topology.events import RoadState
+>>>>>>> house-sumo
     from mchca.topology.schema import Topology
 
 PROGRESS_CHUNK_STEPS = 2_000
@@ -364,7 +378,7 @@ def _metadata(
             "slow_share": params.slow_share,
             "toll_calibration": "simulated",
             "toll_q_out": q_out,
-            "toll_calibration_seed": CALIBRATION_SEED,
+            "toll_calibration_seed": TOLL_CALIBRATION_SEED,
             "plaza_keep_right": topology.model.plaza_keep_right,
         },
         "cells": sim.layout.cells,
@@ -380,18 +394,8 @@ def _metadata(
         "road_changes": road_changes,
         "travel": travel,
     }
-    return RunMetadata(
-        source="ca",
-        seed=seed if isinstance(seed, int) else None,
-        options=dict(options or {}),
-        topology_name=topology.road.name,
-        topology_sha256=topology.sha256(),
-        topology=topology.model_dump(mode="json"),
-        versions=package_versions(),
-        sim_seconds=total * units.STEP_S,
-        wall_seconds=wall,
+    counts = VehicleCounts(
         vehicle_updates=c("VEHICLE_UPDATES"),
-        warmup_steps=warmup,
         inserted=c("INSERTED_ENTRANCE") + c("INSERTED_RAMPS"),
         exited=c("EXITED_END") + c("EXITED_RAMPS"),
         present_at_end=sim.present,
@@ -404,6 +408,16 @@ def _metadata(
         exited_off_ramps=c("EXITED_RAMPS"),
         backlog_at_end=int(sim.entry_backlog.sum() + sim.on_backlog.sum()),
         dropped=c("DROPPED_ENTRANCE") + c("DROPPED_RAMPS"),
+    )
+    return run_metadata(
+        "ca",
+        topology,
+        seed=seed if isinstance(seed, int) else None,
+        options=options,
+        sim_seconds=total * units.STEP_S,
+        wall_seconds=wall,
+        warmup_steps=warmup,
+        counts=counts,
         toll_outflow_veh_h=saturated if topology.toll is not None else None,
         extras=extras,
     )
