@@ -64,9 +64,9 @@ if TYPE_CHECKING:
         spacetime_figure,
     )
     from mchca.figures.schematic import schematic_figure
-<<<<<<< HEAD
     from mchca.record.codec import read_csv_file, write_json
     from mchca.record.detectors import DETECTOR_COLUMNS, read_detectors_csv
+    from mchca.record.metadata import VehicleCounts, run_metadata
     from mchca.record.names import (
         DETECTORS_FILE,
         METADATA_FILE,
@@ -75,19 +75,6 @@ if TYPE_CHECKING:
         SPACETIME_FILE,
         SPACETIME_INTERVAL_S,
         SUMMARY_JSON,
-=======
-    from mchca.record.metadata import VehicleCounts, run_metadata
-    from mchca.record.output import (
-        DETECTOR_COLUMNS,
-        check_output_dir,
-        package_versions,
-        publish_dir,
-        read_csv_file,
-        read_detectors_csv,
-        scratch_beside,
-        staged_files,
-        write_json,
->>>>>>> house-sumo
     )
     from mchca.record.run import RunMetadata, RunRecord, SpaceTime, read_run
     from mchca.record.staging import check_output_dir, publish_dir, scratch_beside, staged_files
@@ -180,7 +167,9 @@ _MODULE_OF = {
     "spacetime_figure": "figures.plots",
     # mchca.figures.schematic
     "schematic_figure": "figures.schematic",
-<<<<<<< HEAD
+    # mchca.record.metadata
+    "run_metadata": "record.metadata",
+    "VehicleCounts": "record.metadata",
     # mchca.record.codec
     "read_csv_file": "record.codec",
     "write_json": "record.codec",
@@ -195,21 +184,6 @@ _MODULE_OF = {
     "SPACETIME_FILE": "record.names",
     "SPACETIME_INTERVAL_S": "record.names",
     "SUMMARY_JSON": "record.names",
-=======
-    # mchca.record.metadata
-    "run_metadata": "record.metadata",
-    "VehicleCounts": "record.metadata",
-    # mchca.record.output
-    "DETECTOR_COLUMNS": "record.output",
-    "check_output_dir": "record.output",
-    "package_versions": "record.output",
-    "publish_dir": "record.output",
-    "read_csv_file": "record.output",
-    "read_detectors_csv": "record.output",
-    "scratch_beside": "record.output",
-    "staged_files": "record.output",
-    "write_json": "record.output",
->>>>>>> house-sumo
     # mchca.record.run
     "read_run": "record.run",
     "RunMetadata": "record.run",
@@ -340,18 +314,10 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "spacetime_figure",
     # mchca.figures.schematic
     "schematic_figure",
-<<<<<<< HEAD
-    # mchca.record.codec
-=======
     # mchca.record.metadata
     "run_metadata",
     "VehicleCounts",
-    # mchca.record.output
-    "DETECTOR_COLUMNS",
-    "check_output_dir",
-    "package_versions",
-    "publish_dir",
->>>>>>> house-sumo
+    # mchca.record.codec
     "read_csv_file",
     "write_json",
     # mchca.record.detectors

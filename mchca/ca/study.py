@@ -14,40 +14,27 @@ import numpy as np
 from mchca import units
 from mchca.ca import kernel as _kernel
 from mchca.ca.model import ModelParams, RoadLayout, Simulation
-<<<<<<< HEAD
 from mchca.ca.timeline import event_timeline
-from mchca.ca.toll import CALIBRATION_SEED, calibrate_q_out
-from mchca.errors import OptionError, TopologyError
-from mchca.record.names import SPACETIME_BIN_M, SPACETIME_INTERVAL_S
-from mchca.record.progress import progress_bar
-from mchca.record.run import ColumnRecord, RunMetadata, RunRecord, SpaceTime, encode_npz_soon
-=======
 from mchca.ca.toll import TOLL_CALIBRATION_SEED, calibrate_q_out
 from mchca.errors import OptionError, TopologyError
 from mchca.record.metadata import VehicleCounts, run_metadata
-from mchca.record.output import progress_bar
+from mchca.record.names import SPACETIME_BIN_M, SPACETIME_INTERVAL_S
+from mchca.record.progress import progress_bar
 from mchca.record.run import ColumnRecord, RunRecord, SpaceTime, encode_npz_soon
->>>>>>> house-sumo
 from mchca.record.travel import (
     TRAVEL_CSV,
     ca_trip_columns_from_events,
     run_metrics,
     travel_times_columns,
 )
-from mchca.record.versions import package_versions
 from mchca.topology.events import describe_event
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
 
-<<<<<<< HEAD
     from mchca.ca.timeline import RoadState
     from mchca.record.progress import ProgressBar
-=======
-    from mchca.record.output import ProgressBar
     from mchca.record.run import RunMetadata
-    from mchca.topology.events import RoadState
->>>>>>> house-sumo
     from mchca.topology.schema import Topology
 
 PROGRESS_CHUNK_STEPS = 2_000

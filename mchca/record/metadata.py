@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
-from mchca.record.output import package_versions
 from mchca.record.run import RunMetadata
+from mchca.record.versions import package_versions
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
