@@ -71,9 +71,7 @@ if TYPE_CHECKING:
         DETECTORS_FILE,
         METADATA_FILE,
         REPORT_HTML,
-        SPACETIME_BIN_M,
         SPACETIME_FILE,
-        SPACETIME_INTERVAL_S,
         SUMMARY_JSON,
     )
     from mchca.record.run import RunMetadata, RunRecord, SpaceTime, read_run
@@ -118,9 +116,18 @@ if TYPE_CHECKING:
         apply_variant,
         describe_variant,
     )
-    from mchca.units import km_h_to_m_s, mph_to_km_h, occupancy_to_veh_km
+    from mchca.units import (
+        SPACETIME_BIN_M,
+        SPACETIME_INTERVAL_S,
+        km_h_to_m_s,
+        mph_to_km_h,
+        occupancy_to_veh_km,
+    )
 
 _MODULE_OF = {
+    # mchca.units (the module itself is public too: ``from mchca import units``)
+    "SPACETIME_BIN_M": "units",
+    "SPACETIME_INTERVAL_S": "units",
     # mchca.ca.capacity
     "Bottleneck": "ca.capacity",
     "ca_capacities": "ca.capacity",
@@ -180,9 +187,7 @@ _MODULE_OF = {
     "DETECTORS_FILE": "record.names",
     "METADATA_FILE": "record.names",
     "REPORT_HTML": "record.names",
-    "SPACETIME_BIN_M": "record.names",
     "SPACETIME_FILE": "record.names",
-    "SPACETIME_INTERVAL_S": "record.names",
     "SUMMARY_JSON": "record.names",
     # mchca.record.run
     "read_run": "record.run",
@@ -268,6 +273,8 @@ def __dir__() -> list[str]:
 
 __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "units",
+    "SPACETIME_BIN_M",
+    "SPACETIME_INTERVAL_S",
     # mchca.ca.capacity
     "Bottleneck",
     "ca_capacities",
@@ -327,9 +334,7 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "DETECTORS_FILE",
     "METADATA_FILE",
     "REPORT_HTML",
-    "SPACETIME_BIN_M",
     "SPACETIME_FILE",
-    "SPACETIME_INTERVAL_S",
     "SUMMARY_JSON",
     # mchca.record.run
     "read_run",

@@ -7,7 +7,7 @@ metres, km/h, veh/h and veh/km/lane. Every conversion in the project goes throug
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, TypeVar
+from typing import TYPE_CHECKING, Final, TypeVar
 
 if TYPE_CHECKING:
     import numpy as np
@@ -108,3 +108,10 @@ def occupancy_to_veh_km(occupancy: Values, effective_length_m: float) -> Values:
     k = occupancy / effective vehicle length (the vehicle plus the detector's own length).
     """
     return occupancy * 1000.0 / effective_length_m
+
+
+# The space-time grid every run records (and the topology's size limit counts).
+SPACETIME_BIN_M: Final = 100.0
+"""Length of a space-time bin (m), for the CA and the SUMO twin alike."""
+SPACETIME_INTERVAL_S: Final = 60.0
+"""Length of a space-time frame (s)."""

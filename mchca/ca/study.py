@@ -18,7 +18,6 @@ from mchca.ca.timeline import event_timeline
 from mchca.ca.toll import TOLL_CALIBRATION_SEED, calibrate_q_out
 from mchca.errors import OptionError, TopologyError
 from mchca.record.metadata import VehicleCounts, run_metadata
-from mchca.record.names import SPACETIME_BIN_M, SPACETIME_INTERVAL_S
 from mchca.record.progress import progress_bar
 from mchca.record.run import ColumnRecord, RunRecord, SpaceTime, encode_npz_soon
 from mchca.record.travel import (
@@ -28,6 +27,7 @@ from mchca.record.travel import (
     travel_times_columns,
 )
 from mchca.topology.events import describe_event
+from mchca.units import SPACETIME_BIN_M, SPACETIME_INTERVAL_S
 
 if TYPE_CHECKING:
     from collections.abc import Mapping

@@ -1,7 +1,6 @@
-"""The names every output directory shares, and the space-time grid of the recorded runs.
+"""The names every output directory shares.
 
 One definition each: the CA, the SUMO twin and the comparison write and read these files,
-and the topology's size limit counts the same grid the runs record.
 """
 
 from __future__ import annotations
@@ -18,8 +17,3 @@ REPORT_HTML: Final = "report.html"
 """The report of a comparison, an ensemble or a sweep."""
 SUMMARY_JSON: Final = "summary.json"
 """The figures of a report, for machines."""
-
-SPACETIME_BIN_M: Final = 100.0
-"""Length of a space-time bin (m), for the CA and the SUMO twin alike."""
-SPACETIME_INTERVAL_S: Final = 60.0
-"""Length of a space-time frame (s)."""

@@ -40,9 +40,10 @@ from mchca.record.detectors import (
     read_detectors_csv,
     write_detectors_csv,
 )
-from mchca.record.names import DETECTORS_FILE, METADATA_FILE, SPACETIME_BIN_M, SPACETIME_FILE
+from mchca.record.names import DETECTORS_FILE, METADATA_FILE, SPACETIME_FILE
 from mchca.record.staging import publish_dir
 from mchca.topology.load import topology_from_dict
+from mchca.units import SPACETIME_BIN_M
 
 if TYPE_CHECKING:
     from collections.abc import Iterator

@@ -12,13 +12,13 @@ import math
 from typing import TYPE_CHECKING
 
 from mchca import units
-from mchca.record.names import SPACETIME_BIN_M, SPACETIME_INTERVAL_S
 from mchca.topology.fields import (
     MAX_DETECTOR_ROWS,
     MAX_SCHEDULE_MIN,
     MAX_SPACETIME_VALUES,
     POSITION_TOLERANCE_M,
 )
+from mchca.units import SPACETIME_BIN_M, SPACETIME_INTERVAL_S
 
 if TYPE_CHECKING:
     from mchca.topology.schema import Ramp, Topology

@@ -23,7 +23,6 @@ from roads import SMALL_TOLL_TOML
 
 from mchca import TopologyError, load_topology
 from mchca.cli.main import main
-from mchca.record.names import SPACETIME_BIN_M, SPACETIME_INTERVAL_S
 from mchca.topology.feasibility import SUMO_ONLY, check_sumo_twin
 from mchca.topology.fields import (
     MAX_DETECTOR_ROWS,
@@ -31,6 +30,7 @@ from mchca.topology.fields import (
     MAX_SCHEDULE_MIN,
     MAX_SPACETIME_VALUES,
 )
+from mchca.units import SPACETIME_BIN_M, SPACETIME_INTERVAL_S
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
