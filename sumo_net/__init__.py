@@ -7,6 +7,7 @@ Public API; the implementation lives in private modules.
 
 from __future__ import annotations
 
+from sumo_net.binaries import sumo_binary
 from sumo_net.net.demand import (
     CAR_FOLLOWING_MODELS,
     LITERAL_TWIN,
@@ -19,7 +20,6 @@ from sumo_net.net.detectors import detector_plans
 from sumo_net.net.events import EventPlan, event_plan
 from sumo_net.net.network import Layout, TollGate, build_network, road_layout, toll_gate
 from sumo_net.output.detectors import detector_table
-from sumo_net.run.binaries import sumo_binary
 from sumo_net.run.calibrate import (
     CALIBRATION_SEED,
     MATCH_CHOICES,
@@ -52,7 +52,7 @@ __all__ = [  # noqa: RUF022 - grouped by module
     "TollGate",
     # sumo_net.output.detectors
     "detector_table",
-    # sumo_net.run.binaries
+    # sumo_net.binaries
     "sumo_binary",
     # sumo_net.run.calibrate
     "CALIBRATION_SEED",

@@ -36,8 +36,8 @@ from mchca import (
     sumo_toll_fault,
     units,
 )
+from sumo_net.binaries import run_tool
 from sumo_net.net.xml import write_xml, xml_number
-from sumo_net.run.binaries import run_tool
 
 if TYPE_CHECKING:
     from mchca import Topology

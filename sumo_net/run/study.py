@@ -30,6 +30,7 @@ from mchca import (
     travel_times_table,
     units,
 )
+from sumo_net.binaries import ensure_sumo_home, sumo_binary
 from sumo_net.net.demand import (
     LITERAL_TWIN,
     TwinTuning,
@@ -53,7 +54,6 @@ from sumo_net.output.detectors import GateMeasurement, detector_table, gate_meas
 from sumo_net.output.fcd import fcd_options, spacetime
 from sumo_net.output.statistics import STATISTICS_FILE, read_statistics
 from sumo_net.output.trips import TRIPINFO_FILE, read_trips, tripinfo_options
-from sumo_net.run.binaries import ensure_sumo_home, sumo_binary
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping

@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 from mchca import SumoError, Topology, TopologyError, topology_from_dict
 from sumo_net import build_network, detector_plans, road_layout, sumo_binary, toll_gate
+from sumo_net.binaries import run_tool
 from sumo_net.net.network import EXIT_EDGE_ID, MAX_EDGE_M, TOLL_TLS_ID
-from sumo_net.run.binaries import run_tool
 
 if TYPE_CHECKING:
     from pathlib import Path
