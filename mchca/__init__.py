@@ -17,13 +17,13 @@ loads matplotlib or the capacity and fundamental-diagram code.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
 
 from mchca import units
 
 # First: sets numba's cache directory before any kernel is compiled or loaded.
 from mchca.ca import jit_cache as _jit_cache  # noqa: F401
+from mchca.lazy import lazy_surface
 
 if TYPE_CHECKING:
     from mchca.ca.capacity import (
@@ -255,24 +255,9 @@ _MODULE_OF = {
 """Public name -> the module (under ``mchca``) that defines it."""
 
 
-def __getattr__(name: str) -> object:
-    """A public name, imported from its module on first use and kept here after."""
-    module = _MODULE_OF.get(name)
-    if module is None:
-        msg = f"module 'mchca' has no attribute {name!r}"
-        raise AttributeError(msg)
-    value = getattr(importlib.import_module(f"mchca.{module}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    """The module's own names and every public one (lazy or not)."""
-    return sorted({*globals(), *__all__})
-
-
 __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "units",
+    "lazy_surface",
     "SPACETIME_BIN_M",
     "SPACETIME_INTERVAL_S",
     # mchca.ca.capacity
@@ -399,3 +384,5 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "mph_to_km_h",
     "occupancy_to_veh_km",
 ]
+
+__getattr__, __dir__ = lazy_surface(__name__, _MODULE_OF, globals(), __all__)

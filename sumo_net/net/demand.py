@@ -108,6 +108,16 @@ class TwinTuning:
 LITERAL_TWIN = TwinTuning()
 """The untuned twin: 1 s step, tau = one step, SUMO's own lane-change defaults."""
 
+MATCH_CHOICES: tuple[str, ...] = ("capacity", "none")
+"""How the twin is tuned: matched to the CA's measured capacities, or left literal."""
+
+
+def check_match(match: str) -> None:
+    """Refuse a tuning choice that is not one of :data:`MATCH_CHOICES`."""
+    if match not in MATCH_CHOICES:
+        msg = f"match {match!r}: choose one of {', '.join(MATCH_CHOICES)}"
+        raise OptionError(msg, option="match")
+
 
 def vehicle_types(
     topology: Topology, car_following: str, tuning: TwinTuning = LITERAL_TWIN

@@ -41,7 +41,6 @@ from typing import TYPE_CHECKING, Any
 from mchca import (
     Bottleneck,
     Discharge,
-    OptionError,
     ca_discharge,
     ca_fundamental_diagram,
     check_output_dir,
@@ -52,7 +51,7 @@ from mchca import (
     peak_demand_veh_h,
     relative_gap,
 )
-from sumo_net.net.demand import LITERAL_TWIN, TwinTuning, check_car_following
+from sumo_net.net.demand import LITERAL_TWIN, TwinTuning, check_car_following, check_match
 from sumo_net.run.capacity import sumo_discharge, sumo_fundamental_diagram
 from sumo_net.run.study import run_sumo_study
 
@@ -60,8 +59,6 @@ if TYPE_CHECKING:
     from collections.abc import Callable, Mapping
 
     from mchca import Topology
-
-MATCH_CHOICES: tuple[str, ...] = ("capacity", "none")
 
 PROCEDURE_VERSION = 4
 """Bumped whenever the procedure below changes, so old cache entries are not reused."""
@@ -404,9 +401,7 @@ def capacity_match(
     The record says whether it came from the cache (``cache``: ``hit``, ``miss``,
     ``unwritable: ...``) and where the cache file is.
     """
-    if match not in MATCH_CHOICES:
-        msg = f"match {match!r}: choose one of {', '.join(MATCH_CHOICES)}"
-        raise OptionError(msg)
+    check_match(match)
     check_car_following(car_following)
     key = cache_key(topology, match, car_following)
     path = cache_dir() / f"capacity-{key[:32]}.json"
@@ -453,9 +448,7 @@ def run_sumo_twin(
     measured only when ``measure`` (the pair's report shows the gap), else left out.
     ``replace``, ``on_progress``: as for :func:`~sumo_net.run_sumo_study`.
     """
-    if match not in MATCH_CHOICES:
-        msg = f"match {match!r}: choose one of {', '.join(MATCH_CHOICES)}"
-        raise OptionError(msg, option="match")
+    check_match(match)
     check_output_dir(out_dir, replace=replace)  # before the calibration's minutes
     tuning, record = LITERAL_TWIN, None
     if match == "capacity" or measure:
