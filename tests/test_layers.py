@@ -132,9 +132,13 @@ def test_every_public_name_of_mchca_is_the_object_its_module_defines() -> None:
     import mchca  # noqa: PLC0415
 
     lazy = mchca._MODULE_OF  # the package's own lazy-import table
-    assert set(lazy) <= set(mchca.__all__)
-    for name in set(mchca.__all__) - set(lazy):  # a public module, imported with the package
-        assert vars(mchca)[name] is importlib.import_module(f"mchca.{name}"), name
+    eager = {  # imported with the package: the units module and the surfaces' helper
+        "units": importlib.import_module("mchca.units"),
+        "lazy_surface": importlib.import_module("mchca.lazy").lazy_surface,
+    }
+    assert set(mchca.__all__) == set(lazy) | set(eager)
+    for name, value in eager.items():
+        assert vars(mchca)[name] is value, name
     typed = {  # the names the package imports for type checkers, by module
         f"{node.module}.{alias.name}"
         for node in ast.walk(_modules()["mchca"])
