@@ -3,7 +3,8 @@
 Align detector tables of the CA, SUMO and observed data, find jam onsets and fronts, score
 the agreement, and write the report.
 
-Public API; the implementation lives in private modules.
+Public API; the implementation lives in private modules. Rooms, each importing only those
+below it: batch > studies > report > judging > analysis > observed.
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ from __future__ import annotations
 from comparison.analysis.align import Aligned, Source, align, load_source
 from comparison.analysis.jams import (
     FrontFit,
-    JamCriteria,
     Queue,
     detector_jams,
     find_queues,
@@ -28,25 +28,27 @@ from comparison.analysis.metrics import (
     theil_u,
 )
 from comparison.analysis.shockwave import ShockwaveCheck, queue_checks, shockwave_rows
-from comparison.batch.ensemble import (
-    EnsembleResult,
-    Expectation,
+from comparison.batch.ensemble import EnsembleResult, run_ensemble
+from comparison.batch.seeds import parse_seeds
+from comparison.batch.sweep import SweepResult, parse_vary, run_sweep
+from comparison.batch.tables import wilson_interval
+from comparison.batch.tasks import check_model
+from comparison.judging.analysis import Analysis, analyse, comparison_table
+from comparison.judging.event_verdicts import queue_clears, queue_forms, tail_reaches
+from comparison.judging.runs import (
+    RunExpectation,
     RunTables,
     TopologyExpectation,
-    check_model,
     default_expectations,
-    parse_seeds,
-    run_ensemble,
-    wilson_interval,
 )
-from comparison.batch.sweep import SweepResult, parse_vary, run_sweep
-from comparison.judging.analysis import Analysis, analyse, comparison_table
-from comparison.judging.claims import claims_table
-from comparison.judging.event_checks import queue_clears, queue_forms, tail_reaches
+from comparison.judging.verdicts import verdicts_table
 from comparison.observed.pems import read_station_map
-from comparison.report.pair import Section, write_report
-from comparison.studies.capacity import capacities_parts, measure_capacities, write_capacities
+from comparison.report.capacity import capacities_parts, write_capacities
+from comparison.report.document import Section
+from comparison.report.pair import write_report
+from comparison.studies.capacity import measure_capacities
 from comparison.studies.pair import pair_topology, report_from_sources, run_pair
+from mchca import JamCriteria
 
 __all__ = [  # noqa: RUF022 - grouped by module
     # comparison.analysis.align
@@ -59,7 +61,6 @@ __all__ = [  # noqa: RUF022 - grouped by module
     "find_queues",
     "fit_front",
     "FrontFit",
-    "JamCriteria",
     "main_queue",
     "Queue",
     # comparison.analysis.metrics
@@ -75,40 +76,48 @@ __all__ = [  # noqa: RUF022 - grouped by module
     "shockwave_rows",
     "ShockwaveCheck",
     # comparison.batch.ensemble
-    "check_model",
-    "default_expectations",
     "EnsembleResult",
-    "Expectation",
-    "parse_seeds",
     "run_ensemble",
-    "RunTables",
-    "TopologyExpectation",
-    "wilson_interval",
+    # comparison.batch.seeds
+    "parse_seeds",
     # comparison.batch.sweep
     "parse_vary",
     "run_sweep",
     "SweepResult",
+    # comparison.batch.tables
+    "wilson_interval",
+    # comparison.batch.tasks
+    "check_model",
     # comparison.judging.analysis
     "analyse",
     "Analysis",
     "comparison_table",
-    # comparison.judging.claims
-    "claims_table",
-    # comparison.judging.event_checks
+    # comparison.judging.event_verdicts
     "queue_clears",
     "queue_forms",
     "tail_reaches",
+    # comparison.judging.runs
+    "default_expectations",
+    "RunExpectation",
+    "RunTables",
+    "TopologyExpectation",
+    # comparison.judging.verdicts
+    "verdicts_table",
     # comparison.observed.pems
     "read_station_map",
-    # comparison.report.pair
+    # comparison.report.capacity
+    "capacities_parts",
+    "write_capacities",
+    # comparison.report.document
     "Section",
+    # comparison.report.pair
     "write_report",
     # comparison.studies.capacity
-    "capacities_parts",
     "measure_capacities",
-    "write_capacities",
     # comparison.studies.pair
     "pair_topology",
     "report_from_sources",
     "run_pair",
+    # mchca (the one jam rule, shared with the run's queue figures)
+    "JamCriteria",
 ]

@@ -62,6 +62,7 @@ if TYPE_CHECKING:
         spacetime_figure,
     )
     from mchca.figures.schematic import schematic_figure
+    from mchca.record.jams import JAM_RULES, JamCriteria, JamRule, jammed_intervals
     from mchca.record.output import (
         DETECTOR_COLUMNS,
         check_output_dir,
@@ -169,6 +170,11 @@ _MODULE_OF = {
     "spacetime_figure": "figures.plots",
     # mchca.figures.schematic
     "schematic_figure": "figures.schematic",
+    # mchca.record.jams
+    "JAM_RULES": "record.jams",
+    "JamCriteria": "record.jams",
+    "JamRule": "record.jams",
+    "jammed_intervals": "record.jams",
     # mchca.record.output
     "DETECTOR_COLUMNS": "record.output",
     "check_output_dir": "record.output",
@@ -298,6 +304,11 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "spacetime_figure",
     # mchca.figures.schematic
     "schematic_figure",
+    # mchca.record.jams
+    "JAM_RULES",
+    "JamCriteria",
+    "JamRule",
+    "jammed_intervals",
     # mchca.record.output
     "DETECTOR_COLUMNS",
     "check_output_dir",

@@ -10,7 +10,7 @@ from synthetic import queue_table
 
 from comparison import JamCriteria, analyse
 from comparison.analysis.align import Source, check_table, source_from_record
-from comparison.judging.claims import (
+from comparison.judging.verdicts import (
     _MEASURES,
     FAILS,
     HOLDS,
@@ -92,14 +92,14 @@ def test_paper_like_source_satisfies_the_default_claims(topology):
     table = _with_inflow_rise(table, topology)
     analysis = analyse([_source("paperlike", table, topology)], topology=topology)
     verdicts = dict(
-        zip(analysis.claims["claim"], analysis.claims["paperlike_verdict"], strict=True)
+        zip(analysis.verdicts["claim"], analysis.verdicts["paperlike_verdict"], strict=True)
     )
-    assert list(analysis.claims["claim"]) == [*TODAYS_CLAIMS, *INCIDENT_CLAIMS]
+    assert list(analysis.verdicts["claim"]) == [*TODAYS_CLAIMS, *INCIDENT_CLAIMS]
     for text in (*TODAYS_CLAIMS, *INCIDENT_CLAIMS):
         expected = NOT_APPLICABLE if text in VARIANT_CLAIMS else HOLDS
         assert verdicts[text] == expected, text
     measured = dict(
-        zip(analysis.claims["claim"], analysis.claims["paperlike_measured"], strict=True)
+        zip(analysis.verdicts["claim"], analysis.verdicts["paperlike_measured"], strict=True)
     )
     lag = float(measured[TODAYS_CLAIMS[2]].split()[0])
     assert lag == pytest.approx(15.25, abs=0.5)  # built with 0.5 min/km: 30.5 km, 15.25 min
@@ -110,7 +110,9 @@ def test_a_source_that_jams_too_early_and_too_far_fails(topology):
         _positions(topology), bottleneck_m=63_400.0, onset_min=100.0, front_speed_km_h=30.0
     )
     analysis = analyse([_source("early", table, topology)], topology=topology)
-    verdicts = dict(zip(analysis.claims["claim"], analysis.claims["early_verdict"], strict=True))
+    verdicts = dict(
+        zip(analysis.verdicts["claim"], analysis.verdicts["early_verdict"], strict=True)
+    )
     assert verdicts["D17 is free before minute 135 and jammed by minute 140"] == FAILS
     assert verdicts["D10 never jams under Table 1"] == FAILS
     assert verdicts["D1 / D2 never jam under Table 1"] == FAILS
@@ -125,7 +127,7 @@ def test_variant_claims_are_judged_on_their_variant_only(topology):
         [_source("free", free, topology, "no_toll"), _source("jam", jam, topology, "extra_lane")],
         topology=topology,
     )
-    claims = analysis.claims.set_index("claim")
+    claims = analysis.verdicts.set_index("claim")
     assert claims.loc["Without the toll booth the road stays in free flow", "free_verdict"] == HOLDS
     assert claims.loc["Extra lanes do not remove the jam", "jam_verdict"] == HOLDS
     assert claims.loc["Extra lanes do not remove the jam", "free_verdict"] == NOT_APPLICABLE
@@ -165,7 +167,7 @@ def test_a_road_without_expectations_gets_no_claims_and_no_variant_verdict():
     free = queue_table(_positions(no_toll), bottleneck_m=0.0, onset_min=1e9, front_speed_km_h=12.0)
     source = Source("free", check_table(free, "free"), run={"source": "ca", "options": {}})
     analysis = analyse([source], topology=no_toll)
-    assert analysis.claims.empty
+    assert analysis.verdicts.empty
     assert analysis.variants == {"free": None}  # the road as given, not "no_toll"
 
 
@@ -179,7 +181,7 @@ def test_the_speed_rule_leaves_a_dense_moving_state_out_of_the_claims(topology):
     table.loc[dense, ["density_veh_km_lane", "speed_km_h"]] = (56.0, 60.0)
     source = _source("dense", table, topology)
     analysis = analyse([source], topology=topology)
-    verdicts = analysis.claims.set_index("claim")["dense_verdict"]
+    verdicts = analysis.verdicts.set_index("claim")["dense_verdict"]
     assert verdicts[TODAYS_CLAIMS[1]] == HOLDS
     assert analysis.rule_moves == (
         (
@@ -188,7 +190,7 @@ def test_the_speed_rule_leaves_a_dense_moving_state_out_of_the_claims(topology):
         ),
     )
     old = analyse([source], topology=topology, criteria=JamCriteria(rule="speed_or_density"))
-    assert old.claims.set_index("claim").loc[TODAYS_CLAIMS[1], "dense_verdict"] == FAILS
+    assert old.verdicts.set_index("claim").loc[TODAYS_CLAIMS[1], "dense_verdict"] == FAILS
 
 
 def test_a_jam_cut_off_by_the_end_of_the_data_counts_and_says_so(topology):
@@ -198,7 +200,7 @@ def test_a_jam_cut_off_by_the_end_of_the_data_counts_and_says_so(topology):
     last = (table["detector"] == "D10") & (table["t_start_min"] == table["t_start_min"].max())
     table.loc[last, "speed_km_h"] = 10.0
     analysis = analyse([_source("late", table, topology)], topology=topology)
-    row = analysis.claims.set_index("claim").loc[TODAYS_CLAIMS[1]]
+    row = analysis.verdicts.set_index("claim").loc[TODAYS_CLAIMS[1]]
     assert row["late_verdict"] == FAILS
     assert row["late_measured"] == (
         "D10 jams at 355 min (starts in the last interval(s): cut off by the end of the data)"
@@ -234,7 +236,7 @@ def test_jam_reaches_judges_the_delay_between_two_onsets():
         reach_m=40_000.0,
     )
     analysis = analyse([_source("fast", table, road), _source("slow", slow, road)], topology=road)
-    claims = analysis.claims.set_index("claim")
+    claims = analysis.verdicts.set_index("claim")
     reach = "The jam reaches D15 about 15 min after D17"
     assert claims.loc[reach, "expected"] == "15 ± 5 min"
     assert claims.loc[reach, "fast_verdict"] == HOLDS
@@ -250,7 +252,7 @@ def test_slowing_at_the_booths_alone_is_not_a_jam_that_remains(topology):
     booths = table["detector"] == "D18"
     table.loc[booths, ["speed_km_h", "density_veh_km_lane"]] = (20.0, 50.0)
     analysis = analyse([_source("wide", table, topology, "extra_lane")], topology=topology)
-    claims = analysis.claims.set_index("claim")
+    claims = analysis.verdicts.set_index("claim")
     row = claims.loc[TODAYS_CLAIMS[6]]
     assert row["wide_verdict"] == FAILS
     assert row["wide_measured"] == "D18 slow from the start"
@@ -272,7 +274,7 @@ def closure_claims():
     """A real CA run of a one-lane closure, judged on the event expectations."""
     topology = closure_road([CRASH], EVENT_EXPECTATIONS)
     record = run_study(topology, seed=3)
-    return analyse([source_from_record(record)]).claims
+    return analyse([source_from_record(record)]).verdicts
 
 
 def test_a_closure_queue_forms_reaches_back_and_clears_as_its_expectations_say(closure_claims):

@@ -19,7 +19,8 @@ import pandas as pd
 import pytest
 
 from comparison import wilson_interval
-from comparison.batch.ensemble import parse_seeds, run_is_complete, run_tasks
+from comparison.batch.seeds import parse_seeds
+from comparison.batch.tasks import run_is_complete, run_tasks
 from mchca import load_topology, run_study
 from mchca.cli.main import main
 

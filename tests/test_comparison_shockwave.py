@@ -9,8 +9,9 @@ from typing import TYPE_CHECKING, Any
 import pytest
 from synthetic import lwr_queue_table
 
+from comparison import JamCriteria
 from comparison.analysis.align import align
-from comparison.analysis.jams import JamCriteria, detector_jams, find_queues, main_queue
+from comparison.analysis.jams import detector_jams, find_queues, main_queue
 from comparison.analysis.shockwave import (
     MeasuredFront,
     TrafficState,
@@ -19,11 +20,9 @@ from comparison.analysis.shockwave import (
     predicted_speed,
     queue_checks,
     report_rows,
-    rows_html,
-    rows_markdown,
     shockwave_rows,
 )
-from comparison.judging.event_checks import queue_clears, queue_forms, tail_reaches
+from comparison.judging.event_verdicts import queue_clears, queue_forms, tail_reaches
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -150,20 +149,15 @@ def test_the_prediction_error_grows_with_noisy_states() -> None:
     assert predicted_speed(sharp, down)[1] < se
 
 
-def test_report_rows_render_in_markdown_and_html() -> None:
+def test_report_rows_name_each_wave_and_agree() -> None:
     checks = _checks(_table())
     rows = shockwave_rows({("CA", "closure"): checks})
     assert [r["wave"] for r in rows] == ["queue tail", "queue tail, settled queue", "recovery"]
-    markdown = rows_markdown(rows)
-    assert markdown.count("\n") == 2 + len(rows)
-    assert "| CA | closure | queue tail |" in markdown
-    html = rows_html(rows)
-    assert html.count("<tr") == 1 + len(rows)
-    assert "disagree" not in html
-    assert "No queue" in rows_markdown([])
+    assert [(r["source"], r["queue"]) for r in rows] == [("CA", "closure")] * len(rows)
+    assert not [r for r in rows if r["verdict"].startswith("DISAGREE")]
 
 
-# -- expectations for events (comparison/judging/event_checks.py) --------------------------------
+# -- expectations for events (comparison/judging/event_verdicts.py) --------------------------------
 
 
 def _event_jams() -> pd.DataFrame:

@@ -11,8 +11,9 @@ import pytest
 from conftest import LONG_CLOSURE, long_closure_road
 from matplotlib.patches import Rectangle
 
+from comparison import JamCriteria
 from comparison.analysis.align import align
-from comparison.analysis.jams import JamCriteria, detector_jams, find_queues, main_queue
+from comparison.analysis.jams import detector_jams, find_queues, main_queue
 from comparison.analysis.shockwave import MeasuredFront, queue_checks
 from mchca import RoadLayout, TopologyError, topology_from_dict
 from mchca.figures.plots import spacetime_figure

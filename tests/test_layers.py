@@ -92,7 +92,7 @@ def test_importing_the_library_leaves_matplotlibs_backend_alone() -> None:
     code = (
         "import matplotlib; matplotlib.use('svg');"
         "import mchca, mchca.figures.plots, mchca.figures.schematic, sumo_net, comparison;"
-        "import comparison.report.ensemble, comparison.studies.capacity;"
+        "import comparison.report.ensemble, comparison.report.capacity, comparison.studies.capacity;"
         "print(matplotlib.get_backend())"
     )
     result = subprocess.run(

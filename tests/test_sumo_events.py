@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 from conftest import LONG_CLOSURE, long_closure_road
 
+from comparison import JamCriteria
 from comparison.analysis.align import align
-from comparison.analysis.jams import JamCriteria, detector_jams, find_queues, main_queue
+from comparison.analysis.jams import detector_jams, find_queues, main_queue
 from comparison.analysis.shockwave import MeasuredFront, queue_checks
 from mchca import read_run, topology_from_dict
 from mchca.units import min_to_steps

@@ -1,6 +1,6 @@
 """Jam onset and dissolution per detector; queues and the upstream speed of their fronts.
 
-An interval is *jammed* by the rule of :class:`JamCriteria`: by default when its mean
+An interval is *jammed* by the rule of :class:`mchca.JamCriteria`: by default when its mean
 speed is below ``speed_below_km_h`` (an interval with no vehicle counts as free). A
 detector's *onset* is the start of the first run of at least ``min_intervals`` jammed
 intervals, or of a shorter run cut off by the end of the data (flagged
@@ -17,72 +17,26 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from mchca import OptionError, km_h_to_m_s
+from mchca import jammed_intervals, km_h_to_m_s
 
 if TYPE_CHECKING:
     from comparison.analysis.align import Aligned
+    from mchca import JamCriteria
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
-
-JamRule = Literal["speed", "density", "speed_or_density"]
-JAM_RULES: tuple[JamRule, ...] = ("speed", "density", "speed_or_density")
-"""The ways an interval can count as jammed (docs/report.md, "Jams")."""
 
 MIN_FRONT_DETECTORS = 3
 """A front is fitted over at least this many detectors (two points always fit a line)."""
 
 _M_PER_MIN_TO_KM_H = 1.0 / (60.0 * km_h_to_m_s(1.0))
 """1 m/min in km/h (0.06), by way of the one conversion module."""
-
-
-@dataclass(frozen=True)
-class JamCriteria:
-    """When a detector interval counts as jammed (defaults and reasons in docs/report.md).
-
-    ``rule``: ``speed`` (the default: mean speed below ``speed_below_km_h``), ``density``
-    (density above ``density_above_veh_km_lane``) or ``speed_or_density`` (either).
-    """
-
-    speed_below_km_h: float = 40.0
-    density_above_veh_km_lane: float = 40.0
-    min_intervals: int = 2
-    rule: JamRule = "speed"
-
-    def __post_init__(self) -> None:
-        """Refuse criteria that cannot describe a jam."""
-        if self.min_intervals < 1:
-            msg = f"jam criteria: min_intervals must be >= 1, got {self.min_intervals}"
-            raise OptionError(msg)
-        if self.speed_below_km_h <= 0 or self.density_above_veh_km_lane <= 0:
-            msg = "jam criteria: the speed and density thresholds must be positive"
-            raise OptionError(msg)
-        if self.rule not in JAM_RULES:
-            msg = f"jam criteria: unknown rule {self.rule!r}; known ones: {', '.join(JAM_RULES)}"
-            raise OptionError(msg)
-
-    def describe(self) -> str:
-        """One line for reports."""
-        speed = f"speed < {self.speed_below_km_h:g} km/h"
-        density = f"density > {self.density_above_veh_km_lane:g} veh/km/lane"
-        test = {"speed": speed, "density": density, "speed_or_density": f"{speed} or {density}"}
-        return f"{test[self.rule]} for at least {self.min_intervals} consecutive intervals"
-
-
-def jammed_intervals(density: FloatArray, speed: FloatArray, criteria: JamCriteria) -> BoolArray:
-    """Element-wise: is the interval jammed? (NaN speed = no vehicle = free by speed)."""
-    slow = np.nan_to_num(speed, nan=np.inf) < criteria.speed_below_km_h
-    dense = np.nan_to_num(density, nan=0.0) > criteria.density_above_veh_km_lane
-    result: BoolArray = {"speed": slow, "density": dense, "speed_or_density": slow | dense}[
-        criteria.rule
-    ]
-    return result
 
 
 def first_run(flags: BoolArray, length: int, start: int = 0, *, to_end: bool = False) -> int:

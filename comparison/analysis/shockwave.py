@@ -20,7 +20,6 @@ positions, crossing times, the fitted speed and its standard error.
 
 from __future__ import annotations
 
-import html
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Protocol
@@ -453,28 +452,6 @@ def shockwave_rows(
 ) -> list[dict[str, Any]]:
     """One row per front: ``checks[(source, queue name)]`` -> the report's table rows."""
     return [_row(source, queue, c) for (source, queue), found in checks.items() for c in found]
-
-
-def rows_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
-    """The rows as a Markdown table (an explanatory line when there is none)."""
-    if not rows:
-        return "_No queue with a front over two or more detectors._\n"
-    lines = ["| " + " | ".join(ROW_COLUMNS) + " |", "|" + " --- |" * len(ROW_COLUMNS)]
-    lines.extend("| " + " | ".join(str(r[c]) for c in ROW_COLUMNS) + " |" for r in rows)
-    return "\n".join(lines) + "\n"
-
-
-def rows_html(rows: Sequence[Mapping[str, Any]]) -> str:
-    """The rows as an HTML table; rows that disagree beyond their errors are marked."""
-    if not rows:
-        return "<p><em>No queue with a front over two or more detectors.</em></p>\n"
-    head = "".join(f"<th>{html.escape(c)}</th>" for c in ROW_COLUMNS)
-    body = []
-    for r in rows:
-        mark = ' class="disagree"' if r["verdict"] == DISAGREE else ""
-        cells = "".join(f"<td>{html.escape(str(r[c]))}</td>" for c in ROW_COLUMNS)
-        body.append(f"<tr{mark}>{cells}</tr>")
-    return f'<table class="shockwave"><tr>{head}</tr>{"".join(body)}</table>\n'
 
 
 def report_rows(

@@ -20,18 +20,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
-from comparison.analysis.jams import JamCriteria
-from comparison.batch.ensemble import (
-    RUNS_DIR,
-    RunOutcome,
-    RunTask,
-    default_expectations,
-    ensemble_topology,
-    execute_and_summarise,
-    failures,
-    run_tasks,
-)
-from mchca import OptionError, package_versions, parse_value, staged_files, write_json
+from comparison.batch.ensemble import RUNS_DIR, ensemble_topology, execute_and_summarise
+from comparison.batch.tables import failures
+from comparison.batch.tasks import RunOutcome, RunTask, run_tasks
+from comparison.judging.runs import default_expectations
+from mchca import JamCriteria, OptionError, package_versions, parse_value, staged_files, write_json
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence

@@ -1,4 +1,4 @@
-"""The whole comparison of several sources: alignment, jams, fronts, metrics and claims.
+"""The whole comparison of several sources: alignment, jams, fronts, metrics and verdicts.
 
 The first source is the reference; every other source is compared against it.
 """
@@ -16,21 +16,19 @@ from comparison.analysis.align import Aligned, Source, align, unique_names
 from comparison.analysis.jams import (
     NO_FRONT,
     FrontFit,
-    JamCriteria,
-    JamRule,
     Queue,
     detector_jams,
     find_queues,
     main_queue,
 )
 from comparison.analysis.metrics import PairResult, compare_pair
-from comparison.judging.claims import SourceView, claims_table
-from mchca import OptionError
+from comparison.judging.verdicts import SourceView, verdicts_table
+from mchca import JamCriteria, OptionError
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
-    from mchca import Expectation, Topology
+    from mchca import Expectation, JamRule, Topology
 
 
 @dataclass(frozen=True)
@@ -49,7 +47,8 @@ class Analysis:
     queues: dict[str, tuple[Queue, ...]]
     fronts: dict[str, FrontFit]
     pairs: tuple[PairResult, ...]
-    claims: pd.DataFrame
+    verdicts: pd.DataFrame
+    """Each expectation judged on each source (:func:`verdicts_table`)."""
     topology: Topology | None
     expectations: tuple[Expectation, ...] = ()
     variants: dict[str, str | None] = field(default_factory=dict)
@@ -74,7 +73,7 @@ def analyse(
     criteria: JamCriteria | None = None,
     expectations: Sequence[Expectation] | None = None,
 ) -> Analysis:
-    """Align ``sources``, find jams and queues, compare each with the first, judge claims.
+    """Align ``sources``, find jams and queues, compare each with the first, judge expectations.
 
     ``topology`` defaults to the first source's own; ``expectations`` to the topology's.
     """
@@ -99,7 +98,7 @@ def analyse(
         SourceView(s.name, aligned, jams[s.name], s.topology or topology, variants[s.name])
         for s in named
     ]
-    claims = claims_table(expectations, views)
+    verdicts = verdicts_table(expectations, views)
     return Analysis(
         tuple(named),
         aligned,
@@ -108,11 +107,11 @@ def analyse(
         queues,
         fronts,
         pairs,
-        claims,
+        verdicts,
         topology,
         tuple(expectations),
         variants,
-        rule_moves(claims, expectations, views, criteria),
+        rule_moves(verdicts, expectations, views, criteria),
     )
 
 
@@ -121,7 +120,7 @@ FORMER_RULE: JamRule = "speed_or_density"
 
 
 def rule_moves(
-    claims: pd.DataFrame,
+    verdicts: pd.DataFrame,
     expectations: Sequence[Expectation],
     views: Sequence[SourceView],
     criteria: JamCriteria,
@@ -132,7 +131,7 @@ def rule_moves(
     reader sees by how much the choice of rule moves it. Empty when nothing moves or the
     former rule is the one in use. Expectations that do not use jams are left out.
     """
-    if criteria.rule == FORMER_RULE or claims.empty:
+    if criteria.rule == FORMER_RULE or verdicts.empty:
         return ()
     former = dataclasses.replace(criteria, rule=FORMER_RULE)
     jam_based = [i for i, e in enumerate(expectations) if e.kind != "rise_reaches"]
@@ -140,16 +139,16 @@ def rule_moves(
     other_views = [
         dataclasses.replace(v, jams=detector_jams(v.aligned, v.name, former)) for v in views
     ]
-    other = claims_table(entries, other_views)
+    other = verdicts_table(entries, other_views)
     lines = []
     for row, index in enumerate(jam_based):
         for view in views:
-            now = claims.iloc[index][f"{view.name}_verdict"]
+            now = verdicts.iloc[index][f"{view.name}_verdict"]
             then = other.iloc[row][f"{view.name}_verdict"]
             if now != then:
                 lines.append(
-                    f"{claims.iloc[index]['claim']} ({view.name}): {now} by {criteria.rule} "
-                    f"({claims.iloc[index][f'{view.name}_measured']}); {then} by speed or "
+                    f"{verdicts.iloc[index]['claim']} ({view.name}): {now} by {criteria.rule} "
+                    f"({verdicts.iloc[index][f'{view.name}_measured']}); {then} by speed or "
                     f"density ({other.iloc[row][f'{view.name}_measured']})"
                 )
     return tuple(lines)
@@ -236,7 +235,7 @@ def summary(analysis: Analysis) -> dict[str, Any]:
             "queues": [_clean(queue_summary(q)) for q in queues],
             "front": _clean(queue_summary(main)) if main is not None else None,
         }
-    claims = analysis.claims.to_dict(orient="records")
+    judged = analysis.verdicts.to_dict(orient="records")
     return {
         "jam_criteria": {
             "rule": analysis.criteria.rule,
@@ -247,7 +246,7 @@ def summary(analysis: Analysis) -> dict[str, Any]:
         "interval_min": analysis.aligned.interval_min,
         "sources": sources,
         "comparisons": {pair.label: _clean(pair.overall) for pair in analysis.pairs},
-        "claims": claims,
+        "claims": judged,
         "verdicts_the_former_jam_rule_moves": list(analysis.rule_moves),
     }
 

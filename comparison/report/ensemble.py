@@ -15,23 +15,16 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from comparison.batch.ensemble import ensemble_table, quantile_band
-from comparison.report.pair import (
-    FIGURE_WIDTH_IN,
-    ReportFigure,
-    Section,
-    Table,
-    _png,
-    km,
-    render_html,
-)
+from comparison.judging.runs import ensemble_table, quantile_band
+from comparison.report.document import Section, Table, frame_table, km, render_html
+from comparison.report.figures import FIGURE_WIDTH_IN, ReportFigure, report_figure
 from mchca import source_colour
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
     from pathlib import Path
 
-    from comparison.batch.ensemble import RunSummary
+    from comparison.judging.runs import RunSummary
     from mchca import Topology
 
 MODEL_NAMES = {"ca": "CA", "sumo": "SUMO"}
@@ -53,12 +46,6 @@ BAND_COLUMNS = 3
 """Panels side by side in the density-band figure."""
 MAX_BAND_PANELS = 18
 """At most this many detectors get a density-band panel (upstream first)."""
-
-
-def _frame_table(title: str, frame: pd.DataFrame, note: str = "") -> Table:
-    """A report table from a DataFrame (headers as the columns say)."""
-    rows = tuple(tuple(r) for r in frame.itertuples(index=False, name=None))
-    return Table(title, tuple(str(c) for c in frame.columns), rows, note)
 
 
 def _sections(figures: Sequence[ReportFigure], tables: Sequence[Table]) -> list[Section]:
@@ -237,31 +224,26 @@ def write_ensemble_report(
     tables: list[Table] = []
     if runs:
         figures = [
-            ReportFigure(
+            report_figure(
                 "density_bands.png",
                 "Density per detector: median and 5-95 % band",
-                _png(density_bands_figure(bands)),
+                density_bands_figure(bands),
             ),
-            ReportFigure(
-                "onsets.png", "Jam onset per detector over the seeds", _png(onsets_figure(ensemble))
+            report_figure(
+                "onsets.png", "Jam onset per detector over the seeds", onsets_figure(ensemble)
             ),
-            ReportFigure(
+            report_figure(
                 "travel.png",
                 "Travel time and delay over the seeds",
-                _png(
-                    distributions_figure(
-                        outcomes,
-                        ["total_delay_veh_h", "mean_travel_time_min", "p95_travel_time_min"],
-                    )
+                distributions_figure(
+                    outcomes, ["total_delay_veh_h", "mean_travel_time_min", "p95_travel_time_min"]
                 ),
             ),
-            ReportFigure(
+            report_figure(
                 "queues.png",
                 "Longest queue, jam duration and front speed over the seeds",
-                _png(
-                    distributions_figure(
-                        outcomes, ["longest_queue_km", "jam_duration_min", "front_speed_km_h"]
-                    )
+                distributions_figure(
+                    outcomes, ["longest_queue_km", "jam_duration_min", "front_speed_km_h"]
                 ),
             ),
         ]
@@ -272,13 +254,13 @@ def write_ensemble_report(
         if expectations.empty:
             judged_note = "The topology states no expectations, so nothing is judged."
         tables = [
-            _frame_table(
+            frame_table(
                 "Expectations judged on the ensemble",
                 expectations.rename(columns={"ci95_low": "95 % low", "ci95_high": "95 % high"}),
                 judged_note,
             ),
-            _frame_table("Jam onsets", _onset_rows(ensemble), str(summary.get("jam_criteria", ""))),
-            _frame_table("Run-level figures", _band_rows(outcomes, list(OUTCOME_LABELS))),
+            frame_table("Jam onsets", _onset_rows(ensemble), str(summary.get("jam_criteria", ""))),
+            frame_table("Run-level figures", _band_rows(outcomes, list(OUTCOME_LABELS))),
         ]
     failed = summary.get("failed", [])
     tables.extend(_failed_tables(failed))
@@ -298,7 +280,7 @@ def write_ensemble_report(
 
 def _failed_tables(failed: Sequence[Mapping[str, Any]]) -> list[Table]:
     """The table of failed runs, if any failed."""
-    return [_frame_table("Failed runs", pd.DataFrame(failed))] if failed else []
+    return [frame_table("Failed runs", pd.DataFrame(failed))] if failed else []
 
 
 def _seed_text(seeds: Sequence[int]) -> str:
@@ -352,16 +334,16 @@ def write_sweep_report(
 ) -> Path:
     """Write the sweep's ``report.html`` (self-contained) and return its path."""
     figures = [
-        ReportFigure(
+        report_figure(
             f"sweep_{index}.png",
             f"Outcomes against {parameter}: median and 5-95 % band over seeds",
-            _png(sweep_figure(table, parameter, outcomes)),
+            sweep_figure(table, parameter, outcomes),
         )
         for index, parameter in enumerate(parameters)
         if not table.empty
     ]
     tables = [
-        _frame_table("Medians per parameter combination", pd.DataFrame(summary.get("medians", [])))
+        frame_table("Medians per parameter combination", pd.DataFrame(summary.get("medians", [])))
     ]
     failed = summary.get("failed", [])
     tables.extend(_failed_tables(failed))

@@ -10,8 +10,8 @@ included: waiting at the booths is delay). Entry and exit points sit at the ramp
 ``position_m`` (the entrance at 0, the end of the road at ``road.length_m``).
 *Delay* = travel time - free-flow travel time.
 
-A *queue* is a run of neighbouring 100 m bins of the space-time grid that are jammed by the
-detectors' rule (speed below 40 km/h or density above 40 veh/km/lane; an empty bin is free);
+A *queue* is a run of neighbouring 100 m bins of the space-time grid that are jammed by
+:data:`QUEUE_JAM` (speed below 40 km/h or density above 40 veh/km/lane; an empty bin is free);
 the *longest queue* is the longest such run over the whole schedule (km), and the *jam
 duration* counts the minutes in which some queue is at least :data:`QUEUE_MIN_KM` long (so
 the few slow bins of a toll plaza alone do not count as a jam).
@@ -30,6 +30,7 @@ import numpy as np
 
 from mchca import units
 from mchca.errors import OptionError
+from mchca.record.jams import JamCriteria, jammed_intervals
 from mchca.record.output import TABLE_FLOAT_FORMAT, read_csv_file, write_csv
 
 if TYPE_CHECKING:
@@ -62,10 +63,12 @@ ROAD_END = "end"
 VEHICLE_TYPES = ("fast", "slow")
 """Type names, in the kernel's order (type 0 = fast)."""
 
-QUEUE_SPEED_BELOW_KM_H = 40.0
-"""A bin is jammed below this mean speed (km/h): the detectors' jam rule."""
-QUEUE_DENSITY_ABOVE_VEH_KM_LANE = 40.0
-"""... or above this density (veh/km/lane)."""
+QUEUE_JAM = JamCriteria(
+    speed_below_km_h=40.0, density_above_veh_km_lane=40.0, rule="speed_or_density"
+)
+"""When a bin of the space-time grid is jammed, for the run's queue figures: speed or
+density, so a dense bin still moving at 40 km/h or more counts (its ``min_intervals`` is
+not used: each interval is measured on its own)."""
 QUEUE_MIN_KM = 0.5
 """A minute counts towards the jam duration when some queue is at least this long (km)."""
 
@@ -154,9 +157,7 @@ def queue_lengths_km(
     position_m: FloatArray, density_veh_km_lane: FloatArray, speed_km_h: FloatArray
 ) -> FloatArray:
     """The longest queue (km) in each interval of a space-time grid (``[t, bin]`` arrays)."""
-    slow = np.nan_to_num(speed_km_h, nan=np.inf) < QUEUE_SPEED_BELOW_KM_H
-    dense = np.nan_to_num(density_veh_km_lane, nan=0.0) > QUEUE_DENSITY_ABOVE_VEH_KM_LANE
-    jammed = slow | dense
+    jammed = jammed_intervals(density_veh_km_lane, speed_km_h, QUEUE_JAM)
     bin_km = float(np.diff(position_m).min()) / 1000.0 if position_m.size > 1 else 0.1
     longest = np.zeros(jammed.shape[0])
     run = np.zeros(jammed.shape[0])

@@ -29,7 +29,7 @@ DEFAULT_REACH_M = 20_000.0
 
 
 @dataclass(frozen=True)
-class EventCheck:
+class EventVerdict:
     """The verdict on one expectation: what was expected, what was measured."""
 
     expectation: str
@@ -39,8 +39,8 @@ class EventCheck:
     detail: str
 
 
-def _failed(expectation: str, detail: str, measured: float = math.nan) -> EventCheck:
-    return EventCheck(expectation, passed=False, measured=measured, detail=detail)
+def _failed(expectation: str, detail: str, measured: float = math.nan) -> EventVerdict:
+    return EventVerdict(expectation, passed=False, measured=measured, detail=detail)
 
 
 def event_queue(
@@ -67,7 +67,7 @@ def queue_forms(
     start_min: float,
     within_min: float,
     reach_m: float = DEFAULT_REACH_M,
-) -> EventCheck:
+) -> EventVerdict:
     """A queue forms upstream of the event within ``within_min`` of its start."""
     queue = event_queue(jams, from_m=from_m, start_min=start_min, reach_m=reach_m)
     expectation = f"a queue forms upstream of {from_m:g} m within {within_min:g} min"
@@ -76,7 +76,7 @@ def queue_forms(
     first = float(queue["onset_min"].min()) - start_min
     detector = str(queue.loc[queue["onset_min"].idxmin(), "detector"])
     detail = f"first jam at {detector}, {first:g} min after the start"
-    return EventCheck(expectation, passed=first <= within_min, measured=first, detail=detail)
+    return EventVerdict(expectation, passed=first <= within_min, measured=first, detail=detail)
 
 
 def queue_clears(
@@ -87,7 +87,7 @@ def queue_clears(
     end_min: float,
     within_min: float,
     reach_m: float = DEFAULT_REACH_M,
-) -> EventCheck:
+) -> EventVerdict:
     """The event's queue clears (all its detectors dissolve) within ``within_min`` of the end."""
     queue = event_queue(jams, from_m=from_m, start_min=start_min, reach_m=reach_m)
     expectation = f"the queue clears within {within_min:g} min of the end ({end_min:g} min)"
@@ -99,7 +99,7 @@ def queue_clears(
         return _failed(expectation, f"still jammed at the end: {stuck}", math.inf)
     last = float(dissolution.max()) - end_min
     detail = f"last clears {last:g} min after the end"
-    return EventCheck(expectation, passed=last <= within_min, measured=last, detail=detail)
+    return EventVerdict(expectation, passed=last <= within_min, measured=last, detail=detail)
 
 
 def tail_reaches(
@@ -109,7 +109,7 @@ def tail_reaches(
     start_min: float,
     position_m: float,
     reach_m: float = DEFAULT_REACH_M,
-) -> EventCheck:
+) -> EventVerdict:
     """The queue's tail reaches ``position_m``: a detector at or upstream of it jams."""
     queue = event_queue(jams, from_m=from_m, start_min=start_min, reach_m=reach_m)
     expectation = f"the queue's tail reaches {position_m:g} m"
@@ -117,4 +117,4 @@ def tail_reaches(
         return _failed(expectation, "no queue formed")
     tail = float(queue["position_m"].min())
     detail = f"furthest jammed detector at {tail:g} m ({from_m - tail:g} m upstream)"
-    return EventCheck(expectation, passed=tail <= position_m, measured=tail, detail=detail)
+    return EventVerdict(expectation, passed=tail <= position_m, measured=tail, detail=detail)

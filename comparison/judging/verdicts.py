@@ -18,7 +18,7 @@ import numpy.typing as npt
 import pandas as pd
 
 from comparison.analysis.jams import censoring_note
-from comparison.judging.event_checks import queue_clears, queue_forms, tail_reaches
+from comparison.judging.event_verdicts import queue_clears, queue_forms, tail_reaches
 from mchca import (
     EventQueueClears,
     EventQueueForms,
@@ -76,8 +76,8 @@ class SourceView:
     """The what-if the source ran (None: the topology as given)."""
 
 
-Check = tuple[str, bool | None, float]
-"""(measured figure in words, holds? (None: not measurable), value)."""
+Measurement = tuple[str, bool | None, float]
+"""(measured figure in words, holds? (None: not measurable), value): a verdict's makings."""
 
 
 def _row(view: SourceView, detector: str) -> pd.Series | None:
@@ -98,7 +98,7 @@ def _describe_onset(view: SourceView, detector: str) -> str:
     return f"{detector} jams at {float(row['onset_min']):g} min" + (f" ({note})" if note else "")
 
 
-def _never_jams(entry: NeverJams, view: SourceView) -> Check:
+def _never_jams(entry: NeverJams, view: SourceView) -> Measurement:
     present = [d for d in entry.detectors if d in view.aligned.detectors]
     if not present:
         return f"no detector {' or '.join(entry.detectors)}", None, math.nan
@@ -110,7 +110,7 @@ def _never_jams(entry: NeverJams, view: SourceView) -> Check:
     return words, False, float(min(jammed.values()))
 
 
-def _onset_window(entry: OnsetWindow, view: SourceView) -> Check:
+def _onset_window(entry: OnsetWindow, view: SourceView) -> Measurement:
     onset = _onset(view, entry.detector)
     if onset is None:
         return f"no detector {entry.detector}", None, math.nan
@@ -123,7 +123,7 @@ def _onset_window(entry: OnsetWindow, view: SourceView) -> Check:
     return words, holds, onset
 
 
-def _jam_reaches(entry: JamReaches, view: SourceView) -> Check:
+def _jam_reaches(entry: JamReaches, view: SourceView) -> Measurement:
     first, then = _onset(view, entry.from_detector), _onset(view, entry.to_detector)
     if first is None or then is None:
         missing = [d for d in entry.detectors_named() if _onset(view, d) is None]
@@ -217,7 +217,7 @@ def demand_delay_min(
     return float(delays[found]), float(spread.std()) if spread.size else math.nan
 
 
-def _rise_reaches(entry: RiseReaches, view: SourceView) -> Check:
+def _rise_reaches(entry: RiseReaches, view: SourceView) -> Measurement:
     first, then = entry.from_detector, entry.to_detector
     missing = [d for d in (first, then) if d not in view.aligned.detectors]
     if missing:
@@ -265,12 +265,12 @@ def _road_jams(view: SourceView) -> tuple[str, int, int]:
     return "; ".join(parts) or "no detector jams", len(queues), int(standing.sum())
 
 
-def _variant_free(_entry: VariantFree, view: SourceView) -> Check:
+def _variant_free(_entry: VariantFree, view: SourceView) -> Measurement:
     words, queues, standing = _road_jams(view)
     return words, queues + standing == 0, float(queues + standing)
 
 
-def _jam_remains(_entry: VariantJamRemains, view: SourceView) -> Check:
+def _jam_remains(_entry: VariantJamRemains, view: SourceView) -> Measurement:
     words, queues, _ = _road_jams(view)
     return words, queues > 0, float(queues)
 
@@ -287,8 +287,8 @@ def _event(view: SourceView, name: str) -> LaneClosure | SpeedLimit | None:
 
 def _about_event(
     entry: EventQueueForms | EventQueueClears | EventTailReaches, view: SourceView
-) -> Check:
-    """Judge an event expectation on the source's jams (comparison/judging/event_checks.py).
+) -> Measurement:
+    """Judge an event expectation on the source's jams (comparison/judging/event_verdicts.py).
 
     Not measurable on a road without the event: another variant, or observed data.
     """
@@ -297,15 +297,17 @@ def _about_event(
         return f"no event {entry.event!r} on this road", None, math.nan
     place = {"from_m": event.from_m, "start_min": event.start_min}
     if isinstance(entry, EventQueueForms):
-        check = queue_forms(view.jams, within_min=entry.within_min, **place)
+        verdict = queue_forms(view.jams, within_min=entry.within_min, **place)
     elif isinstance(entry, EventQueueClears):
-        check = queue_clears(view.jams, end_min=event.end_min, within_min=entry.within_min, **place)
+        verdict = queue_clears(
+            view.jams, end_min=event.end_min, within_min=entry.within_min, **place
+        )
     else:
-        check = tail_reaches(view.jams, position_m=entry.position_m, **place)
-    return check.detail, check.passed, check.measured
+        verdict = tail_reaches(view.jams, position_m=entry.position_m, **place)
+    return verdict.detail, verdict.passed, verdict.measured
 
 
-_MEASURES: dict[type, Callable[[Any, SourceView], Check]] = {
+_MEASURES: dict[type, Callable[[Any, SourceView], Measurement]] = {
     NeverJams: _never_jams,
     OnsetWindow: _onset_window,
     JamReaches: _jam_reaches,
@@ -319,7 +321,7 @@ _MEASURES: dict[type, Callable[[Any, SourceView], Check]] = {
 """The measurement of each kind of expectation (a test checks every kind has one)."""
 
 
-def measure(entry: Expectation, view: SourceView) -> Check:
+def measure(entry: Expectation, view: SourceView) -> Measurement:
     """Measure the expectation's figure in ``view``: (words, holds?, value)."""
     return _MEASURES[type(entry)](entry, view)
 
@@ -334,7 +336,9 @@ def evaluate(entry: Expectation, view: SourceView) -> Verdict:
     return Verdict(measured, HOLDS if holds else FAILS, value)
 
 
-def claims_table(expectations: Sequence[Expectation], views: Sequence[SourceView]) -> pd.DataFrame:
+def verdicts_table(
+    expectations: Sequence[Expectation], views: Sequence[SourceView]
+) -> pd.DataFrame:
     """Tabulate the expectations: one row each, one pair of columns per source.
 
     Columns: ``claim`` (the statement), ``scenario`` (as given / variant NAME),
