@@ -78,7 +78,7 @@ def test_a_failed_seed_is_reported_while_the_others_complete(
     out, status, stderr = first_run
     assert status == 1
     assert f"ca seed {BLOCKED_SEED} failed" in stderr
-    assert "Not a directory" in stderr or "NotADirectoryError" in stderr
+    assert "names a file, not a directory" in stderr  # refused before the run starts
     summary = json.loads((out / "summary.json").read_text())
     assert summary["runs_failed"] == 1
     assert summary["failed"][0]["seed"] == BLOCKED_SEED
