@@ -3,52 +3,129 @@
 Align detector tables of the CA, SUMO and observed data, find jam onsets and fronts, score
 the agreement, and write the report.
 
-Public API; the implementation lives in private modules.
+Public API; the implementation lives in private modules. Rooms, each importing only those
+below it: batch > studies > report > judging > analysis > observed.
 """
 
 from __future__ import annotations
 
-from comparison.analysis.align import Aligned, Source, align, load_source
-from comparison.analysis.jams import (
-    FrontFit,
-    JamCriteria,
-    Queue,
-    detector_jams,
-    find_queues,
-    fit_front,
-    main_queue,
-)
-from comparison.analysis.metrics import (
-    PairResult,
-    best_lag,
-    compare_pair,
-    geh,
-    hourly_flows,
-    rmse,
-    theil_u,
-)
-from comparison.analysis.shockwave import ShockwaveCheck, queue_checks, shockwave_rows
-from comparison.batch.ensemble import (
-    EnsembleResult,
-    Expectation,
-    RunTables,
-    TopologyExpectation,
-    check_model,
-    default_expectations,
-    parse_seeds,
-    run_ensemble,
-    wilson_interval,
-)
-from comparison.batch.sweep import SweepResult, parse_vary, run_sweep
-from comparison.judging.analysis import Analysis, analyse, comparison_table
-from comparison.judging.claims import claims_table
-from comparison.judging.event_checks import queue_clears, queue_forms, tail_reaches
-from comparison.observed.pems import read_station_map
-from comparison.report.pair import Section, write_report
-from comparison.studies.capacity import capacities_parts, measure_capacities, write_capacities
-from comparison.studies.pair import pair_topology, report_from_sources, run_pair
+from typing import TYPE_CHECKING
 
-__all__ = [  # noqa: RUF022 - grouped by module
+from mchca import lazy_surface
+
+if TYPE_CHECKING:
+    from comparison.analysis.align import Aligned, Source, align, load_source
+    from comparison.analysis.jams import (
+        FrontFit,
+        Queue,
+        detector_jams,
+        find_queues,
+        fit_front,
+        main_queue,
+    )
+    from comparison.analysis.metrics import (
+        PairResult,
+        best_lag,
+        compare_pair,
+        geh,
+        hourly_flows,
+        rmse,
+        theil_u,
+    )
+    from comparison.analysis.shockwave import ShockwaveCheck, queue_checks, shockwave_rows
+    from comparison.batch.ensemble import EnsembleResult, run_ensemble
+    from comparison.batch.seeds import parse_seeds
+    from comparison.batch.sweep import SweepResult, parse_vary, run_sweep
+    from comparison.batch.tables import wilson_interval
+    from comparison.batch.tasks import check_model
+    from comparison.judging.analysis import Analysis, analyse, comparison_table
+    from comparison.judging.event_verdicts import queue_clears, queue_forms, tail_reaches
+    from comparison.judging.runs import (
+        RunExpectation,
+        RunTables,
+        TopologyExpectation,
+        default_expectations,
+    )
+    from comparison.judging.verdicts import verdicts_table
+    from comparison.observed.pems import read_station_map
+    from comparison.report.capacity import capacities_parts, write_capacities
+    from comparison.report.document import Section
+    from comparison.report.pair import write_report
+    from comparison.studies.capacity import measure_capacities
+    from comparison.studies.pair import pair_topology, report_from_sources, run_pair
+
+_MODULE_OF = {
+    # comparison.analysis.align
+    "align": "analysis.align",
+    "Aligned": "analysis.align",
+    "load_source": "analysis.align",
+    "Source": "analysis.align",
+    # comparison.analysis.jams
+    "detector_jams": "analysis.jams",
+    "find_queues": "analysis.jams",
+    "fit_front": "analysis.jams",
+    "FrontFit": "analysis.jams",
+    "main_queue": "analysis.jams",
+    "Queue": "analysis.jams",
+    # comparison.analysis.metrics
+    "best_lag": "analysis.metrics",
+    "compare_pair": "analysis.metrics",
+    "geh": "analysis.metrics",
+    "hourly_flows": "analysis.metrics",
+    "PairResult": "analysis.metrics",
+    "rmse": "analysis.metrics",
+    "theil_u": "analysis.metrics",
+    # comparison.analysis.shockwave
+    "queue_checks": "analysis.shockwave",
+    "shockwave_rows": "analysis.shockwave",
+    "ShockwaveCheck": "analysis.shockwave",
+    # comparison.batch.ensemble
+    "EnsembleResult": "batch.ensemble",
+    "run_ensemble": "batch.ensemble",
+    # comparison.batch.seeds
+    "parse_seeds": "batch.seeds",
+    # comparison.batch.sweep
+    "parse_vary": "batch.sweep",
+    "run_sweep": "batch.sweep",
+    "SweepResult": "batch.sweep",
+    # comparison.batch.tables
+    "wilson_interval": "batch.tables",
+    # comparison.batch.tasks
+    "check_model": "batch.tasks",
+    # comparison.judging.analysis
+    "analyse": "judging.analysis",
+    "Analysis": "judging.analysis",
+    "comparison_table": "judging.analysis",
+    # comparison.judging.event_verdicts
+    "queue_clears": "judging.event_verdicts",
+    "queue_forms": "judging.event_verdicts",
+    "tail_reaches": "judging.event_verdicts",
+    # comparison.judging.runs
+    "default_expectations": "judging.runs",
+    "RunExpectation": "judging.runs",
+    "RunTables": "judging.runs",
+    "TopologyExpectation": "judging.runs",
+    # comparison.judging.verdicts
+    "verdicts_table": "judging.verdicts",
+    # comparison.observed.pems
+    "read_station_map": "observed.pems",
+    # comparison.report.capacity
+    "capacities_parts": "report.capacity",
+    "write_capacities": "report.capacity",
+    # comparison.report.document
+    "Section": "report.document",
+    # comparison.report.pair
+    "write_report": "report.pair",
+    # comparison.studies.capacity
+    "measure_capacities": "studies.capacity",
+    # comparison.studies.pair
+    "pair_topology": "studies.pair",
+    "report_from_sources": "studies.pair",
+    "run_pair": "studies.pair",
+}
+"""Public name -> the module (under ``comparison``) that defines it."""
+
+__all__ = [  # noqa: RUF022 - grouped by module, as the table above
     # comparison.analysis.align
     "align",
     "Aligned",
@@ -59,7 +136,6 @@ __all__ = [  # noqa: RUF022 - grouped by module
     "find_queues",
     "fit_front",
     "FrontFit",
-    "JamCriteria",
     "main_queue",
     "Queue",
     # comparison.analysis.metrics
@@ -75,40 +151,48 @@ __all__ = [  # noqa: RUF022 - grouped by module
     "shockwave_rows",
     "ShockwaveCheck",
     # comparison.batch.ensemble
-    "check_model",
-    "default_expectations",
     "EnsembleResult",
-    "Expectation",
-    "parse_seeds",
     "run_ensemble",
-    "RunTables",
-    "TopologyExpectation",
-    "wilson_interval",
+    # comparison.batch.seeds
+    "parse_seeds",
     # comparison.batch.sweep
     "parse_vary",
     "run_sweep",
     "SweepResult",
+    # comparison.batch.tables
+    "wilson_interval",
+    # comparison.batch.tasks
+    "check_model",
     # comparison.judging.analysis
     "analyse",
     "Analysis",
     "comparison_table",
-    # comparison.judging.claims
-    "claims_table",
-    # comparison.judging.event_checks
+    # comparison.judging.event_verdicts
     "queue_clears",
     "queue_forms",
     "tail_reaches",
+    # comparison.judging.runs
+    "default_expectations",
+    "RunExpectation",
+    "RunTables",
+    "TopologyExpectation",
+    # comparison.judging.verdicts
+    "verdicts_table",
     # comparison.observed.pems
     "read_station_map",
-    # comparison.report.pair
+    # comparison.report.capacity
+    "capacities_parts",
+    "write_capacities",
+    # comparison.report.document
     "Section",
+    # comparison.report.pair
     "write_report",
     # comparison.studies.capacity
-    "capacities_parts",
     "measure_capacities",
-    "write_capacities",
     # comparison.studies.pair
     "pair_topology",
     "report_from_sources",
     "run_pair",
 ]
+
+__getattr__, __dir__ = lazy_surface(__name__, _MODULE_OF, globals(), __all__)

@@ -66,6 +66,7 @@ if TYPE_CHECKING:
     from mchca.figures.schematic import schematic_figure
     from mchca.record.codec import read_csv_file, write_json
     from mchca.record.detectors import DETECTOR_COLUMNS, read_detectors_csv
+    from mchca.record.jams import JAM_RULES, JamCriteria, JamRule, jammed_intervals
     from mchca.record.metadata import VehicleCounts, run_metadata
     from mchca.record.names import (
         DETECTORS_FILE,
@@ -174,6 +175,11 @@ _MODULE_OF = {
     "spacetime_figure": "figures.plots",
     # mchca.figures.schematic
     "schematic_figure": "figures.schematic",
+    # mchca.record.jams
+    "JAM_RULES": "record.jams",
+    "JamCriteria": "record.jams",
+    "JamRule": "record.jams",
+    "jammed_intervals": "record.jams",
     # mchca.record.metadata
     "run_metadata": "record.metadata",
     "VehicleCounts": "record.metadata",
@@ -306,6 +312,11 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "spacetime_figure",
     # mchca.figures.schematic
     "schematic_figure",
+    # mchca.record.jams
+    "JAM_RULES",
+    "JamCriteria",
+    "JamRule",
+    "jammed_intervals",
     # mchca.record.metadata
     "run_metadata",
     "VehicleCounts",

@@ -20,20 +20,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
-from comparison.analysis.jams import JamCriteria
-from comparison.batch.ensemble import (
-    RUNS_DIR,
-    RunOutcome,
-    RunTask,
-    default_expectations,
-    ensemble_topology,
-    execute_and_summarise,
-    failures,
-    run_tasks,
-)
+from comparison.batch.ensemble import RUNS_DIR, ensemble_topology, execute_and_summarise
+from comparison.batch.tables import failures
+from comparison.batch.tasks import RunOutcome, RunTask, run_tasks
+from comparison.judging.runs import default_expectations
 from mchca import (
     REPORT_HTML,
     SUMMARY_JSON,
+    JamCriteria,
     OptionError,
     package_versions,
     parse_value,

@@ -19,7 +19,8 @@ import pandas as pd
 import pytest
 
 from comparison import wilson_interval
-from comparison.batch.ensemble import parse_seeds, run_is_complete, run_tasks
+from comparison.batch.seeds import parse_seeds
+from comparison.batch.tasks import run_is_complete, run_tasks
 from mchca import load_topology, run_study
 from mchca.cli.main import main
 
@@ -77,7 +78,7 @@ def test_a_failed_seed_is_reported_while_the_others_complete(
     out, status, stderr = first_run
     assert status == 1
     assert f"ca seed {BLOCKED_SEED} failed" in stderr
-    assert "Not a directory" in stderr or "NotADirectoryError" in stderr
+    assert "names a file, not a directory" in stderr  # refused before the run starts
     summary = json.loads((out / "summary.json").read_text())
     assert summary["runs_failed"] == 1
     assert summary["failed"][0]["seed"] == BLOCKED_SEED
