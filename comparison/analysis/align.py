@@ -50,6 +50,18 @@ class Source:
     topology: Topology | None = None
     origin: str = ""
     """What an observed source is, in words (empty: a detector CSV or a run)."""
+    fine: pd.DataFrame | None = None
+    """Observed only: the 1-min detector table before aggregation to ``table``'s interval
+    (same columns, same clock); the wave speeds are measured on it. None for runs, whose
+    1-min grid is ``spacetime``."""
+    left_out: Mapping[str, str] = dataclasses.field(default_factory=dict)
+    """Observed only: stations left out of ``table`` (detector -> the reason, one line)."""
+    clock_t0_min: float | None = None
+    """Minutes after midnight at ``t_start_min`` 0, when the clock is known."""
+    spread: pd.DataFrame | None = None
+    """Observed over several days: per detector and interval the mean and standard deviation
+    over the days of flow and speed (``flow_mean``, ``flow_std``, ``speed_mean``,
+    ``speed_std``, ``days``); ``table`` is the representative day. None for one day."""
 
     @property
     def kind(self) -> str:
