@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from mchca import lazy_surface
+from mchca import JamCriteria, lazy_surface  # JamCriteria: mchca's, re-exported
 
 if TYPE_CHECKING:
     from comparison.analysis.align import Aligned, Source, align, load_source
@@ -126,6 +126,7 @@ _MODULE_OF = {
 """Public name -> the module (under ``comparison``) that defines it."""
 
 __all__ = [  # noqa: RUF022 - grouped by module, as the table above
+    "JamCriteria",
     # comparison.analysis.align
     "align",
     "Aligned",
