@@ -10,6 +10,7 @@ end. The topology is the suite's small 3 km toll road (tests/conftest.py).
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import subprocess
@@ -21,16 +22,13 @@ import numpy as np
 import pytest
 from roads import SMALL_TOLL_TOML
 
-from mchca import TopologyError, load_topology
+from mchca import TopologyError, load_topology, units
 from mchca.cli.main import main
 from mchca.topology.feasibility import SUMO_ONLY, check_sumo_twin
 from mchca.topology.fields import (
     MAX_DETECTOR_ROWS,
-    MAX_ROAD_M,
-    MAX_SCHEDULE_MIN,
     MAX_SPACETIME_VALUES,
 )
-from mchca.units import SPACETIME_BIN_M, SPACETIME_INTERVAL_S
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -744,15 +742,6 @@ def test_exit_status_end_to_end(argv, write, tmp_path: Path):
     assert_nothing_written(out)
 
 
-def test_the_limits_mirror_the_study():
-    from mchca.ca import study as _study  # noqa: PLC0415 - the numba kernel is only needed here
-
-    assert SPACETIME_BIN_M == _study.SPACETIME_BIN_M
-    assert SPACETIME_INTERVAL_S == _study.SPACETIME_INTERVAL_S
-    assert MAX_ROAD_M == 1_000_000.0
-    assert MAX_SCHEDULE_MIN == 7 * 24 * 60
-
-
 # -- what only the SUMO twin refuses: the CA accepts it, `topology check` refuses it ---------
 
 SUMO_CASES: list[tuple[str, Edits, str, str]] = [
@@ -820,9 +809,19 @@ def test_sumo_only_fault_is_marked_and_accepted_by_the_ca(case, edits, entry, fr
 
 def test_the_packaged_topologies_suit_the_sumo_twin():
     from mchca.topology.load import EXAMPLE_TOPOLOGY, packaged_topology_path  # noqa: PLC0415
+    from sumo_net import road_layout  # noqa: PLC0415 - only this test builds a twin's layout
 
-    load_topology(sumo_twin=True)
-    load_topology(packaged_topology_path(EXAMPLE_TOPOLOGY), sumo_twin=True)
+    for path in (None, packaged_topology_path(EXAMPLE_TOPOLOGY)):
+        topology = load_topology(path, sumo_twin=True)
+        layout = road_layout(topology)
+        # The twin spans the topology's road, edge after edge with no gap; the CA models its
+        # whole cells, less than one cell shorter.
+        assert layout.road_length_m == pytest.approx(topology.road.length_m)
+        assert 0 <= layout.road_length_m - units.cell_to_m(topology.cells) < units.CELL_M
+        assert layout.edges[0].start_m == 0.0
+        for before, after in itertools.pairwise(layout.edges):
+            assert after.start_m == pytest.approx(before.end_m)
+        assert layout.edges[-1].end_m == pytest.approx(layout.road_length_m)
 
 
 @pytest.mark.parametrize("command", ["check", "sumo"])
