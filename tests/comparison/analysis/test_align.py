@@ -24,6 +24,7 @@ def _table(**kwargs) -> pd.DataFrame:
     return check_table(queue_table(POSITIONS, **options), "t")
 
 
+@pytest.mark.sumo
 def test_matching_tables_align():
     aligned = align({"ca": _table(), "sumo": _table(onset_min=40.0)})
     assert aligned.detectors == ("D1", "D2", "D3")

@@ -72,6 +72,7 @@ def first_run(
     return out, status, stderr.read_text()
 
 
+@pytest.mark.dask
 def test_a_failed_seed_is_reported_while_the_others_complete(
     first_run: tuple[Path, int, str],
 ) -> None:
@@ -88,6 +89,7 @@ def test_a_failed_seed_is_reported_while_the_others_complete(
     assert (out / "runs" / f"ca-seed{BLOCKED_SEED:04d}").is_file()  # left as it was
 
 
+@pytest.mark.dask
 def test_every_seed_runs_in_its_own_directory_with_the_one_process_result(
     first_run: tuple[Path, int, str], topology_file: Path, tmp_path: Path
 ) -> None:
@@ -116,6 +118,7 @@ def test_every_seed_runs_in_its_own_directory_with_the_one_process_result(
     assert "Expectations judged on the ensemble" in report
 
 
+@pytest.mark.dask
 def test_a_rerun_skips_complete_seeds_and_runs_only_the_missing_one(
     first_run: tuple[Path, int, str], topology_file: Path, tmp_path: Path
 ) -> None:
@@ -158,6 +161,7 @@ def _wait_for_worker(address: str, deadline_s: float) -> None:
         client.wait_for_workers(1, timeout=deadline_s)
 
 
+@pytest.mark.dask
 def test_a_separate_scheduler_and_worker_give_the_local_results(
     first_run: tuple[Path, int, str], topology_file: Path, tmp_path: Path
 ) -> None:
@@ -213,6 +217,7 @@ def test_a_separate_scheduler_and_worker_give_the_local_results(
     assert pd.read_csv(out / "ensemble.csv")["seed"].nunique() == 2
 
 
+@pytest.mark.dask
 def test_bad_seeds_and_scheduler_end_with_one_line_and_status_2(
     topology_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -18,6 +18,7 @@ TIGHT, LOOSE = 500.0, 2000.0
 """Toll capacities (veh/h) of the 3 km test road, whose inflow rises to 1600 veh/h."""
 
 
+@pytest.mark.dask
 def test_a_tighter_toll_makes_a_longer_and_longer_lasting_queue(
     small_toll_file: Path, tmp_path: Path
 ) -> None:
@@ -70,6 +71,7 @@ def test_vary_parsing_and_every_combination() -> None:
             parse_vary(bad)
 
 
+@pytest.mark.dask
 def test_a_bad_vary_ends_with_one_line_and_no_output(
     small_toll_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

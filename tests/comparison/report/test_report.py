@@ -39,6 +39,7 @@ def runs(tmp_path_factory):
     return root
 
 
+@pytest.mark.sumo
 def test_report_from_two_runs(runs, tmp_path):
     html_path = report_from_sources(
         [runs / "ca", runs / "sumo"], out_dir=tmp_path / "rep", topology_path=None
@@ -63,6 +64,7 @@ def test_report_from_two_runs(runs, tmp_path):
     assert '<td class="num">63.40</td>' in text  # D17
 
 
+@pytest.mark.sumo
 def test_report_with_an_observed_csv_compares_each_source_with_the_first(runs, tmp_path):
     html_path = report_from_sources(
         [runs / "observed.csv", runs / "ca", runs / "sumo"],
@@ -81,6 +83,7 @@ def test_report_with_an_observed_csv_compares_each_source_with_the_first(runs, t
     assert (ca_rows["geh_share_lt5"] == 1).all()
 
 
+@pytest.mark.sumo
 def test_report_command_refuses_mismatched_sources_without_writing(runs, tmp_path, capsys):
     shifted = pd.read_csv(runs / "observed.csv")
     shifted = shifted[shifted["t_start_min"] < 300]
@@ -138,6 +141,7 @@ def test_a_road_without_expectations_gets_no_mch_claim_and_no_variant_verdict(ro
     assert "as given" in text
 
 
+@pytest.mark.sumo
 def test_the_report_page_loads_nothing_and_fits_a_1280_px_window(runs, tmp_path):
     screenshot = pytest.importorskip("benchmarks.report_screenshot")
     if screenshot.chromium() is None:
@@ -171,6 +175,7 @@ def _lwr_source(name: str, onset_min: float, topology=None) -> Source:
     return Source(name, check_table(table, name), topology=topology)
 
 
+@pytest.mark.sumo
 def test_the_report_sets_each_queue_front_beside_its_shock_wave_prediction():
     analysis = analyse([_lwr_source("ca", 10.0), _lwr_source("sumo", 12.0)])
     table = shockwave_table(analysis)

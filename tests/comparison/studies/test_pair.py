@@ -79,6 +79,7 @@ def pair_dir(tmp_path_factory):
     return out
 
 
+@pytest.mark.sumo
 def test_small_pair_run_writes_a_complete_report(pair_dir):
     for name in (
         "ca/detectors.csv",
@@ -101,6 +102,7 @@ def test_small_pair_run_writes_a_complete_report(pair_dir):
     assert list(table["detector"]) == ["D1", "D2", "D3", "D4"]
 
 
+@pytest.mark.sumo
 def test_both_models_ran_the_same_topology_and_schedule(pair_dir):
     ca = json.loads((pair_dir / "ca" / "run.json").read_text())
     sumo = json.loads((pair_dir / "sumo" / "run.json").read_text())
@@ -113,6 +115,7 @@ def test_both_models_ran_the_same_topology_and_schedule(pair_dir):
     assert ca_table["t_end_min"].max() == sumo_table["t_end_min"].max() == 35.0
 
 
+@pytest.mark.sumo
 def test_pair_refuses_an_unknown_variant(tmp_path, capsys):
     status = main(["pair", "--variant", "tunnel", "--out", str(tmp_path / "p"), "--quiet"])
     assert status == 2

@@ -824,6 +824,7 @@ def test_the_packaged_topologies_suit_the_sumo_twin():
         assert layout.edges[-1].end_m == pytest.approx(layout.road_length_m)
 
 
+@pytest.mark.sumo
 @pytest.mark.parametrize("command", ["check", "sumo"])
 @pytest.mark.parametrize(
     ("case", "edits", "entry", "fragment"), SUMO_CASES[:2], ids=[c[0] for c in SUMO_CASES[:2]]

@@ -173,6 +173,7 @@ def test_leftovers_of_killed_runs_are_removed_by_the_next_run(
     assert alive.exists()
 
 
+@pytest.mark.sumo
 def test_ca_and_sumo_records_share_their_common_keys(tmp_path: Path) -> None:
     topology = topology_from_dict(_short(SMALL_TOLL_TOML))
     ca = run_study(topology, seed=4)

@@ -84,6 +84,7 @@ def test_pair_topology_applies_the_variant_after_the_overrides():
     assert note["variant"] == "extra_lane"
 
 
+@pytest.mark.sumo
 def test_a_variant_pair_is_judged_against_the_file_s_expectations_about_it(tmp_path):
     pytest.importorskip("sumo_net")
     text = packaged_topology_path("example_toll.toml").read_text("utf-8")

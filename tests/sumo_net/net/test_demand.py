@@ -122,6 +122,7 @@ def _binomial_sigma(
     return mean, math.sqrt(var)
 
 
+@pytest.mark.sumo
 def test_inserted_demand_matches_the_schedule(topology: Topology, run_dir: Path) -> None:
     info = json.loads((run_dir / "run.json").read_text())
     mean, sigma = _binomial_sigma(topology, topology.on_ramps[0].share)
@@ -132,6 +133,7 @@ def test_inserted_demand_matches_the_schedule(topology: Topology, run_dir: Path)
     assert info["exited"] == info["inserted"]
 
 
+@pytest.mark.sumo
 def test_entrance_flow_per_period_matches_the_schedule(run_dir: Path) -> None:
     table = pd.read_csv(run_dir / "detectors.csv")
     at_entrance = table[table["detector"] == "entrance"]
@@ -148,6 +150,7 @@ def test_entrance_flow_per_period_matches_the_schedule(run_dir: Path) -> None:
         t += minutes
 
 
+@pytest.mark.sumo
 def test_off_ramp_takes_its_share(topology: Topology, run_dir: Path) -> None:
     info = json.loads((run_dir / "run.json").read_text())
     share = topology.off_ramps[0].share
@@ -157,6 +160,7 @@ def test_off_ramp_takes_its_share(topology: Topology, run_dir: Path) -> None:
     assert info["exited_end"] + info["exited_off_ramps"] == info["exited"]
 
 
+@pytest.mark.sumo
 def test_dropped_inflow_is_counted_not_queued(tmp_path: Path) -> None:
     data = _free_road(blocked_inflow="drop")
     data["sections"][0]["lanes"] = 1
@@ -187,6 +191,7 @@ def test_tuning_replaces_tau_and_adds_vehicle_type_attributes(topology: Topology
         assert rest == {k: v for k, v in literal[name].items() if k not in changed}
 
 
+@pytest.mark.sumo
 def test_half_second_step_inserts_the_same_demand(
     topology: Topology, run_dir: Path, tmp_path: Path
 ) -> None:

@@ -51,6 +51,7 @@ def test_the_network_is_split_at_the_closure_so_it_covers_exactly_its_range() ->
     assert (close.second, reopen.second) == (300 + min_to_steps(5.0), 300 + min_to_steps(20.0))
 
 
+@pytest.mark.sumo
 def test_the_closure_runs_without_collision_or_teleport(closure_run: RunRecord) -> None:
     extras = closure_run.metadata.extras
     assert extras["teleports"] == 0
@@ -58,6 +59,7 @@ def test_the_closure_runs_without_collision_or_teleport(closure_run: RunRecord) 
     assert closure_run.metadata.backlog_at_end == 0
 
 
+@pytest.mark.sumo
 def test_metadata_say_what_was_applied_when(closure_run: RunRecord) -> None:
     applied = closure_run.metadata.extras["events"]["applied"]
     start = closure_run.metadata.warmup_steps
@@ -79,6 +81,7 @@ def _jams(record: RunRecord) -> tuple[Any, Any, MeasuredFront]:
     return aligned, jams, tail
 
 
+@pytest.mark.sumo
 def test_a_queue_forms_behind_the_closure_and_clears_after_it(closure_run: RunRecord) -> None:
     _, jams, fit = _jams(closure_run)
     downstream = jams[jams["position_m"] >= CLOSURE["from_m"]]
@@ -94,6 +97,7 @@ def test_a_queue_forms_behind_the_closure_and_clears_after_it(closure_run: RunRe
     assert fit.speed_km_h > 0  # the tail moves upstream
 
 
+@pytest.mark.sumo
 def test_the_queue_tail_moves_as_shock_wave_theory_predicts(closure_run: RunRecord) -> None:
     aligned, jams, fit = _jams(closure_run)
     topology = closure_run.topology()
@@ -133,6 +137,7 @@ def ramp_run(tmp_path_factory: pytest.TempPathFactory) -> RunRecord:
     return read_run(out)
 
 
+@pytest.mark.sumo
 def test_closed_ramps_let_no_vehicle_on_or_off(ramp_run: RunRecord) -> None:
     meta = ramp_run.metadata
     events = meta.extras["events"]
@@ -146,6 +151,7 @@ def test_closed_ramps_let_no_vehicle_on_or_off(ramp_run: RunRecord) -> None:
     assert meta.exited_end == meta.inserted - meta.present_at_end
 
 
+@pytest.mark.sumo
 def test_a_temporary_limit_holds_speeds_down_only_while_it_lasts(ramp_run: RunRecord) -> None:
     table = ramp_run.detectors
     limited = table[table["detector"] == "L"].set_index("t_start_min")["speed_km_h"]

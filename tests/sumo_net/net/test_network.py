@@ -62,6 +62,7 @@ def _main_edges(net: sumolib.net.Net, topology: Topology) -> list[Any]:
     return [net.getEdge(e.id) for e in road_layout(topology).edges]
 
 
+@pytest.mark.sumo
 def test_a_position_in_the_topology_is_the_same_distance_along_sumo(
     net: sumolib.net.Net, topology: Topology
 ) -> None:
@@ -77,6 +78,7 @@ def test_a_position_in_the_topology_is_the_same_distance_along_sumo(
     assert net.getEdge(EXIT_EDGE_ID).getFromNode().getCoord()[0] == pytest.approx(along)
 
 
+@pytest.mark.sumo
 def test_a_node_at_every_section_boundary_and_no_edge_too_long(
     net: sumolib.net.Net, topology: Topology
 ) -> None:
@@ -86,6 +88,7 @@ def test_a_node_at_every_section_boundary_and_no_edge_too_long(
     assert all(e.getLength() <= MAX_EDGE_M + 0.01 for e in _main_edges(net, topology))
 
 
+@pytest.mark.sumo
 def test_lanes_per_section_plus_the_auxiliary_lanes(
     net: sumolib.net.Net, topology: Topology
 ) -> None:
@@ -109,6 +112,7 @@ def _outgoing(edge: Any) -> list[tuple[int, str, int]]:
     )
 
 
+@pytest.mark.sumo
 def test_the_narrowing_drops_the_leftmost_lane(net: sumolib.net.Net, topology: Topology) -> None:
     layout = road_layout(topology)
     before = layout.edges[layout.edge_index_at(1199.0)]
@@ -118,6 +122,7 @@ def test_the_narrowing_drops_the_leftmost_lane(net: sumolib.net.Net, topology: T
     assert [c[2] for c in _outgoing(net.getEdge(widening.id))] == [0]  # new lanes start empty
 
 
+@pytest.mark.sumo
 def test_on_ramp_feeds_an_acceleration_lane_that_ends(
     net: sumolib.net.Net, topology: Topology
 ) -> None:
@@ -132,6 +137,7 @@ def test_on_ramp_feeds_an_acceleration_lane_that_ends(
     assert froms == list(range(1, last.lanes))
 
 
+@pytest.mark.sumo
 def test_off_ramp_leaves_from_a_deceleration_lane(net: sumolib.net.Net, topology: Topology) -> None:
     layout = road_layout(topology)
     ramp = layout.off_ramps[0]
@@ -146,6 +152,7 @@ def test_off_ramp_leaves_from_a_deceleration_lane(net: sumolib.net.Net, topology
     assert (0, first.id, 1) in _outgoing(net.getEdge(before.id))
 
 
+@pytest.mark.sumo
 def test_speed_limits_follow_the_sections(net: sumolib.net.Net, topology: Topology) -> None:
     fast = topology.vehicles.fast.vmax_km_h / 3.6
     for spec in road_layout(topology).edges:
@@ -156,6 +163,7 @@ def test_speed_limits_follow_the_sections(net: sumolib.net.Net, topology: Topolo
         assert net.getEdge(spec.id).getSpeed() == pytest.approx(expected, abs=0.01)
 
 
+@pytest.mark.sumo
 def test_detectors_cover_the_topology_stretch_on_every_lane(
     net: sumolib.net.Net, topology: Topology
 ) -> None:
@@ -184,6 +192,7 @@ def test_detectors_cover_the_topology_stretch_on_every_lane(
     }
 
 
+@pytest.mark.sumo
 def test_the_toll_gate_program_has_the_topology_capacity(
     net: sumolib.net.Net, topology: Topology
 ) -> None:
@@ -201,6 +210,7 @@ def test_the_toll_gate_program_has_the_topology_capacity(
     assert controlled == {(f"{last}_{k}", f"{EXIT_EDGE_ID}_{k}") for k in range(booths)}
 
 
+@pytest.mark.sumo
 @settings(max_examples=60, deadline=None)
 @given(capacity=st.floats(min_value=50.0, max_value=1800.0), booths=st.integers(1, 16))
 def test_gate_capacity_matches_any_topology_capacity(capacity: float, booths: int) -> None:
@@ -216,6 +226,7 @@ def test_gate_refuses_more_than_one_release_per_two_seconds() -> None:
         toll_gate(2000.0, 1)
 
 
+@pytest.mark.sumo
 def test_a_ramp_on_another_lane_is_refused_clearly(tmp_path: Path) -> None:
     data = _road()
     data["on_ramps"][0]["lane"] = 1
@@ -224,6 +235,7 @@ def test_a_ramp_on_another_lane_is_refused_clearly(tmp_path: Path) -> None:
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.sumo
 def test_overlapping_auxiliary_lanes_are_refused(tmp_path: Path) -> None:
     data = _road()
     data["off_ramps"][0]["position_m"] = 2150.0
@@ -232,6 +244,7 @@ def test_overlapping_auxiliary_lanes_are_refused(tmp_path: Path) -> None:
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.sumo
 def test_netconvert_failure_carries_its_own_message(tmp_path: Path) -> None:
     (tmp_path / "a.nod.xml").write_text("<nodes><node id='a' x='0' y='0'/></nodes>")
     (tmp_path / "a.edg.xml").write_text("<edges><edge id='e' from='a' to='nowhere'/></edges>")
@@ -240,6 +253,7 @@ def test_netconvert_failure_carries_its_own_message(tmp_path: Path) -> None:
         run_tool("netconvert", args, tmp_path)
 
 
+@pytest.mark.sumo
 def test_a_missing_sumo_program_is_a_clear_error() -> None:
     assert sumo_binary("netconvert").is_file()
     with pytest.raises(SumoError, match="SUMO cannot be found"):

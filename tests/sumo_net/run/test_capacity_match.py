@@ -83,6 +83,7 @@ def _run(out: Path, source: str = "sumo") -> dict[str, Any]:
     return data
 
 
+@pytest.mark.sumo
 def test_matched_discharge_at_the_drop_agrees_within_5_percent(matched: Path) -> None:
     run = _run(matched)
     record = run["calibration"]
@@ -103,6 +104,7 @@ def test_matched_discharge_at_the_drop_agrees_within_5_percent(matched: Path) ->
     assert run["collisions"] == run["teleports"] == 0
 
 
+@pytest.mark.sumo
 def test_matched_jam_onset_upstream_of_the_drop_within_10_min(matched: Path) -> None:
     # The queue's onset upstream of the drop: the first jammed interval of the detectors
     # before it. (Matched SUMO's D4, 300 m before the drop, runs stop-and-go: its 5-min speed
@@ -120,6 +122,7 @@ def test_matched_jam_onset_upstream_of_the_drop_within_10_min(matched: Path) -> 
     assert "not explained by a capacity difference" in section
 
 
+@pytest.mark.sumo
 def test_unmatched_report_shows_the_capacity_gap(literal: Path) -> None:
     run = _run(literal)
     record = run["calibration"]
@@ -138,6 +141,7 @@ def test_unmatched_report_shows_the_capacity_gap(literal: Path) -> None:
     assert "a capacity difference that explains the onset difference" in text
 
 
+@pytest.mark.sumo
 def test_second_match_comes_from_the_cache(matched: Path) -> None:
     run = _run(matched)
     again = capacity_match(load_topology(LANE_DROP), "capacity")
@@ -146,6 +150,7 @@ def test_second_match_comes_from_the_cache(matched: Path) -> None:
     assert again.record["cache_key"] == run["calibration"]["cache_key"]
 
 
+@pytest.mark.sumo
 def test_corrupt_or_unwritable_cache_costs_only_time(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -171,6 +176,7 @@ def test_corrupt_or_unwritable_cache_costs_only_time(
     assert unwritable.tuning == first.tuning
 
 
+@pytest.mark.sumo
 @pytest.mark.usefixtures("matched", "literal")  # their match records are in the cache
 def test_capacity_cli_writes_the_tables(tmp_path: Path) -> None:
     out = tmp_path / "cap"
@@ -190,6 +196,7 @@ def test_capacity_cli_writes_the_tables(tmp_path: Path) -> None:
     assert (out / "fd.png").stat().st_size > 0
 
 
+@pytest.mark.sumo
 def test_capacity_cli_bad_topology_fails_cleanly(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -201,6 +208,7 @@ def test_capacity_cli_bad_topology_fails_cleanly(
     assert not out.exists()
 
 
+@pytest.mark.sumo
 def test_toll_gate_keeps_its_capacity_at_the_matched_step(tmp_path: Path) -> None:
     from sumo_net import TwinTuning, run_sumo_study  # noqa: PLC0415
 
@@ -234,6 +242,7 @@ def test_match_option_refuses_an_unknown_mode(
     assert not out.exists()
 
 
+@pytest.mark.sumo
 def test_a_drop_the_demand_never_reaches_is_not_matched(cache_home: Path) -> None:
     # Peak 4000 veh/h: below both models' discharge at the drop (about 4230 and 5900).
     below = {"demand.periods.1.inflow_veh_h": "3500", "demand.periods.2.inflow_veh_h": "4000"}

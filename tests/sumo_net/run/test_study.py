@@ -84,6 +84,7 @@ def small_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     )
 
 
+@pytest.mark.sumo
 def test_outputs_have_the_ca_shape(small_run: Path) -> None:
     table = pd.read_csv(small_run / "detectors.csv")
     assert tuple(table.columns) == DETECTOR_COLUMNS
@@ -111,6 +112,7 @@ def test_outputs_have_the_ca_shape(small_run: Path) -> None:
         assert (small_run / "sumo" / name).is_file()
 
 
+@pytest.mark.sumo
 def test_vehicle_updates_are_the_vehicle_seconds_in_the_network(small_run: Path) -> None:
     info = json.loads((small_run / "run.json").read_text())
     table = pd.read_csv(small_run / "detectors.csv")
@@ -120,6 +122,7 @@ def test_vehicle_updates_are_the_vehicle_seconds_in_the_network(small_run: Path)
     assert info["vehicle_updates"] == pytest.approx(expected, rel=0.2)
 
 
+@pytest.mark.sumo
 def test_same_seed_same_output_other_seed_other_output(small_run: Path, tmp_path: Path) -> None:
     data = _road(lanes=2, warmup=450, periods=[(6.0, 1500.0), (4.0, 600.0)])
     again = run_sumo_study(topology_from_dict(data), tmp_path / "again", seed=5)
@@ -131,6 +134,7 @@ def test_same_seed_same_output_other_seed_other_output(small_run: Path, tmp_path
         np.testing.assert_array_equal(a["density_veh_km_lane"], b["density_veh_km_lane"])
 
 
+@pytest.mark.sumo
 def test_detector_counts_are_the_vehicles_that_passed(tmp_path: Path) -> None:
     # One lane (no lane changes across a loop) and an empty last period: every inserted
     # vehicle crosses every loop exactly once, inside the schedule.
@@ -145,6 +149,7 @@ def test_detector_counts_are_the_vehicles_that_passed(tmp_path: Path) -> None:
     assert info["exited"] == info["inserted"]
 
 
+@pytest.mark.sumo
 def test_density_flow_and_speed_agree_in_free_flow(small_run: Path) -> None:
     # q = k v (per lane, times lanes): the detector's own three figures are consistent.
     table = pd.read_csv(small_run / "detectors.csv").dropna()
@@ -153,6 +158,7 @@ def test_density_flow_and_speed_agree_in_free_flow(small_run: Path) -> None:
     assert lhs == pytest.approx(rhs, rel=0.1)
 
 
+@pytest.mark.sumo
 @pytest.mark.parametrize(("lanes", "booths", "capacity"), [(1, 1, 1200.0), (2, 4, 1600.0)])
 def test_toll_gate_lets_through_its_capacity_when_saturated(
     tmp_path: Path, lanes: int, booths: int, capacity: float
@@ -176,6 +182,7 @@ def test_toll_gate_lets_through_its_capacity_when_saturated(
     assert info["collisions"] == 0
 
 
+@pytest.mark.sumo
 def test_toll_never_saturated_reports_null(tmp_path: Path) -> None:
     data = _road(length_m=1500.0, periods=[(8.0, 300.0)])
     data["toll"] = {"capacity_veh_h": 1200.0, "booths": 1}
@@ -184,6 +191,7 @@ def test_toll_never_saturated_reports_null(tmp_path: Path) -> None:
     assert info["toll_outflow_veh_h"] is None
 
 
+@pytest.mark.sumo
 @pytest.mark.parametrize("model", ["krauss", "nasch", "idm"])
 def test_free_flow_speed_follows_the_dawdling_mapping(tmp_path: Path, model: str) -> None:
     # Fast vehicles only, sparse: the mean speed is vmax minus the mean dawdle, which the
@@ -207,6 +215,7 @@ def test_free_flow_speed_follows_the_dawdling_mapping(tmp_path: Path, model: str
     assert abs(speed - expected) < 5 * step_sd / math.sqrt(samples) + 0.5
 
 
+@pytest.mark.sumo
 def test_bad_inputs_fail_clearly_and_write_nothing(tmp_path: Path) -> None:
     topology = topology_from_dict(_road())
     target = tmp_path / "never"
@@ -222,6 +231,7 @@ def test_bad_inputs_fail_clearly_and_write_nothing(tmp_path: Path) -> None:
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
+@pytest.mark.sumo
 def test_cli_writes_the_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     example = packaged_topology_path("example_toll.toml")
     out = tmp_path / "cli"

@@ -25,6 +25,7 @@ def sumo_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return run_sumo_study(TOPOLOGY, tmp_path_factory.mktemp("sumo") / "run", seed=3)
 
 
+@pytest.mark.sumo
 def test_inserted_vehicles_have_left_or_are_still_on_the_road(sumo_run: Path) -> None:
     meta = json.loads((sumo_run / "run.json").read_text())
     trips = read_travel_times(sumo_run / "travel_times.csv")
@@ -40,6 +41,7 @@ def test_inserted_vehicles_have_left_or_are_still_on_the_road(sumo_run: Path) ->
     assert counted == meta["exited"]
 
 
+@pytest.mark.sumo
 def test_no_vehicle_beats_its_free_flow_time_and_times_add_up(sumo_run: Path) -> None:
     trips = read_travel_times(sumo_run / "travel_times.csv")
     exited = trips["exit_min"] - trips["entry_min"]
