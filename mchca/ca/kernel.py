@@ -4,10 +4,12 @@ Units inside: cells, steps, cells/step. Vehicles are kept per lane in arrays ord
 downstream first (index 0 = the lane's leader), so every rule is a pass over arrays: no
 Python runs per vehicle or per step. All random numbers come from one xoshiro256+ stream
 inside the kernel (``rs``, four uint64 words), seeded from the run's numpy ``Generator``
-by :func:`seed_stream`: one seed drives a run, and a draw costs about 1.5 ns instead of
-the 6 to 17 ns of calling the ``Generator`` from compiled code.
+by :func:`seed_stream`: one seed drives a run, and a draw is a few instructions instead of
+a call out of compiled code into the ``Generator``.
 
 This module does no I/O. Its arrays are built and owned by :mod:`mchca.ca.model`.
+The code is shaped for speed where a comment says so: ``benchmarks/ca_kernel.py`` catches a
+regression (the measured figures and rejected variants: ``benchmarks/RESULTS.md``).
 """
 
 from __future__ import annotations
@@ -129,9 +131,8 @@ def _u(i: Any) -> Any:
     numba wraps negative (signed) indices around, a compare and select per access that
     also keeps the array's shape live (on the stack, reloaded per vehicle, in these
     register-starved loops); an unsigned index skips it. Used in the per-vehicle loops of
-    the open road: movement 35 -> 29 ns and lane changes 17.7 -> 14.8 ns per update of
-    the default study. Every index so marked is >= 0 by construction (an x < 0 of the
-    mini-system is offset or guarded first); lane indices are left signed (no gain).
+    the open road. Every index so marked is >= 0 by construction (an x < 0 of the
+    mini-system is offset or guarded first); lane indices are left signed.
     """
     return uintp(i)
 
@@ -147,7 +148,7 @@ def _xoshiro(s0: Any, s1: Any, s2: Any, s3: Any) -> tuple[float, Any, Any, Any, 
 
     Hot loops keep the state in local variables (registers) and store it back once: as
     array elements it is stored and reloaded every draw (the compiler cannot rule out
-    that another array aliases it), about 4 ns per vehicle-update of the default study.
+    that another array aliases it).
     """
     result = s0 + s3
     t = s1 << uint64(17)
@@ -286,9 +287,9 @@ def ring_advance(
 # The open-road functions are compiled with ``_nrt=False`` (numba's reference counting
 # off): they allocate nothing and only borrow the caller's arrays, and with counting on
 # every call increfs and decrefs each of its ~45 array arguments (an atomic operation
-# and a call each). That was 1.4 us of every step, empty road or not: 2/3 of the toll
-# calibration's time (one booth lane of 40 cells, 1.7 us -> 0.33 us per empty step).
-# A function here that must allocate (np.empty, a slice copy) fails to compile, loudly.
+# and a call each), a cost per step, empty road or not, that dominated short runs such
+# as the toll calibration's one booth lane. A function here that must allocate
+# (np.empty, a slice copy) fails to compile, loudly.
 
 ANTIC_WIDTH = 32
 """Row width of the open road's flat anticipation table (speeds 0..31 cells/step)."""
@@ -297,11 +298,9 @@ ANTIC_WIDTH = 32
 def flat_anticipation(table: np.ndarray) -> np.ndarray:
     """``table`` (type, speed) as the open road's flat table: row t at t * ANTIC_WIDTH.
 
-    A constant power-of-two width makes the look-up a shift and an add; the 2-D table's
-    stride was a multiply by a value reloaded from the stack. Measured alone (with the
-    leader's sentinel and the one-comparison merge of movement) it changed nothing
-    beyond the noise (30.0 ns per update either way, benchmarks/ca_kernel.py); it is
-    kept as the simpler look-up that the one-byte lane marks (:func:`mark_lanes`) index.
+    A constant power-of-two width makes the look-up a shift and an add (a 2-D table's
+    stride is a multiply by a value reloaded from the stack), and lets one byte of the
+    lane marks (:func:`_mark_lanes`) hold a vehicle's row and speed together.
     """
     flat = np.zeros(table.shape[0] * ANTIC_WIDTH, np.int64)
     for t in range(table.shape[0]):
@@ -322,11 +321,9 @@ def obstacle_gaps(obstacle_next: np.ndarray) -> np.ndarray:
     entry [l, x] of the table is the empty cells from x to it, at most GAP_CAP. A vehicle
     at x reads column x + 1: its gap to the obstacle ahead.
 
-    One byte a cell, read as the gap itself: the int32 cell numbers it replaces were four
-    times the bytes, in a table read per vehicle in both sub-steps (lanes x cells: 14
-    lanes on the default road's plaza), which with the vehicle lists outgrew the core's
-    512 KB cache: the kernel 29.0 -> 28.2 ns per update (benchmarks/ca_kernel.py).
-    Narrowing the vehicle lists too (int32 cells, int8 speeds and types) gained nothing.
+    One byte a cell, read as the gap itself: the table is read per vehicle in both
+    sub-steps (lanes x cells: 14 lanes on the default road's plaza), and wider entries
+    (cell numbers) with the vehicle lists outgrow the core's cache.
     """
     columns = np.arange(obstacle_next.shape[1], dtype=np.int64) - 1
     gaps = np.asarray(obstacle_next, np.int64) - columns - 1
@@ -557,19 +554,17 @@ def _mark_lanes(
 
     Bit x + MARK_OFFSET of ``occupied[lane]`` is set, and ``mark_vt[lane, x +
     MARK_OFFSET]`` is the vehicle's speed + ANTIC_WIDTH x its type (stale where the bit
-    is clear): its row of the flat anticipation table and its speed in one byte. The
-    list index stored before needed two more dependent loads (speed, type) per
-    neighbour, and four times the bytes: lane changes 10.0 -> 9.7 ns, the kernel
-    30.0 -> 29.0 ns per update (benchmarks/ca_kernel.py). Building each word in a
-    register instead of or-ing it into memory per vehicle was slower (9.4 -> 10.7 ns:
-    the test for a new word is mispredicted).
+    is clear): its row of the flat anticipation table and its speed in one byte, one load
+    per neighbour (a list index would need two more dependent loads, speed and type).
+    Each bit is or-ed into memory: building a word in a register needs a test for a new
+    word per vehicle, which the predictor misses.
     """
     occupied[:, :] = 0
     for lane in range(n.shape[0]):
         for k in range(n[lane]):
-            b = pos[lane, _u(k)] + MARK_OFFSET
-            occupied[lane, _u(b >> 6)] |= uint64(1) << uint64(b & 63)
-            mark_vt[lane, _u(b)] = vel[lane, _u(k)] + ANTIC_WIDTH * typ[lane, _u(k)]
+            mark = pos[lane, _u(k)] + MARK_OFFSET
+            occupied[lane, _u(mark >> 6)] |= uint64(1) << uint64(mark & 63)
+            mark_vt[lane, _u(mark)] = vel[lane, _u(k)] + ANTIC_WIDTH * typ[lane, _u(k)]
 
 
 @njit(cache=True, inline="always")
@@ -671,13 +666,12 @@ def lane_changes(
     Only decisions are written: ``target[l, k]`` (the lane of entry k of lane l after the
     sub-step) and ``arrivals[2 * l + s, :]``, downstream first, the indices (in their own
     lane) of the vehicles moving into lane l from the right (s = 0) and from the left
-    (s = 1). The lists are merged where they are next read (:func:`_merge_next`): a
-    separate rebuild pass copied every vehicle twice, 10 to 12 % of the default study.
+    (s = 1). The lists are merged where they are next read (:func:`_merge_next`), not
+    rebuilt here: a rebuild would copy every vehicle twice.
 
     The neighbours on a target lane are found in ``occupied`` (see :func:`_mark_lanes`),
-    not by walking that lane's list: the walk's length varied from vehicle to vehicle and
-    the predictor missed its end, about once per vehicle that considered returning right
-    (40 % of those on lanes 1 and 2 of the default road): 14.8 -> 11.6 ns per update.
+    not by walking that lane's list: the walk's length varies from vehicle to vehicle and
+    the predictor misses its end.
     """
     lanes = n.shape[0]
     n_arr[:] = 0
@@ -729,29 +723,35 @@ def lane_changes(
         changes_right += n_arr[2 * lane + 1]
     # Conflicts: the same cell wanted from the right (a left move) and from the left.
     for lane in range(1, lanes - 1):
-        a = 2 * lane
-        b = 2 * lane + 1
-        if n_arr[a] == 0 or n_arr[b] == 0:
+        slot_right = 2 * lane
+        slot_left = 2 * lane + 1
+        if n_arr[slot_right] == 0 or n_arr[slot_left] == 0:
             continue
-        ia = 0
-        for ib in range(n_arr[b]):
-            xb = pos[lane + 1, _u(arrivals[b, _u(ib)])]
-            while ia < n_arr[a] and pos[lane - 1, _u(arrivals[a, _u(ia)])] > xb:
-                ia += 1
-            if ia < n_arr[a] and pos[lane - 1, _u(arrivals[a, _u(ia)])] == xb:
+        from_right = 0
+        for from_left in range(n_arr[slot_left]):
+            cell = pos[lane + 1, _u(arrivals[slot_left, _u(from_left)])]
+            while (
+                from_right < n_arr[slot_right]
+                and pos[lane - 1, _u(arrivals[slot_right, _u(from_right)])] > cell
+            ):
+                from_right += 1
+            if (
+                from_right < n_arr[slot_right]
+                and pos[lane - 1, _u(arrivals[slot_right, _u(from_right)])] == cell
+            ):
                 counters[CONFLICTS] += 1
                 if overtaker_first == 1:
-                    target[lane + 1, _u(arrivals[b, _u(ib)])] = lane + 1
+                    target[lane + 1, _u(arrivals[slot_left, _u(from_left)])] = lane + 1
                     changes_right -= 1
                 else:
-                    target[lane - 1, _u(arrivals[a, _u(ia)])] = lane - 1
+                    target[lane - 1, _u(arrivals[slot_right, _u(from_right)])] = lane - 1
                     changes_left -= 1
     counters[CHANGES_LEFT] += changes_left
     counters[CHANGES_RIGHT] += changes_right
 
 
 NONE = -FAR
-"""Position of an exhausted source in :func:`_merge_next` (below every cell)."""
+"""Cell of an exhausted source in :func:`_merge_next` (below every cell)."""
 
 
 @njit(cache=True, inline="always")
@@ -761,26 +761,43 @@ def _next_arrival(
     target: np.ndarray,
     slot: int,
     start: int,
-    src: int,
+    source: int,
     lane: int,
 ) -> int:
     """Index of the next arrival in ``slot`` from ``start`` that was not cancelled."""
-    i = start
-    while i < n_arr[slot] and target[src, _u(arrivals[slot, _u(i)])] != lane:
-        i += 1
-    return i
+    arrival = start
+    while arrival < n_arr[slot] and target[source, _u(arrivals[slot, _u(arrival)])] != lane:
+        arrival += 1
+    return arrival
 
 
 @njit(cache=True, inline="always")
-def _next_stayer(target: np.ndarray, lane: int, start: int, m: int, changes: int) -> int:
-    """Index of the next entry of ``lane`` from ``start`` that stays in it.
+def _next_stayer(target: np.ndarray, lane: int, start: int, count: int, changes: int) -> int:
+    """Index of the next of ``lane``'s ``count`` entries from ``start`` that stays in it.
 
     With ``changes`` 0 (no lane changes decided this step) every entry stays.
     """
-    k = start
-    while changes == 1 and k < m and target[lane, k] != lane:
-        k += 1
-    return k
+    stayer = start
+    while changes == 1 and stayer < count and target[lane, _u(stayer)] != lane:
+        stayer += 1
+    return stayer
+
+
+@njit(cache=True, inline="always")
+def _cell_of_stayer(pos: np.ndarray, lane: int, stayer: int, count: int) -> Any:
+    """Cell of ``lane``'s entry ``stayer`` of ``count``; NONE past the last."""
+    return pos[lane, _u(stayer)] if stayer < count else NONE
+
+
+@njit(cache=True, inline="always")
+def _cell_of_arrival(
+    pos: np.ndarray, arrivals: np.ndarray, slot: int, arrival: int, count: int, source: int
+) -> Any:
+    """Cell of arrival ``arrival`` of ``count`` in ``slot`` (from lane ``source``).
+
+    NONE past the last.
+    """
+    return pos[source, _u(arrivals[slot, _u(arrival)])] if arrival < count else NONE
 
 
 @njit(cache=True, inline="always")
@@ -791,30 +808,35 @@ def _merge_next(
     n_arr: np.ndarray,
     changes: int,
     lane: int,
-    m: int,
-    ks: int,
-    ia: int,
-    ib: int,
+    count: int,
+    stayer: int,
+    from_right: int,
+    from_left: int,
 ) -> tuple[int, int, int, int, int]:
     """The next vehicle (downstream first) of ``lane`` after the lane-change decisions.
 
-    Three sorted sources are merged: the lane's own stayers (pointer ``ks``), arrivals
-    from the right (slot 2 lane, pointer ``ia``) and from the left (slot 2 lane + 1,
-    ``ib``). Returns (source lane, index there, ks, ia, ib); source -1 when all are used.
+    Three sorted sources are merged: the lane's own ``count`` entries that stay (pointer
+    ``stayer``), arrivals from the right (slot 2 lane, pointer ``from_right``) and from
+    the left (slot 2 lane + 1, ``from_left``). Returns (source lane, index there, and the
+    three pointers advanced); source lane -1 when all are used.
     """
-    xs = pos[lane, _u(ks)] if ks < m else NONE
-    a = 2 * lane
-    xa = pos[lane - 1, _u(arrivals[a, _u(ia)])] if ia < n_arr[a] else NONE
-    xb = pos[lane + 1, _u(arrivals[a + 1, _u(ib)])] if ib < n_arr[a + 1] else NONE
-    if xs > xa and xs > xb:
-        return lane, ks, _next_stayer(target, lane, ks + 1, m, changes), ia, ib
-    if xa > xb:
-        nxt = _next_arrival(arrivals, n_arr, target, a, ia + 1, lane - 1, lane)
-        return lane - 1, arrivals[a, _u(ia)], ks, nxt, ib
-    if xb > NONE:
-        nxt = _next_arrival(arrivals, n_arr, target, a + 1, ib + 1, lane + 1, lane)
-        return lane + 1, arrivals[a + 1, _u(ib)], ks, ia, nxt
-    return -1, 0, ks, ia, ib
+    slot_right = 2 * lane
+    slot_left = slot_right + 1
+    right = lane - 1
+    left = lane + 1
+    stayer_cell = _cell_of_stayer(pos, lane, stayer, count)
+    right_cell = _cell_of_arrival(pos, arrivals, slot_right, from_right, n_arr[slot_right], right)
+    left_cell = _cell_of_arrival(pos, arrivals, slot_left, from_left, n_arr[slot_left], left)
+    if stayer_cell > right_cell and stayer_cell > left_cell:
+        after = _next_stayer(target, lane, stayer + 1, count, changes)
+        return lane, stayer, after, from_right, from_left
+    if right_cell > left_cell:
+        after = _next_arrival(arrivals, n_arr, target, slot_right, from_right + 1, right, lane)
+        return right, arrivals[slot_right, _u(from_right)], stayer, after, from_left
+    if left_cell > NONE:
+        after = _next_arrival(arrivals, n_arr, target, slot_left, from_left + 1, left, lane)
+        return left, arrivals[slot_left, _u(from_left)], stayer, from_right, after
+    return -1, 0, stayer, from_right, from_left
 
 
 @njit(cache=True, inline="always")
@@ -826,12 +848,12 @@ def _merge_start(
     changes: int,
     lane: int,
 ) -> tuple[int, int, int]:
-    """The pointers (ks, ia, ib) of :func:`_merge_next` at the head of ``lane``."""
-    a = 2 * lane
+    """The pointers (stayer, from_right, from_left) of :func:`_merge_next` at ``lane``'s head."""
+    slot_right = 2 * lane
     return (
         _next_stayer(target, lane, 0, n[lane], changes),
-        _next_arrival(arrivals, n_arr, target, a, 0, lane - 1, lane),
-        _next_arrival(arrivals, n_arr, target, a + 1, 0, lane + 1, lane),
+        _next_arrival(arrivals, n_arr, target, slot_right, 0, lane - 1, lane),
+        _next_arrival(arrivals, n_arr, target, slot_right + 1, 0, lane + 1, lane),
     )
 
 
@@ -846,18 +868,18 @@ def _merged_tail(
     lane: int,
 ) -> int:
     """Cell of the last (most upstream) vehicle of ``lane`` after the decisions; FAR if none."""
-    k = n[lane] - 1
-    while changes == 1 and k >= 0 and target[lane, k] != lane:
-        k -= 1
-    last = pos[lane, k] if k >= 0 else FAR
+    stayer = n[lane] - 1
+    while changes == 1 and stayer >= 0 and target[lane, stayer] != lane:
+        stayer -= 1
+    last = pos[lane, stayer] if stayer >= 0 else FAR
     for side in range(2):
         slot = 2 * lane + side
-        src = lane - 1 if side == 0 else lane + 1
-        i = n_arr[slot] - 1
-        while i >= 0 and target[src, arrivals[slot, i]] != lane:
-            i -= 1
-        if i >= 0:
-            last = min(last, pos[src, arrivals[slot, i]])
+        source = lane - 1 if side == 0 else lane + 1
+        arrival = n_arr[slot] - 1
+        while arrival >= 0 and target[source, arrivals[slot, arrival]] != lane:
+            arrival -= 1
+        if arrival >= 0:
+            last = min(last, pos[source, arrivals[slot, arrival]])
     return last
 
 
@@ -884,27 +906,27 @@ def apply_lane_changes(
     lanes = n.shape[0]
     new_n = np.empty(lanes, np.int64)
     for lane in range(lanes):
-        ks, ia, ib = _merge_start(n, target, arrivals, n_arr, 1, lane)
+        stayer, from_right, from_left = _merge_start(n, target, arrivals, n_arr, 1, lane)
         out = 0
         while True:
-            src, k, ks, ia, ib = _merge_next(
-                pos, target, arrivals, n_arr, 1, lane, n[lane], ks, ia, ib
+            source, index, stayer, from_right, from_left = _merge_next(
+                pos, target, arrivals, n_arr, 1, lane, n[lane], stayer, from_right, from_left
             )
-            if src < 0:
+            if source < 0:
                 break
-            buf_pos[lane, out] = pos[src, k]
-            buf_vel[lane, out] = vel[src, k]
-            buf_typ[lane, out] = typ[src, k]
-            buf_vid[lane, out] = vid[src, k]
+            buf_pos[lane, out] = pos[source, index]
+            buf_vel[lane, out] = vel[source, index]
+            buf_typ[lane, out] = typ[source, index]
+            buf_vid[lane, out] = vid[source, index]
             out += 1
         new_n[lane] = out
     for lane in range(lanes):
-        m = new_n[lane]
-        n[lane] = m
-        pos[lane, :m] = buf_pos[lane, :m]
-        vel[lane, :m] = buf_vel[lane, :m]
-        typ[lane, :m] = buf_typ[lane, :m]
-        vid[lane, :m] = buf_vid[lane, :m]
+        count = new_n[lane]
+        n[lane] = count
+        pos[lane, :count] = buf_pos[lane, :count]
+        vel[lane, :count] = buf_vel[lane, :count]
+        typ[lane, :count] = buf_typ[lane, :count]
+        vid[lane, :count] = buf_vid[lane, :count]
 
 
 # Rows of ``lane_scratch`` (int64, (LANE_ROWS, lanes)).
@@ -983,8 +1005,8 @@ def _accumulate(
     """Detector and space-time sums of ``lane``'s ``m`` moved vehicles (see RECORDERS).
 
     A pass of its own over the lane just written (in cache), not part of the movement
-    loop: there its ten arrays' pointers and shapes took registers the rules need
-    (spilled to the stack and reloaded per vehicle): 1 ns per update.
+    loop: there its ten arrays' pointers and shapes would take registers the rules need
+    (spilled to the stack and reloaded per vehicle).
     """
     (
         det_of_cell,
@@ -1034,6 +1056,149 @@ def _draw_brakes(brakes: np.ndarray, count: int, R: float, rs: np.ndarray) -> No
     rs[3] = s3
 
 
+@njit(cache=True, inline="always")
+def _right_boundary(
+    pos: np.ndarray,
+    n: np.ndarray,
+    target: np.ndarray,
+    arrivals: np.ndarray,
+    n_arr: np.ndarray,
+    changes: int,
+    lane_scratch: np.ndarray,
+    exit_lane: np.ndarray,
+    q_out: np.ndarray,
+    cells: int,
+    sat_steps: np.ndarray,
+    rs: np.ndarray,
+) -> None:
+    """The right boundary this step, before the vehicle update, in ``lane_scratch``.
+
+    Per exit lane: BLOCKED, its boundary cell occupied (probability q_out); SATURATED, its
+    leader (after the lane-change decisions) within SATURATION_CELLS of the end, counted
+    in ``sat_steps``.
+    """
+    for lane in range(n.shape[0]):
+        lane_scratch[BLOCKED, lane] = 0
+        lane_scratch[SATURATED, lane] = 0
+        if exit_lane[lane] == 1:
+            if q_out[lane] > 0.0 and uniform(rs) < q_out[lane]:
+                lane_scratch[BLOCKED, lane] = 1
+            stayer, from_right, from_left = _merge_start(n, target, arrivals, n_arr, changes, lane)
+            source, index, _, _, _ = _merge_next(
+                pos, target, arrivals, n_arr, changes, lane, n[lane], stayer, from_right, from_left
+            )
+            if source >= 0 and pos[source, _u(index)] >= cells - SATURATION_CELLS:
+                lane_scratch[SATURATED, lane] = 1
+                sat_steps[lane] += 1
+
+
+@njit(cache=True, inline="always")
+def _vehicles_to_move(n: np.ndarray, lane_scratch: np.ndarray) -> int:
+    """Vehicles the movement pass updates: those in the lists and this step's entries."""
+    total = 0
+    for lane in range(n.shape[0]):
+        total += n[lane] + lane_scratch[ENTRY, lane]
+    return total
+
+
+@njit(cache=True, inline="always")
+def _entering(lane_scratch: np.ndarray, lane: int) -> tuple[int, int, int, int]:
+    """The vehicle entering ``lane`` this step: (cell, speed, type, id); see place_entries."""
+    return (
+        lane_scratch[ENTRY_X, lane],
+        lane_scratch[ENTRY_V, lane],
+        lane_scratch[ENTRY_TYPE, lane],
+        lane_scratch[ENTRY_ID, lane],
+    )
+
+
+@njit(cache=True, inline="always")
+def _speed_limit(vlimit: np.ndarray, x: int) -> Any:
+    """The section speed limit at cell x (cells/step); the mini-system (x < 0) has cell 0's."""
+    return np.int64(vlimit[_u(x)] if x >= 0 else vlimit[0])
+
+
+@njit(cache=True, inline="always")
+def _safe_speed(
+    desired: int,
+    gap: int,
+    antic: np.ndarray,
+    t: int,
+    pred_old_speed: int,
+    pred_new_speed: int,
+    update: int,
+) -> tuple[int, bool]:
+    """R3: the speed ``desired`` limited by ``gap`` and the predecessor's anticipated move.
+
+    ``ordered`` anticipates from the predecessor's new speed (already known: downstream
+    first); ``parallel`` from its old one, then clamps to the room its new move leaves.
+    Returns (speed, whether the clamp acted).
+    """
+    if update == UPDATE_ORDERED:
+        return min(desired, gap + _anticipated(antic, t, pred_new_speed)), False
+    v = min(desired, gap + _anticipated(antic, t, pred_old_speed))
+    if v > gap + pred_new_speed:
+        return gap + pred_new_speed, True
+    return v, False
+
+
+@njit(cache=True, inline="always")
+def _obstacle_gap(obstacle: np.ndarray, lane: int, x: int) -> Any:
+    """Empty cells from cell x to the next obstacle on ``lane`` (x < 0: the mini-system)."""
+    if x >= 0:
+        return np.int64(obstacle[lane, _u(x + 1)])
+    return np.int64(obstacle[lane, 0]) - x - 1
+
+
+@njit(cache=True, inline="always")
+def _ban_limit(banned: np.ndarray, ban_speed: np.ndarray, left: int, x: int) -> Any:
+    """The overtaking ban's largest move for a vehicle at cell x; FAR where none binds.
+
+    Every banned vehicle at or ahead of x on lane ``left`` counts, not only the nearest
+    left vehicle: a slow one level with it must not hide a banned one ahead. New cells
+    keep the lane's order, so the nearest banned one binds; one starting beyond x + vmax
+    ends beyond it too and does not (vmax <= MARK_REACH). It is found in the left lane's
+    bits, not by walking its list, whose varying length the predictor misses.
+    """
+    mark = x + MARK_OFFSET
+    distance = _first_ahead(banned, left, mark)
+    banned_end = distance + np.int64(ban_speed[left, _u(mark + distance)])  # unused if 64
+    return banned_end if distance <= MARK_REACH else FAR
+
+
+@njit(cache=True, inline="always")
+def _mark_for_right(
+    banned: np.ndarray, ban_speed: np.ndarray, lane: int, x: int, v: int, ban_min: int
+) -> None:
+    """Mark a vehicle moving x -> x + v for the ban on the lane to the right of ``lane``.
+
+    Branch-free: the bit is set only if it moves >= ban_min; its speed is stored always.
+    """
+    mark = x + MARK_OFFSET
+    banned[lane, _u(mark >> 6)] |= uint64(v >= ban_min) << uint64(mark & 63)
+    ban_speed[lane, _u(mark)] = v
+
+
+@njit(cache=True, inline="always")
+def _write_vehicle(
+    out_pos: np.ndarray,
+    out_vel: np.ndarray,
+    out_typ: np.ndarray,
+    out_vid: np.ndarray,
+    lane: int,
+    index: int,
+    x: int,
+    v: int,
+    t: int,
+    ident: int,
+) -> None:
+    """Entry ``index`` of ``lane`` in the output lists: cell, speed, type, vehicle id."""
+    out_pos[lane, _u(index)] = x
+    out_vel[lane, _u(index)] = v
+    out_typ[lane, _u(index)] = t
+    out_vid[lane, _u(index)] = ident
+
+
 @_borrowing
 def movement(
     pos: np.ndarray,
@@ -1076,7 +1241,7 @@ def movement(
 
     Each lane's vehicles are read from ``pos``.. merged with the decided lane changes and
     the new entry (:func:`_merge_next`), and written, moved, to ``out_pos``..: the caller
-    swaps the two sets each step instead of copying (4 to 5 % of the default study).
+    swaps the two sets each step instead of copying.
     The right boundary cell of each exit lane is occupied with probability q_out; a
     vehicle that can reach it while it is empty leaves. With the overtaking ban, a vehicle
     may not end the step ahead of any vehicle at or ahead of it on the lane to its left
@@ -1098,30 +1263,16 @@ def movement(
     typ_flat = typ.reshape(typ.size)
     vid_flat = vid.reshape(vid.size)
     step = counters[STEPS]
-    # Right boundary first (before the vehicle update).
-    for lane in range(lanes):
-        lane_scratch[BLOCKED, lane] = 0
-        lane_scratch[SATURATED, lane] = 0
-        if exit_lane[lane] == 1:
-            if q_out[lane] > 0.0 and uniform(rs) < q_out[lane]:
-                lane_scratch[BLOCKED, lane] = 1
-            ks, ia, ib = _merge_start(n, target, arrivals, n_arr, changes, lane)
-            src, k, _, _, _ = _merge_next(
-                pos, target, arrivals, n_arr, changes, lane, n[lane], ks, ia, ib
-            )
-            if src >= 0 and pos[src, _u(k)] >= cells - SATURATION_CELLS:
-                lane_scratch[SATURATED, lane] = 1
-                sat_steps[lane] += 1
+    _right_boundary(
+        pos, n, target, arrivals, n_arr, changes, lane_scratch, exit_lane, q_out, cells,
+        sat_steps, rs,
+    )  # fmt: skip
     # R2's draws, one per vehicle in the order the loop below takes them (lanes from the
     # left, downstream first; the entry last), made first in a loop of their own: the
-    # stream's four words then leave the registers of the vehicle loop, which spilled to
-    # the stack for them (same draws, same order, same bits). With the flat index below:
-    # the default study 33.0 -> 30.4 ns per update.
-    total = 0
-    for lane in range(lanes):
-        total += n[lane] + lane_scratch[ENTRY, lane]
-    _draw_brakes(brakes, total, R, rs)
-    g = 0  # the next of them
+    # stream's four words then leave the registers of the vehicle loop, which would spill
+    # them to the stack (same draws, same order, same bits).
+    _draw_brakes(brakes, _vehicles_to_move(n, lane_scratch), R, rs)
+    moved = 0  # vehicles moved so far: the index of the next draw
     # Counted in locals, stored once: an array element in the loop is a store and a
     # reload per vehicle.
     ban_count = 0
@@ -1129,20 +1280,24 @@ def movement(
     inserted = 0
     dropped = 0
     for lane in range(lanes - 1, -1, -1):
-        m = n[lane]
+        count = n[lane]
+        right = lane - 1
         left = lane + 1
         ban_here = ban == 1 and left < lanes
         free_exit = exit_lane[lane] == 1 and lane_scratch[BLOCKED, lane] == 0
         saturated = lane_scratch[SATURATED, lane]
         entry = lane_scratch[ENTRY, lane]
-        ks, ia, ib = _merge_start(n, target, arrivals, n_arr, changes, lane)
-        a = 2 * lane
-        na = n_arr[a]
-        nb = n_arr[a + 1]
-        xs = pos[lane, _u(ks)] if ks < m else NONE
-        xa = pos[lane - 1, _u(arrivals[a, _u(ia)])] if ia < na else NONE
-        xb = pos[lane + 1, _u(arrivals[a + 1, _u(ib)])] if ib < nb else NONE
-        xarr = max(xa, xb)
+        # The merge's three sources: pointer and cell of the next stayer, of the next
+        # arrival from the right and from the left (NONE once exhausted).
+        stayer, from_right, from_left = _merge_start(n, target, arrivals, n_arr, changes, lane)
+        slot_right = 2 * lane
+        slot_left = slot_right + 1
+        n_from_right = n_arr[slot_right]
+        n_from_left = n_arr[slot_left]
+        stayer_cell = _cell_of_stayer(pos, lane, stayer, count)
+        right_cell = _cell_of_arrival(pos, arrivals, slot_right, from_right, n_from_right, right)
+        left_cell = _cell_of_arrival(pos, arrivals, slot_left, from_left, n_from_left, left)
+        arrival_cell = max(right_cell, left_cell)
         write_ban = ban == 1 and lane > 0
         if write_ban:
             banned[lane, :] = 0
@@ -1151,87 +1306,69 @@ def movement(
         # road as a standing predecessor (a blocked or ending lane) or none (a free exit):
         # antic[t, 0] = 0, so its gap is cells - x - 1 or FAR - x - 1, and the loop needs
         # no test for the first vehicle.
-        x_pred = FAR if free_exit else cells
-        v_pred_old = 0
-        v_pred_new = 0
+        pred_cell = FAR if free_exit else cells
+        pred_old_speed = 0
+        pred_new_speed = 0
         row = lane * cap  # flat index of the lane's entry 0
         while True:
             # The merge's next vehicle: its cell (already read for the comparison) and its
-            # flat index, one for the three arrays read next: indexed (lane, entry), each
-            # array multiplied its own stride by the source lane, ten instructions more
-            # per vehicle (see the draws above for the measured gain).
+            # flat index, one for the three arrays read next (indexed (lane, entry), each
+            # array would multiply its own stride by the source lane).
             # Stayers are most vehicles: one comparison, against the nearer arrival.
-            f = -1
-            if xs > xarr:
-                x = xs
-                f = row + ks
-                ks += 1
-                while changes == 1 and ks < m and target[lane, _u(ks)] != lane:
-                    ks += 1
-                xs = pos[lane, _u(ks)] if ks < m else NONE
-            elif xa > xb:
-                x = xa
-                f = row - cap + arrivals[a, _u(ia)]
-                ia = _next_arrival(arrivals, n_arr, target, a, ia + 1, lane - 1, lane)
-                xa = pos[lane - 1, _u(arrivals[a, _u(ia)])] if ia < na else NONE
-                xarr = max(xa, xb)
-            elif xb > NONE:
-                x = xb
-                f = row + cap + arrivals[a + 1, _u(ib)]
-                ib = _next_arrival(arrivals, n_arr, target, a + 1, ib + 1, lane + 1, lane)
-                xb = pos[lane + 1, _u(arrivals[a + 1, _u(ib)])] if ib < nb else NONE
-                xarr = max(xa, xb)
-            if f >= 0:
-                v_old = vel_flat[_u(f)]
-                t = typ_flat[_u(f)]
-                ident = vid_flat[_u(f)]
+            flat = -1
+            if stayer_cell > arrival_cell:
+                x = stayer_cell
+                flat = row + stayer
+                stayer = _next_stayer(target, lane, stayer + 1, count, changes)
+                stayer_cell = _cell_of_stayer(pos, lane, stayer, count)
+            elif right_cell > left_cell:
+                x = right_cell
+                flat = row - cap + arrivals[slot_right, _u(from_right)]
+                from_right = _next_arrival(
+                    arrivals, n_arr, target, slot_right, from_right + 1, right, lane
+                )
+                right_cell = _cell_of_arrival(
+                    pos, arrivals, slot_right, from_right, n_from_right, right
+                )
+                arrival_cell = max(right_cell, left_cell)
+            elif left_cell > NONE:
+                x = left_cell
+                flat = row + cap + arrivals[slot_left, _u(from_left)]
+                from_left = _next_arrival(
+                    arrivals, n_arr, target, slot_left, from_left + 1, left, lane
+                )
+                left_cell = _cell_of_arrival(pos, arrivals, slot_left, from_left, n_from_left, left)
+                arrival_cell = max(right_cell, left_cell)
+            if flat >= 0:
+                v_old = vel_flat[_u(flat)]
+                t = typ_flat[_u(flat)]
+                ident = vid_flat[_u(flat)]
             elif entry == 1:
                 entry = 0
-                x = lane_scratch[ENTRY_X, lane]
-                v_old = lane_scratch[ENTRY_V, lane]
-                t = lane_scratch[ENTRY_TYPE, lane]
-                ident = lane_scratch[ENTRY_ID, lane]
+                x, v_old, t, ident = _entering(lane_scratch, lane)
             else:
                 break
-            limit = np.int64(vlimit[_u(x)] if x >= 0 else vlimit[0])
-            u = min(v_old + 1, vmax[_u(t)], limit)  # R1, then R2 with this vehicle's draw
-            u -= brakes[_u(g)] & int(u > 0)
-            g += 1
-            d = x_pred - x - 1
-            if update == UPDATE_ORDERED:
-                v = min(u, d + _anticipated(antic, t, v_pred_new))
-            else:
-                v = min(u, d + _anticipated(antic, t, v_pred_old))
-                if v > d + v_pred_new:
-                    v = d + v_pred_new
-                    counters[CLAMPS] += 1
-            if x >= 0:
-                v = min(v, np.int64(obstacle[lane, _u(x + 1)]))
-            else:
-                v = min(v, np.int64(obstacle[lane, 0]) - x - 1)
+            desired = min(v_old + 1, vmax[_u(t)], _speed_limit(vlimit, x))  # R1
+            desired -= brakes[_u(moved)] & int(desired > 0)  # R2, with this vehicle's draw
+            moved += 1
+            gap = pred_cell - x - 1
+            v, clamped = _safe_speed(
+                desired, gap, antic, t, pred_old_speed, pred_new_speed, update
+            )  # R3
+            if clamped:
+                counters[CLAMPS] += 1
+            v = min(v, _obstacle_gap(obstacle, lane, x))
             if ban_here:
-                # Every banned left-lane vehicle at or ahead counts, not only the nearest
-                # left vehicle: a slow one level with me must not hide a banned one ahead
-                # of it (the issue-12 audit's two violations). New cells keep the lane's
-                # order, so the nearest banned one binds; one starting beyond x + v ends
-                # beyond it too and does not (v <= vmax <= MARK_REACH). Found in the
-                # left lane's bits, not by walking its list (whose varying length the
-                # predictor missed): movement 28.5 -> 24 ns per update.
-                b = x + MARK_OFFSET
-                d = _first_ahead(banned, left, b)
-                ahead = d + np.int64(ban_speed[left, _u(b + d)])  # stale (unread) if d = 64
-                allowed = ahead if d <= MARK_REACH else FAR
-                if v > allowed:
-                    v = allowed
+                ban_limit = _ban_limit(banned, ban_speed, left, x)
+                if v > ban_limit:
+                    v = ban_limit
                     ban_count += 1
-            if write_ban:  # branch-free: the bit is set only if it moves >= ban_min
-                b = x + MARK_OFFSET
-                banned[lane, _u(b >> 6)] |= uint64(v >= ban_min) << uint64(b & 63)
-                ban_speed[lane, _u(b)] = v
-            x_pred = x
-            v_pred_old = v_old
-            v_pred_new = v
-            x_new = x + v
+            if write_ban:
+                _mark_for_right(banned, ban_speed, lane, x, v, ban_min)
+            pred_cell = x
+            pred_old_speed = v_old
+            pred_new_speed = v
+            x_new = x + v  # R4
             if x_new >= cells:
                 # reached the (empty) boundary cell: leaves the road
                 exited += 1
@@ -1248,17 +1385,14 @@ def movement(
                 backlog[lane] -= 1
                 inserted += 1
                 _log_trip(trip_log, n_trip_log, TRIP_ENTRY, ident, step, 0, t)
-            out_pos[lane, _u(out)] = x_new
-            out_vel[lane, _u(out)] = v
-            out_typ[lane, _u(out)] = t
-            out_vid[lane, _u(out)] = ident
+            _write_vehicle(out_pos, out_vel, out_typ, out_vid, lane, out, x_new, v, t, ident)
             out += 1
         # the lane to the right still reads this lane's entries (its arrivals from here)
         # from ``pos``..; only the count moves on
         n[lane] = out
         if record != 0:
             _accumulate(out_pos, out_vel, lane, out, det_offset, record, recorders)
-    counters[VEHICLE_UPDATES] += g  # one draw per vehicle moved
+    counters[VEHICLE_UPDATES] += moved  # one draw per vehicle moved
     counters[BAN_INTERVENTIONS] += ban_count
     counters[EXITED_END] += exited
     counters[INSERTED_ENTRANCE] += inserted
@@ -1335,7 +1469,7 @@ def advance_road(
     for _ in range(steps):
         if timed:
             t0 = _cycle_counter()
-        if has_ramps:  # a call passes ~20 arrays field by field: 10 % of an empty step
+        if has_ramps:  # a call passes ~20 arrays field by field: skipped when it has none
             ramps(
                 cur_pos, cur_vel, cur_typ, cur_vid, n, on_ramps, q_on, on_backlog, off_ramps,
                 q_off, lane_ok, obstacle, exit_lane, vmax, slow_share, queue, cells, next_id,
