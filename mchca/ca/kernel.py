@@ -1156,8 +1156,8 @@ def _ban_limit(banned: np.ndarray, ban_speed: np.ndarray, left: int, x: int) -> 
 
     Every banned vehicle at or ahead of x on lane ``left`` counts, not only the nearest
     left vehicle: a slow one level with it must not hide a banned one ahead. New cells
-    keep the lane's order, so the nearest banned one binds; one starting beyond x + vmax
-    ends beyond it too and does not (vmax <= MARK_REACH). It is found in the left lane's
+    keep the lane's order, so the nearest banned one binds; one starting beyond x + v ends
+    beyond it too and does not (v <= vmax <= MARK_REACH). It is found in the left lane's
     bits, not by walking its list, whose varying length the predictor misses.
     """
     mark = x + MARK_OFFSET
@@ -1258,7 +1258,7 @@ def movement(
     """
     sat_steps, sat_exits, trip_log, n_trip_log = recorders[-4:]
     lanes = n.shape[0]
-    cap = pos.shape[1]
+    list_size = pos.shape[1]  # entries a lane's list holds: the flat stride of a lane
     vel_flat = vel.reshape(vel.size)  # views, for the flat index below
     typ_flat = typ.reshape(typ.size)
     vid_flat = vid.reshape(vid.size)
@@ -1309,7 +1309,7 @@ def movement(
         pred_cell = FAR if free_exit else cells
         pred_old_speed = 0
         pred_new_speed = 0
-        row = lane * cap  # flat index of the lane's entry 0
+        row = lane * list_size  # flat index of the lane's entry 0
         while True:
             # The merge's next vehicle: its cell (already read for the comparison) and its
             # flat index, one for the three arrays read next (indexed (lane, entry), each
@@ -1323,7 +1323,7 @@ def movement(
                 stayer_cell = _cell_of_stayer(pos, lane, stayer, count)
             elif right_cell > left_cell:
                 x = right_cell
-                flat = row - cap + arrivals[slot_right, _u(from_right)]
+                flat = row - list_size + arrivals[slot_right, _u(from_right)]
                 from_right = _next_arrival(
                     arrivals, n_arr, target, slot_right, from_right + 1, right, lane
                 )
@@ -1333,7 +1333,7 @@ def movement(
                 arrival_cell = max(right_cell, left_cell)
             elif left_cell > NONE:
                 x = left_cell
-                flat = row + cap + arrivals[slot_left, _u(from_left)]
+                flat = row + list_size + arrivals[slot_left, _u(from_left)]
                 from_left = _next_arrival(
                     arrivals, n_arr, target, slot_left, from_left + 1, left, lane
                 )
