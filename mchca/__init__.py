@@ -64,6 +64,7 @@ if TYPE_CHECKING:
         spacetime_figure,
     )
     from mchca.figures.schematic import schematic_figure
+    from mchca.files import InputError, check_input_dir, check_input_file, check_input_path
     from mchca.record.codec import read_csv_file, write_json
     from mchca.record.detectors import DETECTOR_COLUMNS, read_detectors_csv
     from mchca.record.jams import JAM_RULES, JamCriteria, JamRule, jammed_intervals
@@ -175,6 +176,11 @@ _MODULE_OF = {
     "spacetime_figure": "figures.plots",
     # mchca.figures.schematic
     "schematic_figure": "figures.schematic",
+    # mchca.files
+    "check_input_dir": "files",
+    "check_input_file": "files",
+    "check_input_path": "files",
+    "InputError": "files",
     # mchca.record.jams
     "JAM_RULES": "record.jams",
     "JamCriteria": "record.jams",
@@ -312,6 +318,11 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "spacetime_figure",
     # mchca.figures.schematic
     "schematic_figure",
+    # mchca.files
+    "check_input_dir",
+    "check_input_file",
+    "check_input_path",
+    "InputError",
     # mchca.record.jams
     "JAM_RULES",
     "JamCriteria",
