@@ -59,7 +59,8 @@ def _stat(path: Path, what: str) -> os.stat_result:
     try:
         return path.stat()
     except FileNotFoundError:
-        raise InputError(path, what, "does not exist; check the path") from None
+        problem = "does not exist (no such file or directory); check the path"
+        raise InputError(path, what, problem) from None
     except NotADirectoryError:
         raise InputError(path, what, "lies below a file, not a directory; check the path") from None
     except OSError as err:

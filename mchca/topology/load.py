@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 from pydantic import ValidationError
 
 from mchca.errors import TopologyError
+from mchca.files import InputError, check_input_file
 from mchca.topology.feasibility import check_sumo_twin
 from mchca.topology.messages import first_error, model_at, unknown_entry
 from mchca.topology.schema import Topology
@@ -48,11 +49,11 @@ def _read_text(file: Path) -> str:
     """The file's text (UTF-8, a leading byte-order mark dropped), or a TopologyError."""
     source = str(file)
     try:
+        check_input_file(file, "topology file")  # a pipe or device would block the read
+    except InputError as err:
+        raise TopologyError(source, "", err.problem) from None
+    try:
         raw = file.read_bytes()
-    except FileNotFoundError:
-        raise TopologyError(source, "", "no such file; check the path") from None
-    except IsADirectoryError:
-        raise TopologyError(source, "", "is a directory, not a topology file") from None
     except OSError as err:
         raise TopologyError(source, "", f"cannot read it ({err.strerror})") from None
     try:
