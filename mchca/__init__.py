@@ -77,7 +77,14 @@ if TYPE_CHECKING:
         SUMMARY_JSON,
     )
     from mchca.record.run import RunMetadata, RunRecord, SpaceTime, read_run
-    from mchca.record.staging import check_output_dir, publish_dir, scratch_beside, staged_files
+    from mchca.record.staging import (
+        check_output_dir,
+        output_lock,
+        publish_dir,
+        scratch_beside,
+        staged_files,
+        written_by,
+    )
     from mchca.record.travel import (
         ENTRANCE,
         ROAD_END,
@@ -208,9 +215,11 @@ _MODULE_OF = {
     "SpaceTime": "record.run",
     # mchca.record.staging
     "check_output_dir": "record.staging",
+    "output_lock": "record.staging",
     "publish_dir": "record.staging",
     "scratch_beside": "record.staging",
     "staged_files": "record.staging",
+    "written_by": "record.staging",
     # mchca.record.travel
     "ENTRANCE": "record.travel",
     "ROAD_END": "record.travel",
@@ -350,9 +359,11 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "SpaceTime",
     # mchca.record.staging
     "check_output_dir",
+    "output_lock",
     "publish_dir",
     "scratch_beside",
     "staged_files",
+    "written_by",
     # mchca.record.travel
     "ENTRANCE",
     "ROAD_END",

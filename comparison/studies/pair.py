@@ -30,6 +30,7 @@ from comparison.report.pair import write_report
 from mchca import (
     SHORT_WARMUP_TRAVERSALS,
     MchcaError,
+    OptionError,
     SumoError,
     Topology,
     apply_overrides,
@@ -45,6 +46,7 @@ from mchca import (
 if TYPE_CHECKING:
     from multiprocessing.connection import Connection
 
+    from comparison.analysis.align import Source
     from comparison.observed.pems import StationMap
 
 
@@ -261,6 +263,31 @@ def run_pair(
     return out_dir / "report.html"
 
 
+def _road(topology: Topology) -> tuple[float, tuple[tuple[str, float], ...]]:
+    """What judging a run against a topology needs to agree: length, detectors (m)."""
+    return topology.road.length_m, tuple((d.id, d.position_m) for d in topology.detectors)
+
+
+def _check_own_road(source: Source, topology: Topology, topology_path: Path | None) -> None:
+    """Refuse to judge a run against a topology whose road is not the run's own.
+
+    Overrides of demand or model keep the road (a run with other settings is judged
+    fairly); another length or other detectors would judge it against another road.
+    """
+    own = source.topology
+    if own is None or _road(own) == _road(topology):
+        return
+    (length, detectors), (other_length, other_detectors) = _road(own), _road(topology)
+    alike = length == other_length and len(detectors) == len(other_detectors)
+    msg = (
+        f"{source.path}: the run's road ({length:g} m, {len(detectors)} detectors) is not "
+        f"that of {topology_path} ({other_length:g} m, {len(other_detectors)} detectors"
+        f"{' at other places or named otherwise' if alike else ''}); judge a run against "
+        "its own topology"
+    )
+    raise OptionError(msg, option="topology")
+
+
 def report_from_sources(
     sources: list[Path],
     *,
@@ -277,6 +304,9 @@ def report_from_sources(
     """
     loaded = [load_source(Path(p), stations) for p in sources]
     topology = load_topology(topology_path) if topology_path is not None else None
+    if topology is not None:
+        for source in loaded:
+            _check_own_road(source, topology, topology_path)
     analysis = analyse(loaded, topology=topology)
     names = ", ".join(s.name for s in analysis.sources)
     intro = [

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mchca.cli.options import add_force, load_topology_option, out_dir
+from mchca.cli.options import add_force, claimed_out, input_file, load_topology_option, out_dir
 from mchca.cli.parser import examples, help_formatter
 
 if TYPE_CHECKING:
@@ -25,7 +25,9 @@ def add_command(commands: Commands) -> None:
         "cut-outs; writes capacity.csv, fd.csv and fd.png into --out.",
         epilog=examples("mchca capacity", "mchca capacity --topology study.toml --out cap"),
     )
-    capacity.add_argument("--topology", metavar="FILE", type=Path, help="topology TOML file")
+    capacity.add_argument(
+        "--topology", metavar="FILE", type=input_file("topology file"), help="topology TOML file"
+    )
     capacity.add_argument("--out", type=out_dir, default=Path("results/capacity"))
     capacity.add_argument("--quiet", action="store_true", help="no progress messages")
     add_force(capacity)
@@ -34,9 +36,8 @@ def add_command(commands: Commands) -> None:
 
 def _capacity(args: argparse.Namespace) -> None:
     from comparison import measure_capacities, write_capacities  # noqa: PLC0415 - keeps --help fast
-    from mchca import check_output_dir  # noqa: PLC0415
 
     topology = load_topology_option(args, {}, sumo_twin=True)
-    check_output_dir(args.out, replace=args.force)
-    out = write_capacities(measure_capacities(topology), args.out, replace=args.force)
+    with claimed_out(args, [args.topology]):
+        out = write_capacities(measure_capacities(topology), args.out, replace=args.force)
     sys.stdout.write(f"wrote {out}/capacity.csv, fd.csv and fd.png\n")

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from mchca import OptionError
-from mchca.cli.options import add_force, out_dir, seed
+from mchca.cli.options import add_force, claimed_out, out_dir, seed
 from mchca.cli.parser import examples, help_formatter
 
 if TYPE_CHECKING:
@@ -64,11 +64,16 @@ def _densities(text: str) -> list[float]:
 
 
 def _fd(args: argparse.Namespace) -> None:
-    from mchca import fundamental_diagram, write_fd  # noqa: PLC0415 - keeps --help fast
-
     if args.lanes != 1:
         msg = "--lanes: only one-lane rings are measured by 'mchca fd' (use --lanes 1)"
         raise OptionError(msg)
+    with claimed_out(args, []):
+        _measure_and_write(args)
+
+
+def _measure_and_write(args: argparse.Namespace) -> None:
+    from mchca import fundamental_diagram, write_fd  # noqa: PLC0415 - keeps --help fast
+
     started = time.perf_counter()
     table = fundamental_diagram(
         length=args.length,

@@ -3,15 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mchca import OptionError
+from mchca import InputError, OptionError
 
 if TYPE_CHECKING:
-    from collections.abc import Sequence
+    from collections.abc import Callable, Iterable, Iterator, Sequence
 
     from mchca import Topology
+
+RUN_FILES = ("run.json", "detectors.csv", "spacetime.npz", "travel_times.csv")
+"""The files of a run directory that a reader opens (mchca.METADATA_FILE and the others)."""
 
 
 def parse_sets(pairs: Sequence[str]) -> dict[str, str]:
@@ -32,6 +37,87 @@ def out_dir(text: str) -> Path:
         msg = "an empty path; name a directory, e.g. --out results/run1"
         raise argparse.ArgumentTypeError(msg)
     return Path(text)
+
+
+def input_file(what: str) -> Callable[[str], Path]:
+    """An argparse type: a regular file, refused before it is opened (a pipe would block)."""
+
+    def parse(text: str) -> Path:
+        from mchca import check_input_file  # noqa: PLC0415 - keeps --help fast
+
+        return _as_argument_error(check_input_file, text, what)
+
+    return parse
+
+
+def run_dir_or_file(text: str) -> Path:
+    """An argparse type: a run directory (its files regular) or a regular file (a CSV)."""
+    from mchca import check_input_path  # noqa: PLC0415 - keeps --help fast
+
+    path = _as_argument_error(check_input_path, text, "run directory or CSV file")
+    if path.is_dir():
+        _check_run_files(path)
+    return path
+
+
+def run_dir(text: str) -> Path:
+    """An argparse type: a run directory whose files are regular files.
+
+    A missing one is left to the reader to name: it says what a run directory holds.
+    """
+    from mchca import check_input_dir  # noqa: PLC0415 - keeps --help fast
+
+    if not os.path.lexists(text):
+        return Path(text)
+    path = _as_argument_error(check_input_dir, text, "run directory")
+    _check_run_files(path)
+    return path
+
+
+def _check_run_files(directory: Path) -> None:
+    from mchca import check_input_file  # noqa: PLC0415 - keeps --help fast
+
+    for name in RUN_FILES:
+        if os.path.lexists(directory / name):
+            _as_argument_error(check_input_file, str(directory / name), f"run's {name}")
+
+
+def _as_argument_error(check: Callable[[str, str], Path], text: str, what: str) -> Path:
+    try:
+        return check(text, what)
+    except InputError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+@contextlib.contextmanager
+def claimed_out(
+    args: argparse.Namespace,
+    inputs: Iterable[Path | None],
+    *,
+    out: Path | None = None,
+    adding: bool = False,
+) -> Iterator[Path]:
+    """Hold the output's one-writer lock for the block, once it is checked against ``inputs``.
+
+    The output is ``out`` or ``--out``. One equal to, above or inside an input is refused
+    even with ``--force``; one that another command is writing now is refused; a non-empty
+    one without ``--force``. ``adding``: the command adds files into a run directory (plot),
+    so a non-empty output is taken unless it holds another command's result (a report).
+    """
+    from mchca import check_output_dir, output_lock, written_by  # noqa: PLC0415 - fast --help
+
+    target = args.out if out is None else out
+    given = [p for p in inputs if p is not None]
+    check_output_dir(target, replace=True, inputs=given)  # before the lock is created
+    with output_lock(target):
+        if adding:
+            writer = written_by(target)
+            if writer not in {None, "run"}:
+                msg = f"{target}: holds a {writer}, not a run; choose another directory"
+                raise OptionError(msg)
+        else:
+            check_output_dir(target, replace=args.force, inputs=given)
+        yield target
 
 
 def seed(text: str) -> int:
@@ -61,7 +147,7 @@ def add_topology_options(parser: argparse.ArgumentParser, set_help: str) -> None
     parser.add_argument(
         "--topology",
         metavar="FILE",
-        type=Path,
+        type=input_file("topology file"),
         help="topology TOML file (default: the packaged Mexico City-Cuernavaca highway)",
     )
     parser.add_argument(

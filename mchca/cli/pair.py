@@ -9,6 +9,7 @@ from mchca.cli.options import (
     add_car_following,
     add_match,
     add_study_options,
+    claimed_out,
     parse_sets,
     variant_names,
 )
@@ -50,15 +51,16 @@ def _add_options(pair: CommandParser) -> None:
 def _pair(args: argparse.Namespace) -> None:
     from comparison import run_pair  # noqa: PLC0415 - keeps --help fast
 
-    report = run_pair(
-        topology_path=args.topology,
-        overrides=parse_sets(args.sets),
-        out_dir=args.out,
-        seed=args.seed,
-        car_following=args.car_following,
-        variant=args.variant,
-        progress=not args.quiet,
-        replace=args.force,
-        match=args.match,
-    )
+    with claimed_out(args, [args.topology]):
+        report = run_pair(
+            topology_path=args.topology,
+            overrides=parse_sets(args.sets),
+            out_dir=args.out,
+            seed=args.seed,
+            car_following=args.car_following,
+            variant=args.variant,
+            progress=not args.quiet,
+            replace=args.force,
+            match=args.match,
+        )
     sys.stdout.write(f"report: {report}\n")

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 from mchca import OptionError
-from mchca.cli.options import out_dir
+from mchca.cli.options import claimed_out, out_dir, run_dir
 from mchca.cli.parser import examples, help_formatter
 
 if TYPE_CHECKING:
@@ -24,7 +23,7 @@ def add_command(commands: Commands) -> None:
         formatter_class=help_formatter,
         epilog=examples("mchca plot results/ca", "mchca plot results/ca --detectors D15,D17"),
     )
-    plot.add_argument("dir", type=Path, metavar="DIR", help="a run directory (mchca run/sumo)")
+    plot.add_argument("dir", type=run_dir, metavar="DIR", help="a run directory (mchca run/sumo)")
     plot.add_argument(
         "--detectors",
         default="",
@@ -42,6 +41,8 @@ def _plot(args: argparse.Namespace) -> None:
     if args.detectors.strip() and not detectors:
         msg = f"--detectors {args.detectors!r}: name detectors separated by commas, e.g. D1,D10"
         raise OptionError(msg)
-    written = plot_run(args.dir, detectors=detectors, out_dir=args.out)
+    target = args.out if args.out is not None else args.dir
+    with claimed_out(args, [], out=target, adding=True):
+        written = plot_run(args.dir, detectors=detectors, out_dir=args.out)
     for path in written:
         sys.stdout.write(f"wrote {path}\n")

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from mchca import OptionError
-from mchca.cli.options import add_force, out_dir
+from mchca.cli.options import add_force, claimed_out, input_file, out_dir, run_dir_or_file
 from mchca.cli.parser import examples, help_formatter
 
 if TYPE_CHECKING:
@@ -30,20 +30,24 @@ def add_command(commands: Commands) -> None:
         ),
     )
     report.add_argument(
-        "sources", nargs="+", type=Path, metavar="SOURCE", help="run directories or CSV files"
+        "sources",
+        nargs="+",
+        type=run_dir_or_file,
+        metavar="SOURCE",
+        help="run directories or CSV files",
     )
     report.add_argument("--out", type=out_dir, default=Path("results/report"))
     add_force(report)
     report.add_argument(
         "--topology",
-        type=Path,
+        type=input_file("topology file"),
         default=None,
         help="topology whose road, schedule and expectations the sources are judged against "
         "(default: the one the first run carries)",
     )
     report.add_argument(
         "--pems-stations",
-        type=Path,
+        type=input_file("PeMS station map"),
         default=None,
         metavar="MAP.csv",
         help="read PeMS station_5min files among the sources; MAP.csv gives "
@@ -69,11 +73,12 @@ def _report(args: argparse.Namespace) -> None:
     elif args.effective_vehicle_length is not None:
         msg = "--effective-vehicle-length applies only with --pems-stations"
         raise OptionError(msg)
-    report = report_from_sources(
-        args.sources,
-        out_dir=args.out,
-        topology_path=args.topology,
-        stations=stations,
-        replace=args.force,
-    )
+    with claimed_out(args, [*args.sources, args.topology, args.pems_stations]):
+        report = report_from_sources(
+            args.sources,
+            out_dir=args.out,
+            topology_path=args.topology,
+            stations=stations,
+            replace=args.force,
+        )
     sys.stdout.write(f"report: {report}\n")

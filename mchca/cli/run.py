@@ -6,7 +6,7 @@ import sys
 from typing import TYPE_CHECKING
 
 from mchca.cli import gc_tuning
-from mchca.cli.options import add_study_options, load_topology_option, parse_sets
+from mchca.cli.options import add_study_options, claimed_out, load_topology_option, parse_sets
 from mchca.cli.parser import examples, help_formatter
 
 if TYPE_CHECKING:
@@ -36,12 +36,11 @@ def add_command(commands: Commands) -> None:
 def _run(args: argparse.Namespace) -> None:
     # The libraries and the topology loaded first live as long as the run.
     with gc_tuning.loading_uncollected():
-        from mchca import check_output_dir, run_study_columns  # noqa: PLC0415 - keeps --help fast
+        from mchca import run_study_columns  # noqa: PLC0415 - keeps --help fast
 
         overrides = parse_sets(args.sets)
         topology = load_topology_option(args, overrides)
-    with gc_tuning.unfrozen_after():
-        check_output_dir(args.out, replace=args.force)
+    with gc_tuning.unfrozen_after(), claimed_out(args, [args.topology]):
         options = {"topology": str(args.topology or "<default>"), "set": overrides}
         record = run_study_columns(
             topology, seed=args.seed, progress=not args.quiet, options=options, encode_grid=True

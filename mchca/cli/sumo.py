@@ -9,6 +9,7 @@ from mchca.cli.options import (
     add_car_following,
     add_match,
     add_study_options,
+    claimed_out,
     load_topology_option,
     parse_sets,
 )
@@ -52,15 +53,16 @@ def _sumo(args: argparse.Namespace) -> None:
         "car_following": args.car_following,
         "match": args.match,
     }
-    out = run_sumo_twin(
-        topology,
-        args.out,
-        match=args.match,
-        measure=False,
-        seed=args.seed,
-        car_following=args.car_following,
-        progress=not args.quiet,
-        options=options,
-        replace=args.force,
-    )
+    with claimed_out(args, [args.topology]):
+        out = run_sumo_twin(
+            topology,
+            args.out,
+            match=args.match,
+            measure=False,
+            seed=args.seed,
+            car_following=args.car_following,
+            progress=not args.quiet,
+            options=options,
+            replace=args.force,
+        )
     sys.stdout.write(f"wrote {out}/detectors.csv, run.json and the SUMO files in {out}/sumo/\n")

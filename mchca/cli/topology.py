@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import sys
-from pathlib import Path
 from typing import TYPE_CHECKING
 
+from mchca.cli.options import input_file
 from mchca.cli.parser import CommandParser, examples, help_formatter
 
 if TYPE_CHECKING:
@@ -31,7 +31,9 @@ def add_command(commands: Commands) -> None:
         formatter_class=help_formatter,
         epilog=examples("mchca topology check study.toml"),
     )
-    check.add_argument("file", type=Path, metavar="FILE", help="topology TOML file")
+    check.add_argument(
+        "file", type=input_file("topology file"), metavar="FILE", help="topology TOML file"
+    )
     check.set_defaults(func=_check)
 
 

@@ -139,6 +139,30 @@ def check_output_dir(
     return target
 
 
+_WRITERS = (
+    ("ensemble.csv", "ensemble"),
+    ("sweep.csv", "sweep"),
+    ("summary.json", "report"),
+    ("capacity.csv", "capacity measurement"),
+    ("run.json", "run"),
+    ("fd.csv", "fundamental diagram"),
+)
+"""What wrote a directory, told by the first of these files it holds (its own record)."""
+
+
+def written_by(directory: str | Path) -> str | None:
+    """What wrote ``directory``, told by its own record files; None if empty or absent.
+
+    ``run`` (``run.json``: a CA or SUMO run), ``report`` (``summary.json`` alone: a report
+    or a pair), ``ensemble``, ``sweep``, ``capacity measurement``, ``fundamental diagram``;
+    ``other`` for a directory holding none of them.
+    """
+    folder = Path(directory)
+    if not folder.is_dir() or not any(folder.iterdir()):
+        return None
+    return next((who for name, who in _WRITERS if (folder / name).exists()), "other")
+
+
 _HELD: dict[Path, int] = {}
 """Locks this process holds: the lock file's path -> how many holders (re-entrant)."""
 
