@@ -85,7 +85,12 @@ def test_a_fifo_refusal_takes_under_a_second_once_loaded(fifo: Path) -> None:
     )
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     done = subprocess.run(
-        [sys.executable, "-c", script], capture_output=True, text=True, timeout=30, env=env
+        [sys.executable, "-c", script],
+        capture_output=True,
+        text=True,
+        timeout=30,
+        env=env,
+        check=False,
     )
     seconds, _, message = done.stdout.partition(" ")
     assert float(seconds) < 1.0
@@ -131,9 +136,11 @@ def test_a_name_over_255_bytes_is_refused_in_one_line(tmp_path: Path) -> None:
     with pytest.raises(TopologyError, match="over the file system's 255") as refused:
         load_topology(long)
     assert "\n" not in str(refused.value)
-    with pytest.raises(OutputError, match="over the file system's 255"):
-        with publish_dir(tmp_path / ("o" * 300)):
-            pass
+    with (
+        pytest.raises(OutputError, match="over the file system's 255"),
+        publish_dir(tmp_path / ("o" * 300)),
+    ):
+        pass
 
 
 def test_a_legal_250_byte_output_name_is_published(tmp_path: Path) -> None:
