@@ -31,15 +31,18 @@ _KINDS = (
 class InputError(MchcaError):
     """A path given as input that does not exist or is not the kind of entry expected.
 
-    ``path`` is the path as given, ``what`` the role it plays (``observed CSV``),
-    ``problem`` what is wrong with it, as a predicate (``is a named pipe``).
+    ``path`` is the path as given, ``what`` what it should have been (``observed CSV``),
+    ``problem`` what is wrong with it (``is a named pipe (FIFO), not a regular file``);
+    ``detail`` the two in words, the message after the path.
     """
 
     def __init__(self, path: str | Path, what: str, problem: str) -> None:
         self.path = str(path)
         self.what = what
         self.problem = problem
-        super().__init__(f"{self.path}: the {what} {problem}")
+        article = "an" if what[:1].lower() in set("aeiou") else "a"
+        self.detail = f"{problem} (expected {article} {what})"
+        super().__init__(f"{self.path}: {self.detail}")
 
 
 def _kind(mode: int) -> str:
@@ -59,7 +62,7 @@ def _stat(path: Path, what: str) -> os.stat_result:
     try:
         return path.stat()
     except FileNotFoundError:
-        problem = "does not exist (no such file or directory); check the path"
+        problem = "no such file or directory; check the path"
         raise InputError(path, what, problem) from None
     except NotADirectoryError:
         raise InputError(path, what, "lies below a file, not a directory; check the path") from None

@@ -15,9 +15,6 @@ if TYPE_CHECKING:
 
     from mchca import Topology
 
-RUN_FILES = ("run.json", "detectors.csv", "spacetime.npz", "travel_times.csv")
-"""The files of a run directory that a reader opens (mchca.METADATA_FILE and the others)."""
-
 
 def parse_sets(pairs: Sequence[str]) -> dict[str, str]:
     """The ``--set KEY=VALUE`` overrides, key -> value (text, as the topology file reads it)."""
@@ -75,11 +72,18 @@ def run_dir(text: str) -> Path:
 
 
 def _check_run_files(directory: Path) -> None:
-    from mchca import check_input_file  # noqa: PLC0415 - keeps --help fast
+    """The files of a run directory that a reader opens: regular files, where present."""
+    from mchca import (  # noqa: PLC0415 - keeps --help fast
+        DETECTORS_FILE,
+        METADATA_FILE,
+        SPACETIME_FILE,
+        TRAVEL_CSV,
+        check_input_file,
+    )
 
-    for name in RUN_FILES:
+    for name in (METADATA_FILE, DETECTORS_FILE, SPACETIME_FILE, TRAVEL_CSV):
         if os.path.lexists(directory / name):
-            _as_argument_error(check_input_file, str(directory / name), f"run's {name}")
+            _as_argument_error(check_input_file, str(directory / name), "file of a run directory")
 
 
 def _as_argument_error(check: Callable[[str, str], Path], text: str, what: str) -> Path:

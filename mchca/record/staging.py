@@ -168,7 +168,8 @@ _HELD: dict[Path, int] = {}
 
 
 def _lock_path(target: Path) -> Path:
-    return target.absolute().parent / fit_name(".", target.name, LOCK_SUFFIX)
+    # resolved: one lock (and one entry in _HELD) however the path is spelled
+    return target.absolute().parent.resolve() / fit_name(".", target.name, LOCK_SUFFIX)
 
 
 def _take_lock(lock: Path, target: Path) -> int:

@@ -51,7 +51,7 @@ def _read_text(file: Path) -> str:
     try:
         check_input_file(file, "topology file")  # a pipe or device would block the read
     except InputError as err:
-        raise TopologyError(source, "", err.problem) from None
+        raise TopologyError(source, "", err.detail) from None
     try:
         raw = file.read_bytes()
     except OSError as err:
