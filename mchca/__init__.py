@@ -64,6 +64,7 @@ if TYPE_CHECKING:
         spacetime_figure,
     )
     from mchca.figures.schematic import schematic_figure
+    from mchca.files import InputError, check_input_dir, check_input_file, check_input_path
     from mchca.record.codec import read_csv_file, write_json
     from mchca.record.detectors import DETECTOR_COLUMNS, read_detectors_csv
     from mchca.record.jams import JAM_RULES, JamCriteria, JamRule, jammed_intervals
@@ -76,7 +77,14 @@ if TYPE_CHECKING:
         SUMMARY_JSON,
     )
     from mchca.record.run import RunMetadata, RunRecord, SpaceTime, read_run
-    from mchca.record.staging import check_output_dir, publish_dir, scratch_beside, staged_files
+    from mchca.record.staging import (
+        check_output_dir,
+        output_lock,
+        publish_dir,
+        scratch_beside,
+        staged_files,
+        written_by,
+    )
     from mchca.record.travel import (
         ENTRANCE,
         ROAD_END,
@@ -175,6 +183,11 @@ _MODULE_OF = {
     "spacetime_figure": "figures.plots",
     # mchca.figures.schematic
     "schematic_figure": "figures.schematic",
+    # mchca.files
+    "check_input_dir": "files",
+    "check_input_file": "files",
+    "check_input_path": "files",
+    "InputError": "files",
     # mchca.record.jams
     "JAM_RULES": "record.jams",
     "JamCriteria": "record.jams",
@@ -202,9 +215,11 @@ _MODULE_OF = {
     "SpaceTime": "record.run",
     # mchca.record.staging
     "check_output_dir": "record.staging",
+    "output_lock": "record.staging",
     "publish_dir": "record.staging",
     "scratch_beside": "record.staging",
     "staged_files": "record.staging",
+    "written_by": "record.staging",
     # mchca.record.travel
     "ENTRANCE": "record.travel",
     "ROAD_END": "record.travel",
@@ -312,6 +327,11 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "spacetime_figure",
     # mchca.figures.schematic
     "schematic_figure",
+    # mchca.files
+    "check_input_dir",
+    "check_input_file",
+    "check_input_path",
+    "InputError",
     # mchca.record.jams
     "JAM_RULES",
     "JamCriteria",
@@ -339,9 +359,11 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "SpaceTime",
     # mchca.record.staging
     "check_output_dir",
+    "output_lock",
     "publish_dir",
     "scratch_beside",
     "staged_files",
+    "written_by",
     # mchca.record.travel
     "ENTRANCE",
     "ROAD_END",
