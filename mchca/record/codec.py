@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any, cast
 import numpy as np
 
 from mchca.errors import MchcaError, RunDirError
+from mchca.files import InputError, check_input_file
 
 if TYPE_CHECKING:
     from typing import TypeAlias
@@ -173,6 +174,11 @@ def read_csv_file(
     import pandas as pd  # noqa: PLC0415 - writing a run needs no pandas
 
     file = Path(path)
+    if file.exists() and not file.is_dir():  # a pipe or device would block the read
+        try:
+            check_input_file(file, what)
+        except InputError as err:
+            raise error(str(err)) from None
     try:
         return pd.read_csv(file, **options)
     except FileNotFoundError:
