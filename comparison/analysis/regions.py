@@ -60,6 +60,28 @@ class CongestedRegion:
     tail_m: tuple[float, ...]
 
 
+@dataclass(frozen=True)
+class RegionCriteria:
+    """How congested regions are found and matched (see :func:`find_regions`).
+
+    ``threshold_km_h``: a cell is congested below this speed; ``min_area_km_min``: smaller
+    regions are dropped; ``v_free_km_h``: the speed the delay is counted against;
+    ``match_tolerance_m``: two sources' regions pair when their heads lie this close.
+    """
+
+    threshold_km_h: float = 40.0
+    min_area_km_min: float = 5.0
+    v_free_km_h: float = 100.0
+    match_tolerance_m: float = 1000.0
+
+    def describe(self) -> str:
+        """The criteria in words, for the report."""
+        return (
+            f"speed below {self.threshold_km_h:g} km/h, regions of at least "
+            f"{self.min_area_km_min:g} km·min, delay against {self.v_free_km_h:g} km/h"
+        )
+
+
 class _UnionFind:
     """Disjoint sets over 0..n-1, with path halving."""
 

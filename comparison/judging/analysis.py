@@ -1,4 +1,4 @@
-"""The whole comparison of several sources: alignment, jams, fronts, metrics and verdicts.
+"""The whole comparison of several sources: alignment, jams, fronts, regions, metrics, verdicts.
 
 The first source is the reference; every other source is compared against it.
 """
@@ -22,6 +22,15 @@ from comparison.analysis.jams import (
     main_queue,
 )
 from comparison.analysis.metrics import PairResult, compare_pair
+from comparison.analysis.regions import RegionCriteria
+from comparison.judging.facts import (
+    RegionPairs,
+    SourceFacts,
+    facts_record,
+    matched_regions,
+    region_record,
+    source_facts,
+)
 from comparison.judging.verdicts import SourceView, verdicts_table
 from mchca import JamCriteria, OptionError
 
@@ -54,6 +63,11 @@ class Analysis:
     variants: dict[str, str | None] = field(default_factory=dict)
     rule_moves: tuple[str, ...] = ()
     """Verdicts another jam rule would move (see :func:`rule_moves`)."""
+    region_criteria: RegionCriteria = field(default_factory=RegionCriteria)
+    facts: dict[str, SourceFacts] = field(default_factory=dict)
+    """Each source's congested regions and stylized facts (:func:`source_facts`)."""
+    region_pairs: dict[str, RegionPairs] = field(default_factory=dict)
+    """Each other source's regions paired with the reference's (reference first)."""
 
 
 def variant_of(source: Source) -> str | None:
@@ -72,8 +86,9 @@ def analyse(
     topology: Topology | None = None,
     criteria: JamCriteria | None = None,
     expectations: Sequence[Expectation] | None = None,
+    regions: RegionCriteria | None = None,
 ) -> Analysis:
-    """Align ``sources``, find jams and queues, compare each with the first, judge expectations.
+    """Align ``sources``, find jams, queues and regions, compare each with the first, judge.
 
     ``topology`` defaults to the first source's own; ``expectations`` to the topology's.
     """
@@ -99,6 +114,8 @@ def analyse(
         for s in named
     ]
     verdicts = verdicts_table(expectations, views)
+    regions = regions or RegionCriteria()
+    facts = {s.name: source_facts(s, regions, topology) for s in named}
     return Analysis(
         tuple(named),
         aligned,
@@ -112,6 +129,9 @@ def analyse(
         tuple(expectations),
         variants,
         rule_moves(verdicts, expectations, views, criteria),
+        regions,
+        facts,
+        matched_regions(facts, aligned.sources, regions),
     )
 
 
@@ -234,6 +254,9 @@ def summary(analysis: Analysis) -> dict[str, Any]:
             ),
             "queues": [_clean(queue_summary(q)) for q in queues],
             "front": _clean(queue_summary(main)) if main is not None else None,
+            **facts_record(analysis.facts[source.name]),
+            "left_out": dict(source.left_out),
+            "clock_t0_min": source.clock_t0_min,
         }
     judged = analysis.verdicts.to_dict(orient="records")
     return {
@@ -243,8 +266,16 @@ def summary(analysis: Analysis) -> dict[str, Any]:
             "density_above_veh_km_lane": analysis.criteria.density_above_veh_km_lane,
             "min_intervals": analysis.criteria.min_intervals,
         },
+        "region_criteria": dataclasses.asdict(analysis.region_criteria),
         "interval_min": analysis.aligned.interval_min,
         "sources": sources,
+        "region_matches": {
+            name: [
+                {"reference": region_record(a), "source": region_record(b)}
+                for a, b in analysis.region_pairs[name]
+            ]
+            for name in analysis.region_pairs
+        },
         "comparisons": {pair.label: _clean(pair.overall) for pair in analysis.pairs},
         "claims": judged,
         "verdicts_the_former_jam_rule_moves": list(analysis.rule_moves),
