@@ -32,6 +32,7 @@ if TYPE_CHECKING:
         rmse,
         theil_u,
     )
+    from comparison.analysis.regions import CongestedRegion, RegionCriteria, find_regions
     from comparison.analysis.shockwave import ShockwaveCheck, queue_checks, shockwave_rows
     from comparison.batch.ensemble import EnsembleResult, run_ensemble
     from comparison.batch.seeds import parse_seeds
@@ -75,6 +76,10 @@ _MODULE_OF = {
     "PairResult": "analysis.metrics",
     "rmse": "analysis.metrics",
     "theil_u": "analysis.metrics",
+    # comparison.analysis.regions
+    "CongestedRegion": "analysis.regions",
+    "find_regions": "analysis.regions",
+    "RegionCriteria": "analysis.regions",
     # comparison.analysis.shockwave
     "queue_checks": "analysis.shockwave",
     "shockwave_rows": "analysis.shockwave",
@@ -146,6 +151,10 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "PairResult",
     "rmse",
     "theil_u",
+    # comparison.analysis.regions
+    "CongestedRegion",
+    "find_regions",
+    "RegionCriteria",
     # comparison.analysis.shockwave
     "queue_checks",
     "shockwave_rows",

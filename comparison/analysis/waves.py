@@ -3,8 +3,11 @@
 (a) Congested waves. Inside a region, stop-and-go waves pass each detector in turn moving
 upstream, so the speed series of an upstream station repeats its downstream neighbour's
 with a lag of distance / wave speed. For each pair of neighbouring stations both inside a
-region (between its tail and its head) the two 1-min speed series over the region's span
-are cross-correlated (Pearson's r at each whole-minute lag, over the overlapping samples,
+region (between its tail and its head) the two 1-min speed series over the region's span,
+each only while congested where ``congested_below_km_h`` is given (the report passes the
+regions' threshold: the step of the queue's tail passing a station would otherwise lock the
+lag to the tail's speed), are
+cross-correlated (Pearson's r at each whole-minute lag, over the overlapping samples,
 each de-meaned); the best lag is sought among those of physically plausible upstream wave
 speeds (5-40 km/h by default), must be a local peak (else the true peak lies outside the
 plausible range) with r >= 0.5 (a weaker peak is noise more often than a wave), and is
@@ -143,15 +146,19 @@ def wave_speeds(
     min_speed_km_h: float = 5.0,
     max_speed_km_h: float = 40.0,
     min_samples: int = 20,
+    congested_below_km_h: float | None = None,
 ) -> WaveSpeeds:
     """Upstream wave speeds (km/h) from station speed series ``[t, station]``.
 
     Times regular (min); over neighbouring station pairs inside each region (see the
-    module's notes).
+    module's notes). ``congested_below_km_h`` None: every sample of the span counts.
     """
     x = np.asarray(positions_m, dtype=np.float64)
     t = np.asarray(times_min, dtype=np.float64)
     v = np.asarray(speed_km_h, dtype=np.float64)
+    if congested_below_km_h is not None:
+        with np.errstate(invalid="ignore"):
+            v = np.where(v < congested_below_km_h, v, np.nan)
     dt = float(t[1] - t[0])
     labels = list(names) if names is not None else [str(i) for i in range(x.size)]
     rows: list[dict[str, object]] = []

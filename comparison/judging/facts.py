@@ -6,7 +6,8 @@ density times the lanes, from the topology where known, else from the detectors 
 (flow / (density x speed) is the number of lanes a detector counts, nearest detector per bin).
 
 The congested-wave speed needs 1-min speed series at stations: observed data's 1-min table
-(``Source.fine``), or for a model the columns of its grid at the detector positions. The
+(``Source.fine``), or for a model the columns of its grid at the detector positions; only
+congested samples (below the regions' threshold) are correlated. The
 discharge and capacity drop use the station flows (the 1-min table where there is one, else
 the detector table).
 """
@@ -119,7 +120,10 @@ def _wave_series(source: Source) -> tuple[StationSeries | None, str]:
         grid.position_m.size - 1,
     )
     series = StationSeries(
-        stations.names, stations.positions_m, grid.t_start_min, grid.speed_km_h[:, columns]
+        stations.names,
+        stations.positions_m,
+        np.asarray(grid.t_start_min, dtype=np.float64),
+        np.asarray(grid.speed_km_h[:, columns], dtype=np.float64),
     )
     return series, "the model's 1-min grid at the detectors"
 
@@ -149,7 +153,12 @@ def source_facts(
     waves = None
     if series is not None and regions:
         waves = wave_speeds(
-            series.positions_m, series.times_min, series.values, regions, names=series.names
+            series.positions_m,
+            series.times_min,
+            series.values,
+            regions,
+            names=series.names,
+            congested_below_km_h=criteria.threshold_km_h,
         )
     flows = station_series(source.fine if source.fine is not None else source.table, "flow_veh_h")
     discharges = tuple(

@@ -35,6 +35,7 @@ from comparison.report.document import (
     render_html,
     render_markdown,
 )
+from comparison.report.facts import left_out_lines, regions_section, stylized_facts_section
 from comparison.report.pair_figures import (
     density_report_figure,
     fronts_report_figure,
@@ -369,7 +370,11 @@ def _what_was_compared(analysis: Analysis) -> Section:
     if analysis.topology is not None:
         tables.append(_parameters_table(analysis.topology))
     tables.append(_versions_table(analysis))
-    return Section("What was compared", tables=tuple(t for t in tables if t is not None))
+    return Section(
+        "What was compared",
+        lines=left_out_lines(analysis),
+        tables=tuple(t for t in tables if t is not None),
+    )
 
 
 def _road_section(analysis: Analysis) -> Section | None:
@@ -494,6 +499,8 @@ SECTION_BUILDERS: tuple[Callable[[Analysis], Section | None], ...] = (
     _density_section,
     _spacetime_section,
     _jams_section,
+    regions_section,
+    stylized_facts_section,
     _shockwave_section,
     capacities_section,
     _expectations_section,

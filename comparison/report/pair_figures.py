@@ -11,7 +11,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
 
+from comparison.report.facts import clock_time
 from comparison.report.figures import FIGURE_WIDTH_IN, FONT_PT, ReportFigure, report_figure
 from mchca import (
     PAPER_DETECTORS,
@@ -27,6 +29,7 @@ from mchca import (
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
+    from comparison.analysis.regions import CongestedRegion
     from comparison.judging.analysis import Analysis
     from mchca import Topology
 
@@ -178,7 +181,7 @@ def density_report_figure(analysis: Analysis) -> ReportFigure:
 
 
 def spacetime_report_figure(analysis: Analysis) -> ReportFigure:
-    """Speed over road and time (km/h), the sources side by side, with the events' boxes."""
+    """Speed over road and time (km/h), the sources side by side, regions and events marked."""
     spacetimes: dict[str, SpaceTime] = {}
     coarse = []
     for source in analysis.sources:
@@ -188,18 +191,67 @@ def spacetime_report_figure(analysis: Analysis) -> ReportFigure:
             spacetimes[source.name] = SpaceTime.from_detectors(analysis.aligned.table(source.name))
             coarse.append(source.name)
     caption = "Speed over the road and time, the sources side by side on one colour scale (km/h)."
+    rebuilt = [s.name for s in analysis.sources if s.run is None and s.spacetime is not None]
+    if rebuilt:
+        caption += f" {', '.join(rebuilt)}: the speed field reconstructed from the detectors."
     if coarse:
         caption += (
             f" {', '.join(coarse)} carry no space-time grid: drawn from the detectors, each "
-            "detector's speed filling the stretch up to the next one."
+            "detector's speed filling the stretch up to the next one (a fallback)."
         )
     boxes = event_boxes(analysis.topology)
     if boxes:
         caption += " Dashed boxes: the road's events, over their stretch and time."
     fig = spacetime_figure(spacetimes, boxes)
+    if _mark_panels(fig, analysis):
+        caption += (
+            " Black lines: each congested region's tail (solid) and head (dotted), numbered "
+            "as in the tables."
+        )
     if fig.get_figwidth() < FIGURE_WIDTH_IN:
         fig.set_size_inches(FIGURE_WIDTH_IN, fig.get_figheight())
     return report_figure("spacetime.png", caption, fig)
+
+
+def _mark_panels(fig: Figure, analysis: Analysis) -> bool:
+    """Mark each panel's regions and put it on its clock; True if any region was drawn."""
+    marked = False
+    for ax, source in zip(fig.axes, analysis.sources, strict=False):
+        facts = analysis.facts.get(source.name)
+        if facts is not None and facts.regions:
+            _mark_regions(ax, facts.regions)
+            marked = True
+        if source.clock_t0_min is not None:
+            t0 = source.clock_t0_min
+            ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _, t0=t0: clock_time(v, t0)))
+            ax.set_xlabel("clock time (HH:MM)")
+    return marked
+
+
+def _mark_regions(ax: Axes, regions: tuple[CongestedRegion, ...]) -> None:
+    """Each region's tail trajectory and head on a space-time panel (km against min)."""
+    for number, region in enumerate(regions, start=1):
+        ax.plot(
+            region.tail_times_min,
+            np.asarray(region.tail_m) / 1e3,
+            color="black",
+            linewidth=0.9,
+        )
+        head_km = region.head_m / 1e3
+        ax.plot(
+            (region.start_min, region.end_min),
+            (head_km, head_km),
+            color="black",
+            linestyle=":",
+            linewidth=1.0,
+        )
+        ax.annotate(
+            str(number),
+            (region.start_min, head_km),
+            fontsize=8,
+            ha="right",
+            va="bottom",
+        )
 
 
 def fronts_report_figure(analysis: Analysis) -> ReportFigure:
