@@ -2,8 +2,8 @@
 
     python benchmarks/report_screenshot.py [REPORT_HTML] [--out DIR] [--width PX]
 
-Without REPORT_HTML it writes a report from synthetic CA/SUMO-like runs on the default
-topology first (a second or two). Then it
+Without REPORT_HTML it writes a report of synthetic observed data (a queue's space-time
+grid sampled at stations, with a clock and a station left out) against a model first. Then it
 
 - takes a screenshot of the page at ``--width`` (default 1280 px) to ``DIR/report.png``;
 - lists every resource the page asked for (the browser's resource timing) and routes
@@ -187,27 +187,15 @@ def check_report(report: Path, out_dir: Path, width_px: int = 1280) -> dict[str,
 
 
 def _synthetic_report(directory: Path) -> Path:
-    from synthetic import queue_table, write_run_dir  # noqa: PLC0415
+    """A report of observed-like data (a model grid sampled at stations) against a model."""
+    from synthetic_queue import model_source, observed_source  # noqa: PLC0415
 
-    from comparison import report_from_sources  # noqa: PLC0415 - only without a report given
-    from mchca import load_topology  # noqa: PLC0415
+    from comparison import analyse, write_report  # noqa: PLC0415 - only without a report given
 
-    topology = load_topology()
-    positions = {d.id: d.position_m for d in topology.detectors}
-    data = topology.model_dump(mode="json")
-    for name, onset, speed, seed in (("ca", 135.0, 12.0, 1), ("sumo", 145.0, 9.0, 2)):
-        table = queue_table(
-            positions,
-            bottleneck_m=63_400.0,
-            onset_min=onset,
-            front_speed_km_h=speed,
-            noise=0.05,
-            seed=seed,
-        )
-        write_run_dir(directory / name, table, source=name, topology=data)
-    return report_from_sources(
-        [directory / "ca", directory / "sumo"], out_dir=directory / "report", topology_path=None
-    )
+    out = directory / "report"
+    out.mkdir(parents=True)
+    analysis = analyse([observed_source(), model_source("ca")])
+    return write_report(analysis, out, title="Synthetic observed data against a model")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,7 +2,7 @@
 
 Free flow (20 veh/km/lane at 100 km/h) on 20 km of two-lane road; from ``START_MIN`` a
 queue stands upstream of ``HEAD_M``: its tail grows upstream at ``TAIL_KM_H`` until
-``GROWN_MIN``, then holds, and the whole queue clears at ``END_MIN``. Inside it (60
+``GROWN_MIN``, then holds, and the whole queue clears at ``END_MIN``. Inside it (90
 veh/km/lane) stop-and-go waves move upstream at ``WAVE_KM_H``: the speed swings between 10
 and 30 km/h. Downstream of the head the queue discharges 18 veh/km/lane at 100 km/h, 10 %
 below the 2000 veh/h/lane that passed before: a capacity drop of 10 %.
@@ -27,12 +27,14 @@ T = np.arange(240.0)
 LANES = 2
 HEAD_M = 15_000.0
 START_MIN, GROWN_MIN, END_MIN = 60.0, 120.0, 180.0
-TAIL_KM_H = 5.0
 WAVE_KM_H = 15.0
 WAVE_PERIOD_MIN = 11.0
 FREE = (20.0, 100.0)
-QUEUE_DENSITY = 60.0
+QUEUE_DENSITY = 90.0
 DISCHARGE = (18.0, 100.0)
+TAIL_KM_H = (FREE[0] * FREE[1] - DISCHARGE[0] * DISCHARGE[1]) / (QUEUE_DENSITY - FREE[0])
+"""The tail's speed by shock-wave theory: the queue carries the discharge (1800 veh/h/lane at
+a mean 20 km/h) against 2000 veh/h/lane arriving: 200 / 70 = 2.9 km/h upstream."""
 CLOCK_T0_MIN = 6 * 60.0
 """The observed clock: minute 0 is 06:00."""
 DROP_PCT = 10.0
@@ -51,7 +53,7 @@ def queue_grid() -> SpaceTime:
     for i, t in enumerate(T):
         if not START_MIN <= t < END_MIN:
             continue
-        inside = (X + BIN_M > tail_m(t)) & (X < HEAD_M)
+        inside = (tail_m(t) < X + BIN_M) & (X < HEAD_M)
         # upstream of the head a crest arrives later: the waves move upstream
         phase = 2 * np.pi * (t - (HEAD_M - X) / 1000.0 / WAVE_KM_H * 60.0) / WAVE_PERIOD_MIN
         speed[i, inside] = 20.0 + 10.0 * np.sin(phase[inside])

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.ticker import FuncFormatter
+from matplotlib.ticker import FixedLocator, FuncFormatter
 
 from comparison.report.facts import clock_time
 from comparison.report.figures import FIGURE_WIDTH_IN, FONT_PT, ReportFigure, report_figure
@@ -52,7 +52,8 @@ def fronts_figure(analysis: Analysis) -> Figure:
     ax.set_xlim(lo_km, hi_km)
     _detector_axis(ax, analysis, lo_km, hi_km)
     ax.set_xlabel("detector position from the entrance (km)", fontsize=FONT_PT)
-    ax.set_ylabel("jam onset (min since the first demand period)", fontsize=FONT_PT)
+    since = "the first demand period" if analysis.topology is not None else "the start of the data"
+    ax.set_ylabel(f"jam onset (min from {since})", fontsize=FONT_PT)
     ax.grid(visible=True, alpha=0.3)
     handles, _ = ax.get_legend_handles_labels()
     if handles:
@@ -164,6 +165,10 @@ def density_report_figure(analysis: Analysis) -> ReportFigure:
     chosen = paper_detectors(analysis.aligned.detectors)
     fig = density_figure(tables, chosen, topology)
     fig.set_size_inches(FIGURE_WIDTH_IN, fig.get_figheight())
+    if topology is None:
+        for ax in fig.axes:
+            if ax.get_xlabel():
+                ax.set_xlabel(DATA_TIME_LABEL)
     interval = analysis.aligned.interval_min
     schedule = topology is not None
     fig.suptitle(
@@ -222,10 +227,24 @@ def _mark_panels(fig: Figure, analysis: Analysis) -> bool:
             _mark_regions(ax, facts.regions)
             marked = True
         if source.clock_t0_min is not None:
-            t0 = source.clock_t0_min
-            ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _, t0=t0: clock_time(v, t0)))
-            ax.set_xlabel("clock time (HH:MM)")
+            _clock_axis(ax, source.clock_t0_min)
+        elif analysis.topology is None:
+            ax.set_xlabel(DATA_TIME_LABEL)
     return marked
+
+
+DATA_TIME_LABEL = "time from the start of the data (min)"
+"""The time axis where there is no demand schedule to count from (no topology)."""
+
+
+def _clock_axis(ax: Axes, t0_min: float) -> None:
+    """Label a time axis (min from ``t0_min``) in clock time, ticks on whole or half hours."""
+    lo, hi = ax.get_xlim()
+    step = 60.0 if hi - lo > 180.0 else 30.0  # noqa: PLR2004 - about 3 to 6 ticks
+    first = math.ceil((lo + t0_min) / step) * step - t0_min
+    ax.xaxis.set_major_locator(FixedLocator(np.arange(first, hi + 1e-9, step).tolist()))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: clock_time(v, t0_min)))
+    ax.set_xlabel("clock time (HH:MM)")
 
 
 def _mark_regions(ax: Axes, regions: tuple[CongestedRegion, ...]) -> None:

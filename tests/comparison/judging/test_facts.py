@@ -51,7 +51,7 @@ def test_the_delay_counts_both_lanes_from_the_detectors(analysis, name):
 def test_the_waves_move_upstream_at_their_known_speed(analysis, name):
     waves = analysis.facts[name].waves
     assert waves is not None
-    assert waves.n_pairs >= 3
+    assert waves.n_pairs >= 2
     assert waves.median_km_h == pytest.approx(WAVE_KM_H, rel=0.05)
 
 
