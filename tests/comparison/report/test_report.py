@@ -4,6 +4,7 @@ summary, comparison.csv and summary.json; built from finished runs and observed 
 from __future__ import annotations
 
 import html
+import os
 
 import pandas as pd
 import pytest
@@ -141,6 +142,8 @@ def test_a_road_without_expectations_gets_no_mch_claim_and_no_variant_verdict(ro
 def test_the_report_page_loads_nothing_and_fits_a_1280_px_window(runs, tmp_path):
     screenshot = pytest.importorskip("benchmarks.report_screenshot")
     if screenshot.chromium() is None:
+        if os.environ.get("CI") == "true":
+            pytest.fail("chromium is not installed, and CI must check the report in a browser")
         pytest.skip("chromium is not installed")
     html_path = report_from_sources(
         [runs / "observed.csv", runs / "ca", runs / "sumo"],
