@@ -11,7 +11,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import FixedLocator, FuncFormatter
 
+from comparison.report.facts import clock_time
 from comparison.report.figures import FIGURE_WIDTH_IN, FONT_PT, ReportFigure, report_figure
 from mchca import (
     PAPER_DETECTORS,
@@ -27,6 +29,7 @@ from mchca import (
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
+    from comparison.analysis.regions import CongestedRegion
     from comparison.judging.analysis import Analysis
     from mchca import Topology
 
@@ -49,7 +52,8 @@ def fronts_figure(analysis: Analysis) -> Figure:
     ax.set_xlim(lo_km, hi_km)
     _detector_axis(ax, analysis, lo_km, hi_km)
     ax.set_xlabel("detector position from the entrance (km)", fontsize=FONT_PT)
-    ax.set_ylabel("jam onset (min since the first demand period)", fontsize=FONT_PT)
+    since = "the first demand period" if analysis.topology is not None else "the start of the data"
+    ax.set_ylabel(f"jam onset (min from {since})", fontsize=FONT_PT)
     ax.grid(visible=True, alpha=0.3)
     handles, _ = ax.get_legend_handles_labels()
     if handles:
@@ -161,6 +165,10 @@ def density_report_figure(analysis: Analysis) -> ReportFigure:
     chosen = paper_detectors(analysis.aligned.detectors)
     fig = density_figure(tables, chosen, topology)
     fig.set_size_inches(FIGURE_WIDTH_IN, fig.get_figheight())
+    if topology is None:
+        for ax in fig.axes:
+            if ax.get_xlabel():
+                ax.set_xlabel(DATA_TIME_LABEL)
     interval = analysis.aligned.interval_min
     schedule = topology is not None
     fig.suptitle(
@@ -178,7 +186,7 @@ def density_report_figure(analysis: Analysis) -> ReportFigure:
 
 
 def spacetime_report_figure(analysis: Analysis) -> ReportFigure:
-    """Speed over road and time (km/h), the sources side by side, with the events' boxes."""
+    """Speed over road and time (km/h), the sources side by side, regions and events marked."""
     spacetimes: dict[str, SpaceTime] = {}
     coarse = []
     for source in analysis.sources:
@@ -188,18 +196,81 @@ def spacetime_report_figure(analysis: Analysis) -> ReportFigure:
             spacetimes[source.name] = SpaceTime.from_detectors(analysis.aligned.table(source.name))
             coarse.append(source.name)
     caption = "Speed over the road and time, the sources side by side on one colour scale (km/h)."
+    rebuilt = [s.name for s in analysis.sources if s.run is None and s.spacetime is not None]
+    if rebuilt:
+        caption += f" {', '.join(rebuilt)}: the speed field reconstructed from the detectors."
     if coarse:
         caption += (
             f" {', '.join(coarse)} carry no space-time grid: drawn from the detectors, each "
-            "detector's speed filling the stretch up to the next one."
+            "detector's speed filling the stretch up to the next one (a fallback)."
         )
     boxes = event_boxes(analysis.topology)
     if boxes:
         caption += " Dashed boxes: the road's events, over their stretch and time."
     fig = spacetime_figure(spacetimes, boxes)
+    if _mark_panels(fig, analysis):
+        caption += (
+            " Black lines: each congested region's tail (solid) and head (dotted), numbered "
+            "as in the tables."
+        )
     if fig.get_figwidth() < FIGURE_WIDTH_IN:
         fig.set_size_inches(FIGURE_WIDTH_IN, fig.get_figheight())
     return report_figure("spacetime.png", caption, fig)
+
+
+def _mark_panels(fig: Figure, analysis: Analysis) -> bool:
+    """Mark each panel's regions and put it on its clock; True if any region was drawn."""
+    marked = False
+    for ax, source in zip(fig.axes, analysis.sources, strict=False):
+        facts = analysis.facts.get(source.name)
+        if facts is not None and facts.regions:
+            _mark_regions(ax, facts.regions)
+            marked = True
+        if source.clock_t0_min is not None:
+            _clock_axis(ax, source.clock_t0_min)
+        elif analysis.topology is None:
+            ax.set_xlabel(DATA_TIME_LABEL)
+    return marked
+
+
+DATA_TIME_LABEL = "time from the start of the data (min)"
+"""The time axis where there is no demand schedule to count from (no topology)."""
+
+
+def _clock_axis(ax: Axes, t0_min: float) -> None:
+    """Label a time axis (min from ``t0_min``) in clock time, ticks on whole or half hours."""
+    lo, hi = ax.get_xlim()
+    step = 60.0 if hi - lo > 180.0 else 30.0  # noqa: PLR2004 - about 3 to 6 ticks
+    first = math.ceil((lo + t0_min) / step) * step - t0_min
+    ax.xaxis.set_major_locator(FixedLocator(np.arange(first, hi + 1e-9, step).tolist()))
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: clock_time(v, t0_min)))
+    ax.set_xlabel("clock time (HH:MM)")
+
+
+def _mark_regions(ax: Axes, regions: tuple[CongestedRegion, ...]) -> None:
+    """Each region's tail trajectory and head on a space-time panel (km against min)."""
+    for number, region in enumerate(regions, start=1):
+        ax.plot(
+            region.tail_times_min,
+            np.asarray(region.tail_m) / 1e3,
+            color="black",
+            linewidth=0.9,
+        )
+        head_km = region.head_m / 1e3
+        ax.plot(
+            (region.start_min, region.end_min),
+            (head_km, head_km),
+            color="black",
+            linestyle=":",
+            linewidth=1.0,
+        )
+        ax.annotate(
+            str(number),
+            (region.start_min, head_km),
+            fontsize=8,
+            ha="right",
+            va="bottom",
+        )
 
 
 def fronts_report_figure(analysis: Analysis) -> ReportFigure:
