@@ -146,7 +146,8 @@ def line_speed(x_m: FloatArray, t_min: FloatArray, interval_min: float) -> tuple
     Least squares t = a + b x, speed = -1/b; each time's error is the residual scatter but
     never less than reading it off intervals of ``interval_min`` (interval / sqrt(12)), the
     jam-front fit's error model. Kept here so that dissolutions (which the jam finder's
-    chain rules are not written for) are fitted the same way.
+    chain rules are not written for) are fitted the same way. A slope within one standard
+    error of zero has no speed: (inf, inf), which the verdict calls not enough data.
     """
     slope, intercept = np.polyfit(x_m, t_min, 1)
     residual = t_min - (intercept + slope * x_m)
@@ -154,7 +155,9 @@ def line_speed(x_m: FloatArray, t_min: FloatArray, interval_min: float) -> tuple
     scatter = float(residual @ residual) / dof if dof > 0 else 0.0
     timing_var = max(scatter, interval_min**2 / 12.0)
     slope_se = math.sqrt(timing_var / float(((x_m - x_m.mean()) ** 2).sum()))
-    if slope == 0:
+    if abs(slope) <= slope_se:
+        # Onsets no later upstream than their own error: the front crosses the detectors all
+        # at once (a queue that clears whole), and its speed is no measurement.
         return math.inf, math.inf
     per_min = 1.0 / (60.0 * km_h_to_m_s(1.0))  # 1 m/min in km/h
     return -per_min / float(slope), per_min * slope_se / float(slope) ** 2
