@@ -11,11 +11,10 @@ import pytest
 from matplotlib.patches import Rectangle
 from roads import LONG_CLOSURE, long_closure_road
 
-from comparison import JamCriteria
 from comparison.analysis.align import align
 from comparison.analysis.jams import detector_jams, find_queues, main_queue
 from comparison.analysis.shockwave import MeasuredFront, queue_checks
-from mchca import RoadLayout, TopologyError, topology_from_dict
+from mchca import JamCriteria, RoadLayout, TopologyError, topology_from_dict
 from mchca.ca.timeline import cell_range, event_timeline
 from mchca.figures.boxes import event_boxes
 from mchca.figures.plots import spacetime_figure

@@ -9,11 +9,10 @@ import numpy as np
 import pytest
 from roads import LONG_CLOSURE, long_closure_road
 
-from comparison import JamCriteria
 from comparison.analysis.align import align
 from comparison.analysis.jams import detector_jams, find_queues, main_queue
 from comparison.analysis.shockwave import MeasuredFront, queue_checks
-from mchca import read_run, topology_from_dict
+from mchca import JamCriteria, read_run, topology_from_dict
 from mchca.units import min_to_steps
 from sumo_net import road_layout, run_sumo_study
 from sumo_net.net.events import event_plan
