@@ -14,7 +14,7 @@ import numpy as np
 
 from mchca import units
 from mchca.ca.kernel import FAR
-from mchca.topology.events import LaneClosure, RampClosure, event_steps, ramp_index
+from mchca.topology.events import LaneClosure, RampClosure, cell_range, event_steps, ramp_index
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
@@ -72,18 +72,6 @@ def closure_obstacles(closed: np.ndarray) -> np.ndarray:
     out = np.full((lanes, cells + 2), FAR, np.int64)
     out[:, :cells] = np.minimum.accumulate(index[:, ::-1], axis=1)[:, ::-1]
     return out
-
-
-def cell_range(from_m: float, to_m: float, cells: int) -> tuple[int, int]:
-    """Cells [a, b) of the range [from_m, to_m): its ends rounded to the nearest cell edge.
-
-    Ranges that touch in metres never share a cell; a range at least one cell long gets
-    at least one cell.
-    """
-    half = 0.5 * units.CELL_M
-    a = units.m_to_cell(from_m + half)
-    b = max(a + 1, units.m_to_cell(to_m + half))
-    return min(a, cells - 1), min(b, cells)
 
 
 @dataclass(frozen=True)

@@ -74,14 +74,22 @@ def _modelled_end_m(topo: Topology) -> float:
     return units.cell_to_m(topo.cells)
 
 
-def _check_start_in_whole_cell(topo: Topology, entry: str, position_m: float) -> None:
-    """Refuse a position in the road's last partial cell, which the CA does not model."""
-    if units.m_to_cell(position_m) >= topo.cells:
+def check_in_whole_cells(
+    topo: Topology, where: str, position_m: float, *, rounded: bool = False
+) -> None:
+    """Refuse a start in the road's last partial cell, which the CA does not model.
+
+    ``where`` names the field (``detectors[2].position_m``); ``rounded``: the CA rounds the
+    start to the nearest cell edge (events) instead of taking the cell that holds it.
+    """
+    shift = 0.5 * units.CELL_M if rounded else 0.0
+    if units.m_to_cell(position_m + shift) >= topo.cells:
         end = _modelled_end_m(topo)
+        how = " (rounded to the nearest cell edge)" if rounded else ""
         msg = (
-            f"{entry}.position_m: {position_m:g} m is in the road's last partial cell: the "
+            f"{where}: {position_m:g} m is in the road's last partial cell{how}: the "
             f"road is modelled as {topo.cells} cells = {end:g} m (the last "
-            f"{topo.road.length_m - end:g} m are dropped); place it before {end:g} m"
+            f"{topo.road.length_m - end:g} m are dropped); place it before {end - shift:g} m"
         )
         raise ValueError(msg)
 
@@ -125,7 +133,6 @@ def _check_ramps(topo: Topology, kind: str, ramps: tuple[Ramp, ...]) -> None:
             raise ValueError(msg)
         seen.add(ramp.id)
         _check_at_least_a_cell(f"{entry}.length_m", ramp.length_m)
-        _check_start_in_whole_cell(topo, entry, ramp.position_m)
         end = ramp.position_m + ramp.length_m
         if end > topo.road.length_m + POSITION_TOLERANCE_M:
             msg = (
@@ -133,6 +140,7 @@ def _check_ramps(topo: Topology, kind: str, ramps: tuple[Ramp, ...]) -> None:
                 f"the road end ({topo.road.length_m:g} m)"
             )
             raise ValueError(msg)
+        check_in_whole_cells(topo, f"{entry}.position_m", ramp.position_m)
         for section_index, section in enumerate(topo.sections):
             if (
                 section.start_m < end
@@ -203,7 +211,6 @@ def _check_detectors(topo: Topology) -> None:
         length = topo.detector_length_m(detector)
         if detector.length_m is not None:
             _check_at_least_a_cell(f"{entry}.length_m", length)
-        _check_start_in_whole_cell(topo, entry, detector.position_m)
         end = detector.position_m + length
         if end > topo.road.length_m + POSITION_TOLERANCE_M:
             msg = (
@@ -211,6 +218,7 @@ def _check_detectors(topo: Topology) -> None:
                 f"{end:g} m) is off the road (length {topo.road.length_m:g} m)"
             )
             raise ValueError(msg)
+        check_in_whole_cells(topo, f"{entry}.position_m", detector.position_m)
     # The CA's cells: detectors (in order of position) must not share one.
     order = sorted(range(len(topo.detectors)), key=lambda k: topo.detectors[k].position_m)
     for before, after in itertools.pairwise(order):

@@ -4,19 +4,20 @@ An event lives in the topology file's ``[[events]]`` list, keyed by ``kind``. Ti
 minutes from the start of the first demand period (the warm-up never has events),
 positions metres from the entrance, lanes numbered from the right (0 = rightmost).
 
-Here are the events' schema and their checks against the rest of the topology; the CA's
-road timeline is :mod:`mchca.ca.timeline`, the figures' boxes :mod:`mchca.figures.boxes`.
+Here are the events' schema and where and when each acts (:func:`event_steps`,
+:func:`cell_range`, :func:`ramp_index`, the one owner for both models); their checks
+against the rest of the topology are :mod:`mchca.topology.event_checks`, the CA's road
+timeline :mod:`mchca.ca.timeline`, the SUMO twin's plan :mod:`sumo_net.net.events`.
 """
 
 from __future__ import annotations
 
-import itertools
 from typing import TYPE_CHECKING, Annotated, Literal
 
-from pydantic import Discriminator, Field, Strict, Tag, model_validator
+from pydantic import Discriminator, Field, Tag, model_validator
 
 from mchca import units
-from mchca.topology.fields import POSITION_TOLERANCE_M, Frozen, Int, Number
+from mchca.topology.fields import Frozen, Int, Length, Name, Number, Position, Speed, Text
 
 if TYPE_CHECKING:
     from mchca.topology.schema import Topology
@@ -25,7 +26,7 @@ if TYPE_CHECKING:
 class _Timed(Frozen):
     """What every event has: an optional name and its time window (min)."""
 
-    name: Annotated[str, Strict()] = ""
+    name: Name = ""
     start_min: Annotated[Number, Field(ge=0)]
     end_min: Annotated[Number, Field(gt=0)]
 
@@ -46,8 +47,8 @@ class _Timed(Frozen):
 class _Ranged(_Timed):
     """An event over a stretch of road [from_m, to_m)."""
 
-    from_m: Annotated[Number, Field(ge=0)]
-    to_m: Annotated[Number, Field(gt=0)]
+    from_m: Position
+    to_m: Length
 
     @model_validator(mode="after")
     def _from_before_to(self) -> _Ranged:
@@ -87,7 +88,7 @@ class SpeedLimit(_Ranged):
     """
 
     kind: Literal["speed_limit"]
-    speed_limit_km_h: Annotated[Number, Field(gt=0)]
+    speed_limit_km_h: Speed
 
 
 class RampClosure(_Timed):
@@ -98,7 +99,7 @@ class RampClosure(_Timed):
     """
 
     kind: Literal["ramp_closure"]
-    ramp: Annotated[str, Strict()]
+    ramp: Text
     ramp_type: Literal["on", "off"] | None = None
 
 
@@ -134,98 +135,27 @@ Event = Annotated[
 """One entry of the topology's ``events`` list."""
 
 
-# -- cross-checks against the rest of the topology -----------------------------------------
+# -- where and when an event acts: one owner for the CA and the SUMO twin ---------------
 
 
-def check_events(topology: Topology) -> None:
-    """Raise ``ValueError("events[i].field: fault")`` for the first event that cannot be run.
+def event_steps(event: _Timed) -> tuple[int, int]:
+    """[first step, end step) of an event, in steps from the schedule start.
 
-    Ranges inside the road and outside the toll plaza, times inside the schedule, closed
-    lanes existing over the whole range and never closing the ramp lane of a ramp's
-    stretch, at least one lane open everywhere at all times, ramps that exist, no two
-    events of one kind overlapping (in time, space and lanes), and no name given twice
-    (expectations name events).
+    Both models act at these whole steps (1 s): the start and end rounded to the nearest.
     """
-    duration = topology.demand.duration_min
-    named: dict[str, int] = {}
-    for i, event in enumerate(topology.events):
-        entry = f"events[{i}]"
-        if event.name and event.name in named:
-            msg = f"{entry}.name: {event.name!r} is already the name of events[{named[event.name]}]"
-            raise ValueError(msg)
-        named.setdefault(event.name, i)
-        if event.end_min > duration + 1e-9:
-            msg = (
-                f"{entry}.end_min: {event.end_min:g} min is after the end of the demand "
-                f"schedule ({duration:g} min)"
-            )
-            raise ValueError(msg)
-        if isinstance(event, RampClosure):
-            ramp_index(topology, event, entry)
-            continue
-        _check_range(topology, event, entry)
-        if isinstance(event, LaneClosure):
-            _check_closed_lanes(topology, event, entry)
-        elif units.km_h_to_cells_per_step(event.speed_limit_km_h) < 1:
-            msg = (
-                f"{entry}.speed_limit_km_h: {event.speed_limit_km_h:g} km/h is below one cell "
-                f"per step ({units.KM_H_PER_CELL_PER_STEP:g} km/h)"
-            )
-            raise ValueError(msg)
-    _check_overlaps(topology)
-    _check_one_lane_open(topology)
+    return units.min_to_steps(event.start_min), units.min_to_steps(event.end_min)
 
 
-def _check_range(topology: Topology, event: LaneClosure | SpeedLimit, entry: str) -> None:
-    length = topology.road.length_m
-    if event.to_m - event.from_m < units.CELL_M:
-        msg = f"{entry}.to_m: the range is shorter than one cell ({units.CELL_M:g} m)"
-        raise ValueError(msg)
-    if event.to_m > length + POSITION_TOLERANCE_M:
-        msg = f"{entry}.to_m: {event.to_m:g} m is past the road end ({length:g} m)"
-        raise ValueError(msg)
-    plaza = topology.toll_plaza
-    if plaza is not None and event.to_m > plaza.start_m + POSITION_TOLERANCE_M:
-        msg = (
-            f"{entry}.to_m: the event reaches into the toll plaza (from {plaza.start_m:g} m); "
-            "events must end before it"
-        )
-        raise ValueError(msg)
+def cell_range(from_m: float, to_m: float, cells: int) -> tuple[int, int]:
+    """Cells [a, b) of the range [from_m, to_m): its ends rounded to the nearest cell edge.
 
-
-def _sections_over(topology: Topology, event: _Ranged) -> list[tuple[int, int]]:
-    """(section index, lanes) of every section that shares road with the event."""
-    return [
-        (k, s.lanes)
-        for k, s in enumerate(topology.sections)
-        if s.start_m < event.to_m - POSITION_TOLERANCE_M
-        and s.end_m > event.from_m + POSITION_TOLERANCE_M
-    ]
-
-
-def _check_closed_lanes(topology: Topology, event: LaneClosure, entry: str) -> None:
-    for k, lanes in _sections_over(topology, event):
-        missing = [lane for lane in event.lanes if lane >= lanes]
-        if missing:
-            msg = (
-                f"{entry}.lanes: lane {missing[0]} does not exist in sections[{k}] "
-                f"({lanes} lanes, 0 = rightmost)"
-            )
-            raise ValueError(msg)
-    for kind, ramps in (("on_ramps", topology.on_ramps), ("off_ramps", topology.off_ramps)):
-        for r, ramp in enumerate(ramps):
-            end = ramp.position_m + ramp.length_m
-            if (
-                ramp.lane in event.lanes
-                and event.from_m < end - POSITION_TOLERANCE_M
-                and ramp.position_m < event.to_m - POSITION_TOLERANCE_M
-            ):
-                msg = (
-                    f"{entry}.lanes: closing lane {ramp.lane} over {kind}[{r}] "
-                    f"({ramp.id!r}, {ramp.position_m:g}-{end:g} m) cuts the ramp off; use a "
-                    "ramp_closure or move the closure"
-                )
-                raise ValueError(msg)
+    Ranges that touch in metres never share a cell; a range at least one cell long gets
+    at least one cell. The loader refuses an event whose start rounds past the last cell.
+    """
+    half = 0.5 * units.CELL_M
+    a = units.m_to_cell(from_m + half)
+    b = max(a + 1, units.m_to_cell(to_m + half))
+    return min(a, cells - 1), min(b, cells)
 
 
 def ramp_index(topology: Topology, event: RampClosure, entry: str = "event") -> tuple[str, int]:
@@ -247,60 +177,6 @@ def ramp_index(topology: Topology, event: RampClosure, entry: str = "event") -> 
         )
         raise ValueError(msg)
     return found[0]
-
-
-def _check_overlaps(topology: Topology) -> None:
-    events = list(enumerate(topology.events))
-    for (i, a), (j, b) in itertools.combinations(events, 2):
-        if a.kind != b.kind or not a.overlaps_in_time(b):
-            continue
-        clash = False
-        if isinstance(a, LaneClosure) and isinstance(b, LaneClosure):
-            clash = a.overlaps_in_space(b) and bool(set(a.lanes) & set(b.lanes))
-        elif isinstance(a, SpeedLimit) and isinstance(b, SpeedLimit):
-            clash = a.overlaps_in_space(b)
-        elif isinstance(a, RampClosure) and isinstance(b, RampClosure):
-            clash = ramp_index(topology, a, f"events[{i}]") == ramp_index(
-                topology, b, f"events[{j}]"
-            )
-        if clash:
-            msg = (
-                f"events[{j}]: overlaps events[{i}] (both {a.kind}, at the same time on the "
-                "same road); merge them into one event"
-            )
-            raise ValueError(msg)
-
-
-def _check_one_lane_open(topology: Topology) -> None:
-    closures = [(i, e) for i, e in enumerate(topology.events) if isinstance(e, LaneClosure)]
-    if not closures:
-        return
-    cuts = sorted({e.from_m for _, e in closures} | {e.to_m for _, e in closures})
-    times = sorted({e.start_min for _, e in closures} | {e.end_min for _, e in closures})
-    for x0, x1 in itertools.pairwise(cuts):
-        x = 0.5 * (x0 + x1)
-        lanes = topology.lanes_at(x)
-        for t0, t1 in itertools.pairwise(times):
-            t = 0.5 * (t0 + t1)
-            closing = [
-                (i, e)
-                for i, e in closures
-                if e.from_m <= x < e.to_m and e.start_min <= t < e.end_min
-            ]
-            closed = {lane for _, e in closing for lane in e.lanes}
-            if len(closed) >= lanes:
-                last = max(i for i, _ in closing)
-                others = " with the other closures" if len(closing) > 1 else ""
-                msg = (
-                    f"events[{last}].lanes: every one of the {lanes} lane(s) at {x0:g}-{x1:g} m "
-                    f"is closed{others} at {t0:g}-{t1:g} min; at least one lane must stay open"
-                )
-                raise ValueError(msg)
-
-
-def event_steps(event: _Timed) -> tuple[int, int]:
-    """[first step, end step) of an event, in steps from the schedule start."""
-    return units.min_to_steps(event.start_min), units.min_to_steps(event.end_min)
 
 
 def describe_event(event: LaneClosure | SpeedLimit | RampClosure) -> str:

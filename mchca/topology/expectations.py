@@ -34,15 +34,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
-from pydantic import (
-    BaseModel,
-    BeforeValidator,
-    ConfigDict,
-    Field,
-    PlainSerializer,
-    PlainValidator,
-    SerializationInfo,
-)
+from pydantic import BeforeValidator, Field, PlainSerializer, PlainValidator, SerializationInfo
+
+from mchca.topology.fields import POSITION_TOLERANCE_M, Frozen, Id, Minutes, Position, Text
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -53,8 +47,11 @@ TOLERANCE_MIN = 5.0
 VARIANT_NEEDS = {"no_toll": "a toll booth", "extra_lane": "", "incident": ""}
 """The what-ifs a study may name, and what a road needs for each to apply ('' = nothing)."""
 
-Minutes = Annotated[float, Field(ge=0)]
-Text = Annotated[str, Field(min_length=1)]
+VARIANT_EVENTS: dict[str, dict[str, str]] = {"incident": {"incident": "lane_closure"}}
+"""The named events each what-if adds, by name, with their kind (a test checks them)."""
+
+Said = Annotated[Text, Field(min_length=1)]
+"""Free text that must not be empty."""
 
 
 def _as_tuple(value: object) -> object:
@@ -62,12 +59,10 @@ def _as_tuple(value: object) -> object:
     return (value,) if isinstance(value, str) else value
 
 
-class _Entry(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    source: Text
+class _Entry(Frozen):
+    source: Said
     """Where the expectation comes from (free text, shown in the report)."""
-    text: str = ""
+    text: Text = ""
     """The statement as shown; empty: built from the fields."""
 
     @property
@@ -96,7 +91,7 @@ class NeverJams(_Entry):
     """None of ``detectors`` jams."""
 
     kind: Literal["never_jams"]
-    detectors: Annotated[tuple[Text, ...], Field(min_length=1), BeforeValidator(_as_tuple)]
+    detectors: Annotated[tuple[Id, ...], Field(min_length=1), BeforeValidator(_as_tuple)]
 
     def detectors_named(self) -> tuple[str, ...]:
         """The detectors that must stay free."""
@@ -116,10 +111,10 @@ class OnsetWindow(_Entry):
     """``detector``'s onset lies in [from_min, to_min] (and after ``after``'s onset)."""
 
     kind: Literal["onset_window"]
-    detector: Text
+    detector: Id
     from_min: Minutes
     to_min: Minutes
-    after: str | None = None
+    after: Id | None = None
 
     def detectors_named(self) -> tuple[str, ...]:
         """The detector, and the one it must follow."""
@@ -137,8 +132,8 @@ class OnsetWindow(_Entry):
 
 
 class _Reaches(_Entry):
-    from_detector: Text
-    to_detector: Text
+    from_detector: Id
+    to_detector: Id
     after_min: Minutes
     tolerance_min: Minutes = TOLERANCE_MIN
 
@@ -178,7 +173,7 @@ class RiseReaches(_Reaches):
 
 
 class _UnderVariant(_Entry):
-    variant: Text
+    variant: Said
 
     @property
     def under_variant(self) -> str | None:
@@ -217,9 +212,9 @@ class VariantJamRemains(_UnderVariant):
 class _AboutEvent(_Entry):
     """An expectation about the queue of one event (a lane closure or a speed limit)."""
 
-    event: Text
+    event: Id
     """The event's ``name`` in ``[[events]]`` (or in the road the ``variant`` makes)."""
-    variant: str | None = None
+    variant: Said | None = None
     """The what-if that adds the event (None: the event is in the topology as given)."""
 
     @property
@@ -262,7 +257,7 @@ class EventTailReaches(_AboutEvent):
     """The queue of ``event`` reaches back to ``position_m`` (m from the entrance)."""
 
     kind: Literal["event_tail_reaches"]
-    position_m: Annotated[float, Field(ge=0, allow_inf_nan=False)]
+    position_m: Position
 
     def default_text(self) -> str:
         """E.g. ``The queue behind incident reaches back to 44.0 km``."""
@@ -342,10 +337,12 @@ def check_expectations(
     *,
     has_toll: bool,
     event_kinds: Mapping[str, str] | None = None,
+    road_m: float | None = None,
 ) -> None:
     """Cross-check against the road: ValueError("expectations[i].field: what is wrong").
 
-    ``event_kinds`` maps each named event of the road to its kind.
+    ``event_kinds`` maps each named event of the road to its kind; ``road_m`` is the
+    road's length (m), which positions must not pass.
     """
     events = event_kinds or {}
     for index, entry in enumerate(expectations):
@@ -355,12 +352,9 @@ def check_expectations(
                 field = _field_naming(entry, name)
                 msg = f"{where}.{field}: no detector {name!r} in this topology"
                 raise ValueError(msg)
-        if isinstance(entry, OnsetWindow) and entry.to_min < entry.from_min:
-            msg = f"{where}.to_min: {entry.to_min:g} is before from_min ({entry.from_min:g})"
-            raise ValueError(msg)
-        if isinstance(entry, _Reaches) and entry.from_detector == entry.to_detector:
-            msg = f"{where}.to_detector: the same detector as from_detector"
-            raise ValueError(msg)
+        fault = _own_fault(entry)
+        if fault:
+            raise ValueError(f"{where}.{fault}")
         if isinstance(entry, _UnderVariant | _AboutEvent) and entry.under_variant is not None:
             fault = variant_fault(entry.under_variant, has_toll=has_toll)
             if fault:
@@ -371,19 +365,41 @@ def check_expectations(
             if fault:
                 msg = f"{where}.event: {fault}"
                 raise ValueError(msg)
+        if (
+            isinstance(entry, EventTailReaches)
+            and road_m is not None
+            and entry.position_m > road_m + POSITION_TOLERANCE_M
+        ):
+            msg = (
+                f"{where}.position_m: {entry.position_m:g} m is off the road (length {road_m:g} m)"
+            )
+            raise ValueError(msg)
+
+
+def _own_fault(entry: _Entry) -> str:
+    """'field: what is wrong' with the entry's own fields ('' if nothing)."""
+    if isinstance(entry, OnsetWindow):
+        if entry.to_min < entry.from_min:
+            return f"to_min: {entry.to_min:g} is before from_min ({entry.from_min:g})"
+        if entry.after == entry.detector:
+            return f"after: {entry.after!r} is the detector itself; name another detector"
+    if isinstance(entry, _Reaches) and entry.from_detector == entry.to_detector:
+        return f"to_detector: {entry.to_detector!r} is the same detector as from_detector"
+    return ""
 
 
 def event_fault(entry: _AboutEvent, event_kinds: Mapping[str, str]) -> str:
     """Why ``entry.event`` names no event with a queue in a road of ``event_kinds`` ('' if ok).
 
-    An event a variant adds is not in the file: it is looked up on the variant's runs.
+    Under a variant, the events it adds (:data:`VARIANT_EVENTS`) count too.
     """
-    kind = event_kinds.get(entry.event)
+    added = VARIANT_EVENTS.get(entry.variant, {}) if entry.variant is not None else {}
+    kinds = {**event_kinds, **added}
+    kind = kinds.get(entry.event)
     if kind is None:
-        if entry.variant is not None:
-            return ""
-        named = ", ".join(repr(n) for n in event_kinds) or "none"
-        return f"no event named {entry.event!r} in this topology (named events: {named})"
+        named = ", ".join(repr(n) for n in kinds) or "none"
+        road = f"the road of variant {entry.variant!r}" if entry.variant else "this topology"
+        return f"no event named {entry.event!r} in {road} (named events: {named})"
     if kind not in QUEUE_EVENT_KINDS:
         return f"event {entry.event!r} is a {kind}: only a lane closure or speed limit has a queue"
     return ""

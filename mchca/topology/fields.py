@@ -61,6 +61,10 @@ def _valid_id(value: str) -> str:
     return value
 
 
+def _valid_name(value: str) -> str:
+    return value if value == "" else _valid_id(value)
+
+
 Int = Annotated[int, Strict()]
 """A whole number (floats, strings and booleans are refused)."""
 Bool = Annotated[bool, Strict()]
@@ -68,12 +72,16 @@ Bool = Annotated[bool, Strict()]
 Text = Annotated[str, Strict()]
 Id = Annotated[str, Strict(), AfterValidator(_valid_id)]
 """A ramp or detector id: printable, no commas, no surrounding spaces, 1-64 characters."""
+Name = Annotated[str, Strict(), AfterValidator(_valid_name)]
+"""An optional name (an event's): empty, or what an :data:`Id` may be."""
 PositiveFloat = Annotated[float, Strict(), Field(gt=0)]
 """A number > 0: a whole number is fine, strings and booleans are not (nor inf, nan)."""
 Position = Annotated[float, Strict(), Field(ge=0), at_most(MAX_ROAD_M, "m", "1000 km")]
 Length = Annotated[float, Strict(), Field(gt=0), at_most(MAX_ROAD_M, "m", "1000 km")]
 Speed = Annotated[float, Strict(), Field(gt=0), at_most(MAX_SPEED_KM_H, "km/h")]
 Share = Annotated[float, Strict(), Field(ge=0, le=1)]
+Minutes = Annotated[float, Strict(), Field(ge=0)]
+"""A time or a duration (min) >= 0: a whole number is fine, strings and booleans are not."""
 Number = Annotated[float, Strict()]
 """A number: a whole number is fine, strings and booleans are not (nor inf, nan)."""
 

@@ -19,8 +19,9 @@ import numpy as np
 from pydantic import BeforeValidator, Field, Strict, model_validator
 
 from mchca import units
-from mchca.topology import events as _events
 from mchca.topology.checks import check_topology
+from mchca.topology.event_checks import check_events
+from mchca.topology.events import Event  # noqa: TC001 - pydantic reads the annotation at run time
 from mchca.topology.expectations import Expectation, check_expectations
 from mchca.topology.fields import (
     MAX_LANES,
@@ -203,7 +204,7 @@ class Topology(Frozen):
     detection: Detection = Detection()
     vehicles: Vehicles = Vehicles()
     model: Model = Model()
-    events: tuple[_events.Event, ...] = ()
+    events: tuple[Event, ...] = ()
     demand: Demand
     expectations: tuple[Expectation, ...] = ()
     """What the study should show (mchca/topology/expectations.py); it does not change a run."""
@@ -215,12 +216,13 @@ class Topology(Frozen):
 
     @model_validator(mode="after")
     def _events_fit(self) -> Topology:
-        _events.check_events(self)  # after the road itself is known to be whole
+        check_events(self)  # after the road itself is known to be whole
         check_expectations(
             self.expectations,
             {d.id for d in self.detectors},
             has_toll=self.toll is not None,
             event_kinds={e.name: e.kind for e in self.events if e.name},
+            road_m=self.road.length_m,
         )
         return self
 
