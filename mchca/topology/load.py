@@ -6,6 +6,7 @@ Every fault becomes a :class:`~mchca.TopologyError` naming the file, the entry a
 from __future__ import annotations
 
 import copy
+import re
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -28,6 +29,34 @@ EXAMPLE_TOPOLOGY = "example_toll.toml"
 """Small package-data example: 5 km, one lane, a toll booth."""
 
 
+class VariedData(dict[str, Any]):
+    """A raw topology mapping that a what-if changed, knowing which entries it added.
+
+    A fault of such an entry is the variant's, not the file's: the loader says so.
+    """
+
+    def __init__(
+        self, data: Mapping[str, Any], variant: str, first_added: Mapping[str, int]
+    ) -> None:
+        """``first_added``: list name -> index of the first entry the variant appended."""
+        super().__init__(data)
+        self.variant = variant
+        self.first_added = dict(first_added)
+
+    def blame(self, error: TopologyError) -> TopologyError:
+        """``error`` told as the variant's when it is about an entry the variant added."""
+        for name, first in self.first_added.items():
+            found = re.match(rf"{re.escape(name)}\[(\d+)\]", error.entry)
+            if found is None or int(found.group(1)) < first:
+                continue
+            added = self.get(name, [])[int(found.group(1))]
+            label = added.get("id") or added.get("name") if isinstance(added, dict) else None
+            what = f"{found.group(0)} ({label!r})" if label else found.group(0)
+            message = f"variant {self.variant!r} adds {what}, which does not fit this road: "
+            return TopologyError(error.source, error.entry, message + error.message)
+        return error
+
+
 def topology_from_dict(
     data: Mapping[str, Any], source: str = "<dict>", *, sumo_twin: bool = False
 ) -> Topology:
@@ -38,7 +67,8 @@ def topology_from_dict(
     try:
         topology = Topology.model_validate(data)
     except ValidationError as err:
-        raise first_error(source, err) from None
+        error = first_error(source, err)
+        raise (data.blame(error) if isinstance(data, VariedData) else error) from None
     if sumo_twin:
         check_sumo_twin(topology, source)
     return topology

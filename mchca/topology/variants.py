@@ -19,8 +19,8 @@ import copy
 from typing import TYPE_CHECKING, Any
 
 from mchca.errors import MchcaError, OptionError
-from mchca.topology.expectations import VARIANT_NEEDS, variant_fault
-from mchca.topology.load import topology_from_dict
+from mchca.topology.expectations import VARIANT_EVENTS, VARIANT_NEEDS, variant_fault
+from mchca.topology.load import VariedData, topology_from_dict
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Mapping
@@ -47,7 +47,7 @@ INCIDENT_FROM_M = 45500.0
 
 INCIDENT: dict[str, Any] = {
     "kind": "lane_closure",
-    "name": "incident",
+    "name": next(iter(VARIANT_EVENTS["incident"])),
     "lanes": [1, 2],
     "from_m": INCIDENT_FROM_M,
     "to_m": INCIDENT_FROM_M + 300.0,
@@ -114,7 +114,11 @@ def applicable_variants(topology: Topology) -> tuple[str, ...]:
 
 
 def apply_variant(data: Mapping[str, Any], variant: str | None) -> dict[str, Any]:
-    """Return a copy of the raw topology mapping with ``variant`` applied (None: as is)."""
+    """Return a copy of the raw topology mapping with ``variant`` applied (None: as is).
+
+    With a variant, the copy is a :class:`~mchca.topology.load.VariedData`: a fault of an
+    entry the variant added is reported as the variant's.
+    """
     result = copy.deepcopy(dict(data))
     if variant is None:
         return result
@@ -126,7 +130,8 @@ def apply_variant(data: Mapping[str, Any], variant: str | None) -> dict[str, Any
         msg = f"topology: {fault}"
         raise OptionError(msg)
     result.pop("expectations", None)
-    return VARIANTS[variant][0](result)
+    before = {name: len(result.get(name, ())) for name in ("events", "detectors")}
+    return VariedData(VARIANTS[variant][0](result), variant, before)
 
 
 def describe_variant(variant: str | None) -> str:

@@ -16,8 +16,9 @@
 - An off-ramp closure sends every vehicle bound for the ramp to the road end instead
   (``vehicle.changeTarget``), those on the road when it starts and those entering later.
 
-Times: an event at ``start_min`` acts at SUMO second ``schedule_start_s + 60 start_min``,
-the step at which the CA's timeline changes. :class:`EventApplier` logs what it did; the
+Times: an event acts from SUMO second ``schedule_start_s`` + its first step to
+``schedule_start_s`` + its end step (:func:`mchca.event_steps`: minutes rounded to whole
+steps), the steps at which the CA's timeline changes. :class:`EventApplier` logs what it did; the
 run's metadata carry the log.
 """
 
@@ -103,6 +104,8 @@ def event_plan(topology: Topology, layout: Layout, schedule_start_s: int) -> Eve
     ramp_actions: list[RampAction] = []
     for i, event in enumerate(topology.events):
         first, end = (schedule_start_s + s for s in event_steps(event))
+        if end <= first:
+            continue  # never in force in the CA either (the loader refuses it)
         if isinstance(event, RampClosure):
             side, index = ramp_index(topology, event, f"events[{i}]")
             ramps = layout.on_ramps if side == "on" else layout.off_ramps
