@@ -74,14 +74,24 @@ def _modelled_end_m(topo: Topology) -> float:
     return units.cell_to_m(topo.cells)
 
 
-def check_in_whole_cells(
+def check_on_the_road(
     topo: Topology, where: str, position_m: float, *, rounded: bool = False
 ) -> None:
-    """Refuse a start in the road's last partial cell, which the CA does not model.
+    """Refuse a start off the road, then one in its last partial cell (the CA drops it).
 
     ``where`` names the field (``detectors[2].position_m``); ``rounded``: the CA rounds the
     start to the nearest cell edge (events) instead of taking the cell that holds it.
     """
+    if position_m >= topo.road.length_m - POSITION_TOLERANCE_M:
+        msg = f"{where}: {position_m:g} m is off the road (length {topo.road.length_m:g} m)"
+        raise ValueError(msg)
+    _check_in_whole_cells(topo, where, position_m, rounded=rounded)
+
+
+def _check_in_whole_cells(
+    topo: Topology, where: str, position_m: float, *, rounded: bool = False
+) -> None:
+    """Refuse a start in the road's last partial cell, which the CA does not model."""
     shift = 0.5 * units.CELL_M if rounded else 0.0
     if units.m_to_cell(position_m + shift) >= topo.cells:
         end = _modelled_end_m(topo)
@@ -133,6 +143,7 @@ def _check_ramps(topo: Topology, kind: str, ramps: tuple[Ramp, ...]) -> None:
             raise ValueError(msg)
         seen.add(ramp.id)
         _check_at_least_a_cell(f"{entry}.length_m", ramp.length_m)
+        check_on_the_road(topo, f"{entry}.position_m", ramp.position_m)
         end = ramp.position_m + ramp.length_m
         if end > topo.road.length_m + POSITION_TOLERANCE_M:
             msg = (
@@ -140,7 +151,6 @@ def _check_ramps(topo: Topology, kind: str, ramps: tuple[Ramp, ...]) -> None:
                 f"the road end ({topo.road.length_m:g} m)"
             )
             raise ValueError(msg)
-        check_in_whole_cells(topo, f"{entry}.position_m", ramp.position_m)
         for section_index, section in enumerate(topo.sections):
             if (
                 section.start_m < end
@@ -211,6 +221,7 @@ def _check_detectors(topo: Topology) -> None:
         length = topo.detector_length_m(detector)
         if detector.length_m is not None:
             _check_at_least_a_cell(f"{entry}.length_m", length)
+        check_on_the_road(topo, f"{entry}.position_m", detector.position_m)
         end = detector.position_m + length
         if end > topo.road.length_m + POSITION_TOLERANCE_M:
             msg = (
@@ -218,7 +229,6 @@ def _check_detectors(topo: Topology) -> None:
                 f"{end:g} m) is off the road (length {topo.road.length_m:g} m)"
             )
             raise ValueError(msg)
-        check_in_whole_cells(topo, f"{entry}.position_m", detector.position_m)
     # The CA's cells: detectors (in order of position) must not share one.
     order = sorted(range(len(topo.detectors)), key=lambda k: topo.detectors[k].position_m)
     for before, after in itertools.pairwise(order):

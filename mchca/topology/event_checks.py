@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mchca import units
-from mchca.topology.checks import check_in_whole_cells
+from mchca.topology.checks import check_on_the_road
 from mchca.topology.events import (
     LaneClosure,
     RampClosure,
@@ -98,16 +98,13 @@ def _check_times(topology: Topology, event: Event, entry: str) -> None:
 
 def _check_range(topology: Topology, event: LaneClosure | SpeedLimit, entry: str) -> None:
     length = topology.road.length_m
-    if event.from_m >= length - POSITION_TOLERANCE_M:
-        msg = f"{entry}.from_m: {event.from_m:g} m is off the road (length {length:g} m)"
-        raise ValueError(msg)
+    check_on_the_road(topology, f"{entry}.from_m", event.from_m, rounded=True)
     if event.to_m > length + POSITION_TOLERANCE_M:
         msg = f"{entry}.to_m: {event.to_m:g} m is past the road end ({length:g} m)"
         raise ValueError(msg)
     if event.to_m - event.from_m < units.CELL_M:
         msg = f"{entry}.to_m: the range is shorter than one cell ({units.CELL_M:g} m)"
         raise ValueError(msg)
-    check_in_whole_cells(topology, f"{entry}.from_m", event.from_m, rounded=True)
     plaza = topology.toll_plaza
     if plaza is not None and event.to_m > plaza.start_m + POSITION_TOLERANCE_M:
         msg = (

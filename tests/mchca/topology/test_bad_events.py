@@ -182,7 +182,7 @@ def test_a_faulty_field_of_an_event_is_named(fields, message) -> None:
 def test_a_detector_past_the_road_end_is_said_to_be_off_the_road() -> None:
     data = _road([], detectors=[{"id": "D", "position_m": 6000.0}])
     text = _refusal(data)
-    assert "detectors[0].position_m: the detector (6000 to 6075 m) is off the road" in text
+    assert "detectors[0].position_m: 6000 m is off the road (length 3000 m)" in text
     assert "partial cell" not in text
 
 
