@@ -74,14 +74,32 @@ def _modelled_end_m(topo: Topology) -> float:
     return units.cell_to_m(topo.cells)
 
 
-def _check_start_in_whole_cell(topo: Topology, entry: str, position_m: float) -> None:
-    """Refuse a position in the road's last partial cell, which the CA does not model."""
-    if units.m_to_cell(position_m) >= topo.cells:
+def check_on_the_road(
+    topo: Topology, where: str, position_m: float, *, rounded: bool = False
+) -> None:
+    """Refuse a start off the road, then one in its last partial cell (the CA drops it).
+
+    ``where`` names the field (``detectors[2].position_m``); ``rounded``: the CA rounds the
+    start to the nearest cell edge (events) instead of taking the cell that holds it.
+    """
+    if position_m >= topo.road.length_m - POSITION_TOLERANCE_M:
+        msg = f"{where}: {position_m:g} m is off the road (length {topo.road.length_m:g} m)"
+        raise ValueError(msg)
+    _check_in_whole_cells(topo, where, position_m, rounded=rounded)
+
+
+def _check_in_whole_cells(
+    topo: Topology, where: str, position_m: float, *, rounded: bool = False
+) -> None:
+    """Refuse a start in the road's last partial cell, which the CA does not model."""
+    shift = 0.5 * units.CELL_M if rounded else 0.0
+    if units.m_to_cell(position_m + shift) >= topo.cells:
         end = _modelled_end_m(topo)
+        how = " (rounded to the nearest cell edge)" if rounded else ""
         msg = (
-            f"{entry}.position_m: {position_m:g} m is in the road's last partial cell: the "
+            f"{where}: {position_m:g} m is in the road's last partial cell{how}: the "
             f"road is modelled as {topo.cells} cells = {end:g} m (the last "
-            f"{topo.road.length_m - end:g} m are dropped); place it before {end:g} m"
+            f"{topo.road.length_m - end:g} m are dropped); place it before {end - shift:g} m"
         )
         raise ValueError(msg)
 
@@ -125,7 +143,7 @@ def _check_ramps(topo: Topology, kind: str, ramps: tuple[Ramp, ...]) -> None:
             raise ValueError(msg)
         seen.add(ramp.id)
         _check_at_least_a_cell(f"{entry}.length_m", ramp.length_m)
-        _check_start_in_whole_cell(topo, entry, ramp.position_m)
+        check_on_the_road(topo, f"{entry}.position_m", ramp.position_m)
         end = ramp.position_m + ramp.length_m
         if end > topo.road.length_m + POSITION_TOLERANCE_M:
             msg = (
@@ -203,7 +221,7 @@ def _check_detectors(topo: Topology) -> None:
         length = topo.detector_length_m(detector)
         if detector.length_m is not None:
             _check_at_least_a_cell(f"{entry}.length_m", length)
-        _check_start_in_whole_cell(topo, entry, detector.position_m)
+        check_on_the_road(topo, f"{entry}.position_m", detector.position_m)
         end = detector.position_m + length
         if end > topo.road.length_m + POSITION_TOLERANCE_M:
             msg = (
