@@ -46,6 +46,7 @@ if TYPE_CHECKING:
     from mchca.ca.study import run_study, run_study_columns
     from mchca.ca.timeline import event_timeline
     from mchca.errors import (
+        DataError,
         MchcaError,
         OptionError,
         OutputError,
@@ -157,6 +158,7 @@ _MODULE_OF = {
     # mchca.ca.timeline
     "event_timeline": "ca.timeline",
     # mchca.errors
+    "DataError": "errors",
     "MchcaError": "errors",
     "OptionError": "errors",
     "OutputError": "errors",
@@ -294,6 +296,7 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     # mchca.ca.timeline
     "event_timeline",
     # mchca.errors
+    "DataError",
     "MchcaError",
     "OptionError",
     "OutputError",

@@ -39,6 +39,13 @@ class OptionError(MchcaError):
         super().__init__(message)
 
 
+class DataError(MchcaError):
+    """An input data file (detector data, a station table or map) is wrong.
+
+    The message names the file, the row and the column, and what is wrong.
+    """
+
+
 class OutputError(MchcaError):
     """An output path that cannot be used (a file, the root, not writable)."""
 

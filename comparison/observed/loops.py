@@ -1,20 +1,9 @@
 """Loop-detector files of real roads, read into the project's detector schema.
 
 A *station table* (CSV: ``detector,position_m,lanes,file``; ``source_file`` is accepted for
-``file``, extra columns such as ``km_post`` are ignored) names one file per cross-section,
-relative to the table's folder. Each file is one time series of one cross-section; how its
-columns give time, flow and speed is a :class:`ColumnMap`. Two layouts are built in and
-recognised from the file's own header line (the names of its leading columns):
-
-``a9``
-    whitespace separated, ``#`` comments; ``t r v`` then per lane ``r_P v_P r_L v_L r v``.
-    ``r`` is the density per main lane (veh/km/lane) and ``v`` the speed (km/h), so the total
-    flow is ``lanes * r * v`` (veh/h) and the density is ``r``.
-``a5``
-    a ``#`` header with the number of main lanes and the km post; ``t Qav vAvg vHarm`` then
-    per lane ``Qcar vcar Qtruck vtruck``. ``Qav`` is the mean lane flow (veh/h/lane), so the
-    total is ``lanes * Qav``; the speed is ``vHarm``, the harmonic mean, which is the one that
-    makes ``flow = lanes * density * speed`` hold; the truck share is sum(Qtruck) / total.
+``file``, and ``km_post`` may be given, for the reader) names one file per cross-section,
+relative to the table's folder; any other column is refused. Each file's layout (which column
+gives what) is detected from its header (comparison/observed/layouts.py).
 
 The result is the project's detector schema, ``detector, position_m, t_start_min,
 t_end_min, density_veh_km_lane, flow_veh_h, speed_km_h`` (+ ``truck_share`` where the
@@ -35,121 +24,23 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from comparison.observed.layouts import (
+    MAX_DENSITY_VEH_KM_LANE,
+    MAX_FLOW_VEH_H_LANE,
+    MAX_SPEED_KM_H,
+    ColumnMap,
+    data_fault,
+    detect_layout,
+    parse_number,
+)
+
 if TYPE_CHECKING:
-    from collections.abc import Sequence
     from pathlib import Path
 
 FloatArray = npt.NDArray[np.float64]
 
-SCHEMA = (
-    "detector",
-    "position_m",
-    "t_start_min",
-    "t_end_min",
-    "density_veh_km_lane",
-    "flow_veh_h",
-    "speed_km_h",
-)
-"""The project's detector columns, in order; ``truck_share`` may follow."""
-
-MAX_FLOW_VEH_H_LANE = 4000.0
-"""Above this a lane's flow is impossible (the record is about 2500-3000 veh/h/lane)."""
-
-MAX_SPEED_KM_H = 300.0
-"""Above this a loop's speed is a fault, not a vehicle."""
-
-MAX_DENSITY_VEH_KM_LANE = 300.0
-"""Above this a lane holds more than bumper-to-bumper cars (about 150-200 veh/km)."""
-
-CONSTANT_RUN_MIN = 30.0
-"""A station whose speed or flow repeats exactly for this long while the others vary looks
-imputed (a stuck loop or a filled gap): :func:`flag_stations` names it."""
-
-
-class ObservedDataError(ValueError):
-    """A fault in observed detector data: one line naming file, row, column and the fault."""
-
-
-def _fail(file: Path | str, row: int | None, column: str, what: str) -> ObservedDataError:
-    """The error for one fault; ``row`` is the 1-based line number in ``file``."""
-    where = f"row {row}" if row is not None else "row -"
-    return ObservedDataError(f"{file}: {where}, column {column!r}: {what}")
-
-
-@dataclass(frozen=True)
-class ColumnMap:
-    """How a loop file's columns give time (min), total flow (veh/h) and speed (km/h).
-
-    ``fixed`` names the columns before the per-lane blocks, ``per_lane`` the columns of one
-    lane's block (``{i}`` is the 1-based lane number). The total flow over the main lanes is
-    ``lanes * file[flow]``, times ``file[speed]`` when ``flow_is_density`` (the column is a
-    density per lane, veh/km/lane). ``truck_flow`` names the per-lane truck flow (veh/h)
-    where the files have one.
-    """
-
-    name: str
-    fixed: tuple[str, ...]
-    per_lane: tuple[str, ...]
-    time: str
-    flow: str
-    speed: str
-    flow_is_density: bool
-    truck_flow: str | None = None
-
-    def columns(self, lanes: int) -> tuple[str, ...]:
-        """Every column name of a file with ``lanes`` main lanes, in file order."""
-        blocks = tuple(c.format(i=i) for i in range(1, lanes + 1) for c in self.per_lane)
-        return self.fixed + blocks
-
-
-A9 = ColumnMap(
-    name="a9",
-    fixed=("t", "r", "v"),
-    per_lane=("r_{i}_P", "v_{i}_P", "r_{i}_L", "v_{i}_L", "r_{i}", "v_{i}"),
-    time="t",
-    flow="r",
-    speed="v",
-    flow_is_density=True,
-)
-A5 = ColumnMap(
-    name="a5",
-    fixed=("t", "Qav", "vAvg", "vHarm"),
-    per_lane=("Q{i}car", "v{i}car", "Q{i}truck", "v{i}truck"),
-    time="t",
-    flow="Qav",
-    speed="vHarm",
-    flow_is_density=False,
-    truck_flow="Q{i}truck",
-)
-LAYOUTS = (A9, A5)
-"""The built-in layouts, recognised by the names of their leading columns."""
-
 _LANES_HEADER = re.compile(r"number of main lanes\s*=\s*(\S+)", re.IGNORECASE)
 _UNSIGNED_INT = re.compile(r"\d+")
-
-
-def _header_names(comment: str) -> list[str]:
-    """A comment line's column names without units: ``#t(min) Qav(/h)`` -> ``t, Qav``."""
-    return [tok.split("(")[0] for tok in comment.lstrip("#").split()]
-
-
-def detect_layout(path: Path, comments: Sequence[str]) -> ColumnMap:
-    """The built-in layout whose leading column names a header line of the file starts with."""
-    for line in comments:
-        names = _header_names(line)
-        for layout in LAYOUTS:
-            if tuple(names[: len(layout.fixed)]) == layout.fixed:
-                return layout
-    known = ", ".join(f"{lay.name} ({' '.join(lay.fixed)} ...)" for lay in LAYOUTS)
-    raise _fail(path, None, "header", f"no header line of a known layout: {known}")
-
-
-def _parse_number(text: str) -> float:
-    """One cell as a finite float, or ValueError."""
-    value = float(text)
-    if not math.isfinite(value):
-        raise ValueError(text)
-    return value
 
 
 def _read_rows(path: Path) -> tuple[list[str], list[int], list[list[str]]]:
@@ -157,7 +48,7 @@ def _read_rows(path: Path) -> tuple[list[str], list[int], list[list[str]]]:
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
-        raise _fail(path, None, "file", f"cannot read: {exc.strerror}") from exc
+        raise data_fault(path, None, "file", f"cannot read: {exc.strerror}") from exc
     comments: list[str] = []
     numbers: list[int] = []
     rows: list[list[str]] = []
@@ -181,11 +72,11 @@ def _to_matrix(
     for number, fields in zip(numbers, rows, strict=True):
         if len(fields) < width:
             missing = names[len(fields)]
-            raise _fail(
+            raise data_fault(
                 path, number, missing, f"empty cell: the row has {len(fields)} of {width} fields"
             )
         if len(fields) > width:
-            raise _fail(
+            raise data_fault(
                 path,
                 number,
                 f"#{width + 1}",
@@ -200,9 +91,11 @@ def _to_matrix(
         for number, fields in zip(numbers, rows, strict=True):
             for name, cell in zip(names, fields, strict=True):
                 try:
-                    _parse_number(cell)
+                    parse_number(cell)
                 except ValueError:
-                    raise _fail(path, number, name, f"{cell!r} is not a finite number") from None
+                    raise data_fault(
+                        path, number, name, f"{cell!r} is not a finite number"
+                    ) from None
     assert matrix is not None  # every bad cell raised above
     return matrix
 
@@ -210,7 +103,7 @@ def _to_matrix(
 def _check_times(path: Path, t: FloatArray, numbers: list[int], column: str) -> float:
     """The file's interval (min): times strictly increasing, evenly spaced, no gaps."""
     if t.size < 2:  # noqa: PLR2004 - an interval needs two rows
-        raise _fail(
+        raise data_fault(
             path,
             numbers[0] if numbers else None,
             column,
@@ -221,7 +114,7 @@ def _check_times(path: Path, t: FloatArray, numbers: list[int], column: str) -> 
     if bad.size:
         i = int(bad[0])
         what = "duplicated" if steps[i] == 0 else f"unsorted: it follows t={t[i]:g}"
-        raise _fail(
+        raise data_fault(
             path, numbers[i + 1], column, f"time {t[i + 1]:g} min {what} (line {numbers[i]})"
         )
     values, counts = np.unique(steps, return_counts=True)
@@ -231,14 +124,14 @@ def _check_times(path: Path, t: FloatArray, numbers: list[int], column: str) -> 
         i = int(off[0])
         ratio = steps[i] / interval
         if ratio > 1 and math.isclose(ratio, round(ratio), abs_tol=1e-9):
-            raise _fail(
+            raise data_fault(
                 path,
                 numbers[i + 1],
                 column,
                 f"gap: {round(ratio) - 1} missing interval(s) of {interval:g} min"
                 f" between t={t[i]:g} and t={t[i + 1]:g}",
             )
-        raise _fail(
+        raise data_fault(
             path,
             numbers[i + 1],
             column,
@@ -256,7 +149,7 @@ def _check_range(
     if bad.size:
         i = int(bad[0])
         kind = "negative" if values[i] < 0 else f"impossible (over {limit:g})"
-        raise _fail(path, numbers[i], column, f"{what} {values[i]:g} is {kind}")
+        raise data_fault(path, numbers[i], column, f"{what} {values[i]:g} is {kind}")
 
 
 def read_loop_file(path: Path, lanes: int, *, layout: ColumnMap | None = None) -> pd.DataFrame:
@@ -268,20 +161,20 @@ def read_loop_file(path: Path, lanes: int, *, layout: ColumnMap | None = None) -
     A minute with no vehicle (flow 0 and speed 0) has no speed: it reads as NaN, density 0.
     """
     if not path.is_file():
-        raise _fail(path, None, "file", "station file is missing")
+        raise data_fault(path, None, "file", "station file is missing")
     comments, numbers, rows = _read_rows(path)
     layout = layout or detect_layout(path, comments)
     for line in comments:
         match = _LANES_HEADER.search(line)
         if match and match.group(1) != str(lanes):
-            raise _fail(
+            raise data_fault(
                 path,
                 None,
                 "lanes",
                 f"the header says {match.group(1)} main lanes, the station table {lanes}",
             )
     if not rows:
-        raise _fail(path, None, layout.time, "no data rows")
+        raise data_fault(path, None, layout.time, "no data rows")
     names = layout.columns(lanes)
     data = _to_matrix(path, names, numbers, rows)
     col = {name: data[:, i] for i, name in enumerate(names)}
@@ -304,7 +197,7 @@ def read_loop_file(path: Path, lanes: int, *, layout: ColumnMap | None = None) -
     stopped = np.flatnonzero((speed == 0) & (per_lane > 0))
     if stopped.size:
         i = int(stopped[0])
-        raise _fail(
+        raise data_fault(
             path,
             numbers[i],
             layout.speed,
@@ -358,19 +251,19 @@ def _table_row(
     """One row of a station table, its cells checked (``row``: its 1-based line)."""
     for column in ("detector", "position_m", "lanes", file_col):
         if not str(record[column]).strip():
-            raise _fail(table, row, column, "empty cell")
+            raise data_fault(table, row, column, "empty cell")
     try:
-        position = _parse_number(record["position_m"])
+        position = parse_number(record["position_m"])
     except ValueError:
-        raise _fail(
+        raise data_fault(
             table, row, "position_m", f"{record['position_m']!r} is not a finite number"
         ) from None
     lanes_text = record["lanes"].strip()
     if not _UNSIGNED_INT.fullmatch(lanes_text) or int(lanes_text) == 0:
-        raise _fail(table, row, "lanes", f"{lanes_text!r} is not a positive whole number")
+        raise data_fault(table, row, "lanes", f"{lanes_text!r} is not a positive whole number")
     path = data_dir / record[file_col].strip()
     if not path.is_file():
-        raise _fail(table, row, file_col, f"station file {path} is missing")
+        raise data_fault(table, row, file_col, f"station file {path} is missing")
     return Station(record["detector"].strip(), position, int(lanes_text), path, row)
 
 
@@ -384,20 +277,20 @@ def read_station_table(table: Path, *, data_dir: Path | None = None) -> list[Sta
     the source's files, named by ``source_file``, in ``raw/`` beside the table).
     """
     if not table.is_file():
-        raise _fail(table, None, "file", "station table is missing")
+        raise data_fault(table, None, "file", "station table is missing")
     frame = pd.read_csv(table, dtype=str, keep_default_na=False, skip_blank_lines=False)
     file_col = "file" if "file" in frame.columns else "source_file"
     if data_dir is None:
         data_dir = table.parent if file_col == "file" else table.parent / "raw"
     for column in ("detector", "position_m", "lanes", file_col):
         if column not in frame.columns:
-            raise _fail(table, 1, column, "column is missing from the header")
+            raise data_fault(table, 1, column, "column is missing from the header")
     stations: list[Station] = []
     for index, record in enumerate(frame.to_dict("records")):
         # Line 1 is the header.
         station = _table_row(table, index + 2, record, file_col, data_dir)
         if stations and station.position_m <= stations[-1].position_m:
-            raise _fail(
+            raise data_fault(
                 table,
                 station.row,
                 "position_m",
@@ -405,10 +298,12 @@ def read_station_table(table: Path, *, data_dir: Path | None = None) -> list[Sta
                 f" {stations[-1].position_m:g} m, row {stations[-1].row})",
             )
         if any(s.detector == station.detector for s in stations):
-            raise _fail(table, station.row, "detector", f"detector {station.detector!r} repeats")
+            raise data_fault(
+                table, station.row, "detector", f"detector {station.detector!r} repeats"
+            )
         stations.append(station)
     if not stations:
-        raise _fail(table, None, "detector", "the station table has no stations")
+        raise data_fault(table, None, "detector", "the station table has no stations")
     return stations
 
 
@@ -428,7 +323,7 @@ def read_stations(
         if first is None:
             first = (station, interval)
         elif not math.isclose(interval, first[1]):
-            raise _fail(
+            raise data_fault(
                 station.file,
                 None,
                 "t",
@@ -441,188 +336,3 @@ def read_stations(
     if "truck_share" in out.columns and out["truck_share"].isna().all():
         out = out.drop(columns="truck_share")
     return out
-
-
-def _interval(table: pd.DataFrame) -> float:
-    """The one interval (min) of a detector table."""
-    widths = (table["t_end_min"] - table["t_start_min"]).to_numpy(dtype=np.float64)
-    if widths.size == 0:
-        raise _fail("table", None, "t_start_min", "the detector table is empty")
-    if not np.allclose(widths, widths[0]):
-        i = int(np.flatnonzero(~np.isclose(widths, widths[0]))[0])
-        raise _fail(
-            "table",
-            i + 2,
-            "t_end_min",
-            f"mixed intervals: {widths[i]:g} min here, {widths[0]:g} min in row 2",
-        )
-    return float(widths[0])
-
-
-def aggregate(table: pd.DataFrame, interval_min: float) -> pd.DataFrame:
-    """A detector table at ``interval_min``, a whole multiple of its own interval.
-
-    Intervals are aligned to whole multiples of ``interval_min`` after midnight; an
-    incomplete one at either end is dropped. Flow is the mean; speed the flow-weighted
-    harmonic mean sum(q) / sum(q / v) (space-mean, so that q = lanes k v still holds); the
-    density is then q / (lanes v), which equals the mean of the densities (sum(q/v)/(n lanes)),
-    so no lane count is needed. A truck share is flow weighted.
-    """
-    base = _interval(table)
-    ratio = interval_min / base
-    if ratio < 1 or not math.isclose(ratio, round(ratio), abs_tol=1e-9):
-        raise _fail(
-            "aggregate",
-            None,
-            "t_start_min",
-            f"{interval_min:g} min is not a whole multiple of the table's {base:g} min",
-        )
-    k = round(ratio)
-    frame = table.copy()
-    frame["_bin"] = np.floor(frame["t_start_min"] / interval_min + 1e-9) * interval_min
-    flow = frame["flow_veh_h"].to_numpy(dtype=np.float64)
-    speed = frame["speed_km_h"].to_numpy(dtype=np.float64)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        frame["_q_over_v"] = np.where(flow > 0, flow / speed, 0.0)
-    if "truck_share" in frame.columns:
-        frame["_trucks"] = frame["truck_share"].fillna(0.0) * frame["flow_veh_h"]
-    keys = ["detector", "position_m", "_bin"]
-    grouped = frame.groupby(keys, sort=False)
-    out = grouped.agg(
-        _n=("flow_veh_h", "size"),
-        flow_veh_h=("flow_veh_h", "mean"),
-        _q=("flow_veh_h", "sum"),
-        _q_over_v=("_q_over_v", "sum"),
-        density_veh_km_lane=("density_veh_km_lane", "mean"),
-        _v_mean=("speed_km_h", "mean"),
-        **({"_trucks": ("_trucks", "sum")} if "truck_share" in frame.columns else {}),
-    ).reset_index()
-    out = out[out["_n"] == k]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        harmonic = out["_q"] / out["_q_over_v"]
-    # An interval without vehicles has no flow-weighted speed: the plain mean stands in.
-    out["speed_km_h"] = harmonic.where(out["_q"] > 0, out["_v_mean"])
-    out["t_start_min"] = out["_bin"]
-    out["t_end_min"] = out["_bin"] + interval_min
-    columns = list(SCHEMA)
-    if "_trucks" in out.columns:
-        out["truck_share"] = (out["_trucks"] / out["_q"]).where(out["_q"] > 0)
-        columns.append("truck_share")
-    return out[columns].reset_index(drop=True)
-
-
-def _constant_runs(values: FloatArray) -> list[tuple[int, int]]:
-    """(start, length) of every run of exactly repeated, non-missing values."""
-    runs: list[tuple[int, int]] = []
-    start = 0
-    for i in range(1, values.size + 1):
-        if i == values.size or values[i] != values[start] or np.isnan(values[start]):
-            if not np.isnan(values[start]):
-                runs.append((start, i - start))
-            start = i
-    return runs
-
-
-def flag_stations(table: pd.DataFrame) -> dict[str, str]:
-    """Stations whose data look impossible or imputed, each with a one-line reason.
-
-    Flagged: values outside the physical limits (negative; flow over 4000 veh/h/lane, which
-    is density times speed; speed over 300 km/h; density over 300 veh/km/lane); a flow of 0
-    with a speed above 0 (nothing passed, yet a speed was measured); a speed or flow
-    repeated exactly for :data:`CONSTANT_RUN_MIN` or more while at least half of the other
-    stations vary over the same minutes (real traffic never holds still that long: such
-    runs are a stuck loop or a filled gap). The caller leaves them out.
-    """
-    interval = _interval(table)
-    need = math.ceil(CONSTANT_RUN_MIN / interval - 1e-9)
-    flags: dict[str, str] = {}
-    wide = {
-        name: table.pivot_table(
-            index="t_start_min", columns="detector", values=name, sort=False, dropna=False
-        )
-        for name in ("flow_veh_h", "speed_km_h")
-    }
-    times = wide["flow_veh_h"].index.to_numpy(dtype=np.float64)
-    for detector, rows in table.groupby("detector", sort=False):
-        q = rows["flow_veh_h"].to_numpy(dtype=np.float64)
-        v = rows["speed_km_h"].to_numpy(dtype=np.float64)
-        k = rows["density_veh_km_lane"].to_numpy(dtype=np.float64)
-        t = rows["t_start_min"].to_numpy(dtype=np.float64)
-        limits = (
-            (q < 0, "negative flow"),
-            (v < 0, "negative speed"),
-            (k < 0, "negative density"),
-            (k * v > MAX_FLOW_VEH_H_LANE, f"flow over {MAX_FLOW_VEH_H_LANE:g} veh/h/lane"),
-            (v > MAX_SPEED_KM_H, f"speed over {MAX_SPEED_KM_H:g} km/h"),
-            (k > MAX_DENSITY_VEH_KM_LANE, f"density over {MAX_DENSITY_VEH_KM_LANE:g} veh/km"),
-            ((q == 0) & (v > 0), "flow 0 veh/h with a speed above 0"),
-        )
-        for mask, what in limits:
-            if mask.any():
-                i = int(np.flatnonzero(mask)[0])
-                flags[str(detector)] = f"{what} at t={t[i]:g} min ({int(mask.sum())} interval(s))"
-                break
-        if str(detector) in flags:
-            continue
-        reason = _constant_reason(str(detector), wide, times, need, interval)
-        if reason:
-            flags[str(detector)] = reason
-    return flags
-
-
-def _constant_reason(
-    detector: str, wide: dict[str, pd.DataFrame], times: FloatArray, need: int, interval: float
-) -> str | None:
-    """Why a station's speed or flow looks imputed, or None."""
-    for name, label, unit in (("speed_km_h", "speed", "km/h"), ("flow_veh_h", "flow", "veh/h")):
-        frame = wide[name]
-        mine = frame[detector].to_numpy(dtype=np.float64)
-        others = frame.drop(columns=detector).to_numpy(dtype=np.float64)
-        for start, length in _constant_runs(mine):
-            if length < need:
-                continue
-            window = others[start : start + length]
-            varying = np.nanmax(window, axis=0) > np.nanmin(window, axis=0)
-            if others.shape[1] == 0 or varying.mean() >= 0.5:  # noqa: PLR2004 - half of them
-                return (
-                    f"{label} constant at {mine[start]:g} {unit} for {length * interval:g}"
-                    f" min from t={times[start]:g} min while other stations vary"
-                )
-    return None
-
-
-def combine_days(tables: list[pd.DataFrame]) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """Several days of the same stations: (the first day, the spread over the days).
-
-    The spread has per detector and interval the mean and the sample standard deviation
-    (ddof 1; NaN for one day) of flow and speed over the days, and the number of days.
-    """
-    if not tables:
-        raise _fail("combine_days", None, "tables", "no day given")
-    keys = ["detector", "position_m", "t_start_min", "t_end_min"]
-    reference = tables[0][keys].reset_index(drop=True)
-    for day, frame in enumerate(tables[1:], start=2):
-        other = frame[keys].reset_index(drop=True)
-        if not other.equals(reference):
-            mine = set(map(tuple, reference[["detector", "position_m"]].to_numpy()))
-            theirs = set(map(tuple, other[["detector", "position_m"]].to_numpy()))
-            what = "stations differ" if mine != theirs else "intervals differ"
-            raise _fail(
-                f"day {day}",
-                None,
-                "detector",
-                f"{what} from day 1: {sorted(map(str, mine ^ theirs))[:3]}",
-            )
-    stack = pd.concat(tables, ignore_index=True)
-    spread = (
-        stack.groupby(keys, sort=False)
-        .agg(
-            flow_mean_veh_h=("flow_veh_h", "mean"),
-            flow_std_veh_h=("flow_veh_h", "std"),
-            speed_mean_km_h=("speed_km_h", "mean"),
-            speed_std_km_h=("speed_km_h", "std"),
-            days=("flow_veh_h", "size"),
-        )
-        .reset_index()
-    )
-    return tables[0].copy(), spread

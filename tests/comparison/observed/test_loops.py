@@ -8,14 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from comparison.observed.loops import (
-    SCHEMA,
-    ObservedDataError,
-    aggregate,
-    combine_days,
-    flag_stations,
-    read_stations,
-)
+from comparison.observed.layouts import SCHEMA, ObservedDataError
+from comparison.observed.loops import read_stations
+from comparison.observed.tables import aggregate, combine_days, flag_stations
 
 if TYPE_CHECKING:
     from pathlib import Path
