@@ -15,26 +15,25 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
-from comparison.observed.pems import StationMap, is_pems_file, read_pems_stations
-from mchca import DETECTOR_COLUMNS, OptionError, RunRecord, SpaceTime, read_detectors_csv, read_run
+# Re-exported: the tables of every source are checked, and measured, by these.
+from comparison.observed.checks import QUANTITIES as QUANTITIES  # noqa: PLC0414
+from comparison.observed.checks import check_table as check_table  # noqa: PLC0414
+from comparison.observed.source import ObservedOptions, read_observed
+from mchca import DETECTOR_COLUMNS, OptionError, RunRecord, SpaceTime, read_run
 
 if TYPE_CHECKING:
     from collections.abc import Mapping, Sequence
     from pathlib import Path
 
+    from comparison.observed.pems import StationMap
     from mchca import Topology
 
 FloatArray = npt.NDArray[np.float64]
-
-QUANTITIES = ("density_veh_km_lane", "flow_veh_h", "speed_km_h")
-"""The measured columns, each in the one unit its name says."""
 
 POSITION_TOLERANCE_M = 1.0
 """Two sources' detectors of one name must sit within this distance (m)."""
 
 _TIME_TOLERANCE_MIN = 1e-6
-_UPPER_BOUNDS = {"density_veh_km_lane": 300.0, "speed_km_h": 300.0}
-"""Values above these are not plausible in the column's unit (veh/km/lane, km/h)."""
 
 
 @dataclass(frozen=True)
@@ -118,27 +117,60 @@ def source_from_record(record: RunRecord, path: Path | None = None) -> Source:
     )
 
 
-def load_source(path: Path, stations: StationMap | None = None) -> Source:
-    """Load a run directory (a run record) or an observed file.
+def load_source(
+    path: Path, stations: StationMap | None = None, observed: ObservedOptions | None = None
+) -> Source:
+    """Load a run directory (a run record) or an observed source.
 
-    An observed file is a CSV with the columns of ``detectors.csv``, or, given a station
-    map, a PeMS station_5min file (comparison/observed/pems.py).
+    Observed: a detector CSV (the columns of ``detectors.csv``), a station table of loop
+    files, or, given a station map, a PeMS station_5min file; several days joined by ``+``
+    (comparison/observed/source.py). ``observed`` sets the clock, the interval and the window;
+    its station map is ``stations`` where that is given.
     """
     if path.is_dir():
         return source_from_record(read_run(path), path)
-    if not path.exists():
-        msg = f"{path}: no such file or directory (expected a run directory or a CSV file)"
-        raise OptionError(msg)
-    if stations is not None and is_pems_file(path):
-        table = check_table(read_pems_stations(path, stations), str(path))
-        origin = (
-            f"observed: PeMS station file, {len(stations.detector)} stations, density from "
-            f"occupancy with a {stations.effective_length_m:g} m effective vehicle length"
-        )
-        return Source(path.name.split(".")[0], table, path, origin=origin)
-    _check_header_units(path)
-    table = check_table(read_detectors_csv(path), str(path))
-    return Source(path.stem, table, path)
+    options = observed or ObservedOptions()
+    if stations is not None:
+        options = dataclasses.replace(options, stations=stations)
+    data = read_observed(path, options)
+    return Source(
+        data.name,
+        data.table,
+        path,
+        spacetime=data.spacetime,
+        origin=data.origin,
+        fine=data.fine,
+        left_out=dict(data.left_out),
+        clock_t0_min=data.clock_t0_min,
+        spread=data.spread,
+    )
+
+
+def load_sources(
+    paths: Sequence[Path], stations: StationMap | None, observed: ObservedOptions | None
+) -> list[Source]:
+    """Load sources in order; observed data at the runs' detector interval where runs are given.
+
+    Refused (``OptionError`` on ``interval``): an interval that differs from the runs'.
+    """
+    runs = {i: load_source(p) for i, p in enumerate(paths) if p.is_dir()}
+    options = observed or ObservedOptions()
+    if runs:
+        first = next(iter(runs.values()))
+        model = float(first.table["t_end_min"].iloc[0] - first.table["t_start_min"].iloc[0])
+        if (
+            options.interval_min is not None
+            and abs(options.interval_min - model) > _TIME_TOLERANCE_MIN
+        ):
+            msg = (
+                f"interval: {options.interval_min:g} min, but the runs ({first.name}) report "
+                f"{model:g}-min intervals; observed data are compared at the runs' interval"
+            )
+            raise OptionError(msg, option="interval")
+        options = dataclasses.replace(options, interval_min=model)
+    return [
+        runs[i] if i in runs else load_source(p, stations, options) for i, p in enumerate(paths)
+    ]
 
 
 def unique_names(sources: Sequence[Source]) -> list[Source]:
@@ -158,116 +190,6 @@ def unique_names(sources: Sequence[Source]) -> list[Source]:
         taken.add(name)
         renamed.append(dataclasses.replace(source, name=name))
     return renamed
-
-
-def _check_header_units(path: Path) -> None:
-    try:
-        header = list(pd.read_csv(path, nrows=0).columns)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
-        msg = f"{path}: not a detector CSV ({err})"
-        raise OptionError(msg) from None
-    for expected in ("position_m", *QUANTITIES):
-        prefix = expected.split("_")[0] + "_"
-        for column in header:
-            if column.startswith(prefix) and column != expected and expected not in header:
-                msg = (
-                    f"{path}: column {column!r} is not in the unit this comparison uses "
-                    f"({expected!r}); convert it and name the column {expected}"
-                )
-                raise OptionError(msg)
-
-
-def check_table(table: pd.DataFrame, where: str) -> pd.DataFrame:
-    """Check one detector table and return it sorted by position and time.
-
-    It must hold numbers in plausible ranges for its units, one row per detector and
-    interval, intervals of one length, and the same intervals at every detector.
-    """
-    if table.empty:
-        msg = f"{where}: no rows"
-        raise OptionError(msg)
-    table = table.loc[:, list(DETECTOR_COLUMNS)].copy()
-    table["detector"] = table["detector"].astype(str)
-    _check_numbers(table, where)
-    duplicated = table.duplicated(["detector", "t_start_min"])
-    if duplicated.any():
-        row = table.loc[duplicated].iloc[0]
-        msg = (
-            f"{where}: detector {row['detector']} has two rows for the interval starting at "
-            f"{row['t_start_min']:g} min"
-        )
-        raise OptionError(msg)
-    positions = table.groupby("detector")["position_m"].nunique()
-    if (positions > 1).any():
-        msg = f"{where}: detector {positions[positions > 1].index[0]} has several positions"
-        raise OptionError(msg)
-    table = table.sort_values(["position_m", "detector", "t_start_min"], ignore_index=True)
-    _check_interval_grid(table, where)
-    return table
-
-
-def _check_numbers(table: pd.DataFrame, where: str) -> None:
-    """Convert the number columns in place; refuse text, gaps and values out of range."""
-    for column in DETECTOR_COLUMNS[1:]:
-        converted = pd.to_numeric(table[column], errors="coerce")
-        bad = converted.isna() & table[column].notna()
-        if bad.any():
-            value = table.loc[bad, column].iloc[0]
-            row = _row_of(table, bad.to_numpy())
-            msg = f"{where}: {row}, column {column}: {value!r} is not a number"
-            raise OptionError(msg)
-        table[column] = converted.astype(float)
-        empty = table[column].isna().to_numpy()
-        if column != "speed_km_h" and empty.any():
-            msg = (
-                f"{where}: {_row_of(table, empty)}, column {column}: an empty cell (only "
-                "speed_km_h may be empty, where no vehicle passed)"
-            )
-            raise OptionError(msg)
-    for column in DETECTOR_COLUMNS[1:]:
-        infinite = np.isinf(table[column].to_numpy(dtype=float))
-        if infinite.any():
-            msg = f"{where}: {_row_of(table, infinite)}, column {column}: not a finite number"
-            raise OptionError(msg)
-    for column in QUANTITIES:
-        values = table[column]
-        negative = (values < 0).to_numpy()
-        if negative.any():
-            msg = f"{where}: {_row_of(table, negative)}, column {column}: a negative value"
-            raise OptionError(msg)
-        bound = _UPPER_BOUNDS.get(column)
-        if bound is not None and (values > bound).any():
-            msg = (
-                f"{where}: {column} reaches {values.max():g}, implausible in its unit; "
-                "are the values in other units?"
-            )
-            raise OptionError(msg)
-    if (table["t_end_min"] <= table["t_start_min"]).any():
-        msg = f"{where}: some intervals end before they start (t_end_min <= t_start_min)"
-        raise OptionError(msg)
-
-
-def _row_of(table: pd.DataFrame, mask: npt.NDArray[np.bool_]) -> str:
-    """The first flagged row, counted as in the file (row 1 = the first line after the header)."""
-    index = int(table.index[np.flatnonzero(mask)[0]])
-    return f"row {index + 1} (line {index + 2})"
-
-
-def _check_interval_grid(table: pd.DataFrame, where: str) -> None:
-    """Refuse intervals of several lengths, or detectors that report different intervals."""
-    lengths = (table["t_end_min"] - table["t_start_min"]).round(6).unique()
-    if lengths.size > 1:
-        msg = (
-            f"{where}: intervals of different lengths ({', '.join(f'{v:g}' for v in lengths)}"
-            " min); every interval must be equally long"
-        )
-        raise OptionError(msg)
-    grids = table.groupby("detector", sort=False)["t_start_min"].apply(tuple)
-    first = grids.index[0]
-    other = next((d for d in grids.index if grids[d] != grids[first]), None)
-    if other is not None:
-        msg = f"{where}: detectors {first} and {other} report different intervals"
-        raise OptionError(msg)
 
 
 def align(sources: Mapping[str, pd.DataFrame]) -> Aligned:

@@ -39,6 +39,9 @@ if TYPE_CHECKING:
 
 FloatArray = npt.NDArray[np.float64]
 
+STATION_TABLE_EXTRA = ("km_post",)
+"""Columns a station table may carry for its reader; they are not used."""
+
 _LANES_HEADER = re.compile(r"number of main lanes\s*=\s*(\S+)", re.IGNORECASE)
 _UNSIGNED_INT = re.compile(r"\d+")
 
@@ -267,6 +270,17 @@ def _table_row(
     return Station(record["detector"].strip(), position, int(lanes_text), path, row)
 
 
+def _check_table_header(table: Path, header: list[str], file_col: str) -> None:
+    """The station table's columns: the four it needs, and none it does not know."""
+    for column in ("detector", "position_m", "lanes", file_col):
+        if column not in header:
+            raise data_fault(table, 1, column, "column is missing from the header")
+    known = ("detector", "position_m", "lanes", file_col, *STATION_TABLE_EXTRA)
+    for column in header:
+        if column not in known:
+            raise data_fault(table, 1, column, f"not a station table column ({', '.join(known)})")
+
+
 def read_station_table(table: Path, *, data_dir: Path | None = None) -> list[Station]:
     """The stations of a table CSV, checked.
 
@@ -282,9 +296,7 @@ def read_station_table(table: Path, *, data_dir: Path | None = None) -> list[Sta
     file_col = "file" if "file" in frame.columns else "source_file"
     if data_dir is None:
         data_dir = table.parent if file_col == "file" else table.parent / "raw"
-    for column in ("detector", "position_m", "lanes", file_col):
-        if column not in frame.columns:
-            raise data_fault(table, 1, column, "column is missing from the header")
+    _check_table_header(table, list(frame.columns), file_col)
     stations: list[Station] = []
     for index, record in enumerate(frame.to_dict("records")):
         # Line 1 is the header.

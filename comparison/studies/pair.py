@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
-from comparison.analysis.align import load_source, source_from_record
+from comparison.analysis.align import load_source, load_sources, source_from_record
 from comparison.judging.analysis import analyse
 from comparison.report.pair import write_report
 from mchca import (
@@ -46,6 +46,7 @@ if TYPE_CHECKING:
     from multiprocessing.connection import Connection
 
     from comparison.observed.pems import StationMap
+    from comparison.observed.source import ObservedOptions
 
 
 def pair_topology(
@@ -268,14 +269,17 @@ def report_from_sources(
     topology_path: Path | None,
     stations: StationMap | None = None,
     replace: bool = False,
+    observed: ObservedOptions | None = None,
 ) -> Path:
     """Compare finished runs and observed data (the first is the reference).
 
-    ``stations`` maps PeMS station files to detectors (comparison/observed/pems.py). Writes the
+    ``stations`` maps PeMS station files to detectors (comparison/observed/pems.py);
+    ``observed`` sets the clock and interval of observed data (comparison/observed/source.py).
+    Writes the
     report into ``out_dir`` (refused if it exists and is not empty, unless ``replace``);
     returns the path of ``report.html``.
     """
-    loaded = [load_source(Path(p), stations) for p in sources]
+    loaded = load_sources([Path(p) for p in sources], stations, observed)
     topology = load_topology(topology_path) if topology_path is not None else None
     analysis = analyse(loaded, topology=topology)
     names = ", ".join(s.name for s in analysis.sources)

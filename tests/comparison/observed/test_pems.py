@@ -50,6 +50,13 @@ def observed(tmp_path_factory):
     table = queue_table(
         positions, bottleneck_m=63_400.0, onset_min=135.0, front_speed_km_h=12.0, lanes=LANES
     )
+    # Real loops never hold a value for hours (a station that does is screened out as
+    # stuck): a 1 % wobble in speed and flow, density following.
+    wobble = 1.0 + 0.01 * np.sin(np.arange(len(table)))
+    table = table.assign(
+        speed_km_h=table["speed_km_h"] * wobble, flow_veh_h=table["flow_veh_h"] * wobble**2
+    )
+    table["density_veh_km_lane"] = table["flow_veh_h"] / (LANES * table["speed_km_h"])
     root = tmp_path_factory.mktemp("pems")
     station_of = {d: str(700_000 + i) for i, d in enumerate(positions)}
     rows = _pems_rows(table, station_of, EFFECTIVE_VEHICLE_LENGTH_M)
