@@ -60,12 +60,15 @@ _CLOCK = re.compile(r"(\d{1,2}):(\d{2})")
 _TABLE_COLUMNS = ("detector", "position_m", "lanes")
 
 
-def parse_clock(text: str) -> float:
-    """``HH:MM`` as minutes after midnight (hours up to 47: a day's files may run past 24:00)."""
+def parse_clock(text: str, option: str | None = None) -> float:
+    """``HH:MM`` as minutes after midnight (hours up to 47: a day's files may run past 24:00).
+
+    ``option``: the argument's name, for the error.
+    """
     match = _CLOCK.fullmatch(text.strip())
     if not match or int(match.group(2)) >= 60 or int(match.group(1)) >= 48:  # noqa: PLR2004
         msg = f"{text!r} is not a clock time HH:MM"
-        raise OptionError(msg)
+        raise OptionError(msg, option=option)
     return 60.0 * int(match.group(1)) + int(match.group(2))
 
 

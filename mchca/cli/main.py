@@ -18,6 +18,7 @@ from mchca.cli import (
     ensemble,
     fd,
     gc_tuning,
+    observed,
     pair,
     plot,
     report,
@@ -42,6 +43,7 @@ _ADD_COMMANDS: tuple[Callable[[Commands], None], ...] = (
     pair.add_command,
     capacity.add_command,
     report.add_command,
+    observed.add_command,
     ensemble.add_command,  # and sweep
 )
 """The commands, in the order ``mchca --help`` lists them."""

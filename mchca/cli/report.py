@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from mchca import OptionError
+from mchca.cli.observed import add_clock_options, observed_options
 from mchca.cli.options import add_force, out_dir
 from mchca.cli.parser import examples, help_formatter
 
@@ -27,10 +27,17 @@ def add_command(commands: Commands) -> None:
             "mchca report results/ca observed.csv --out results/vs-observed",
             "mchca report d07_text_station_5min_2024_05_01.txt results/ca "
             "--pems-stations stations.csv --topology my.toml --out results/vs-pems",
+            "mchca report A9/stations.csv --t0 05:00 --interval 5 --out results/a9",
+            "mchca report day1/stations.csv+day2/stations.csv --out results/two-days",
         ),
     )
     report.add_argument(
-        "sources", nargs="+", type=Path, metavar="SOURCE", help="run directories or CSV files"
+        "sources",
+        nargs="+",
+        type=Path,
+        metavar="SOURCE",
+        help="run directories, detector CSVs, station tables of loop files or PeMS files; "
+        "several days of one observed source joined by + (DAY1.csv+DAY2.csv)",
     )
     report.add_argument("--out", type=out_dir, default=Path("results/report"))
     add_force(report)
@@ -41,39 +48,28 @@ def add_command(commands: Commands) -> None:
         help="topology whose road, schedule and expectations the sources are judged against "
         "(default: the one the first run carries)",
     )
+    add_clock_options(report)
     report.add_argument(
-        "--pems-stations",
-        type=Path,
-        default=None,
-        metavar="MAP.csv",
-        help="read PeMS station_5min files among the sources; MAP.csv gives "
-        "station,detector,position_m[,lanes] for the stations to use",
-    )
-    report.add_argument(
-        "--effective-vehicle-length",
+        "--interval",
         type=float,
         default=None,
-        metavar="M",
-        help="effective vehicle length (m) for density from PeMS occupancy "
-        "(default 6.7 m: a car plus a loop detector)",
+        metavar="MIN",
+        help="interval (min) observed data are aggregated to (default 5; with runs among the "
+        "sources, the runs' detector interval, which this must then equal)",
     )
     report.set_defaults(func=_report)
 
 
 def _report(args: argparse.Namespace) -> None:
-    from comparison import read_station_map, report_from_sources  # noqa: PLC0415 - keeps --help fast
+    from comparison import report_from_sources  # noqa: PLC0415 - keeps --help fast
 
-    stations = None
-    if args.pems_stations is not None:
-        stations = read_station_map(args.pems_stations, args.effective_vehicle_length)
-    elif args.effective_vehicle_length is not None:
-        msg = "--effective-vehicle-length applies only with --pems-stations"
-        raise OptionError(msg)
+    options = observed_options(args, interval_min=args.interval)
     report = report_from_sources(
         args.sources,
         out_dir=args.out,
         topology_path=args.topology,
-        stations=stations,
+        stations=options.stations,
         replace=args.force,
+        observed=options,
     )
     sys.stdout.write(f"report: {report}\n")
