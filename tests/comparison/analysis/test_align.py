@@ -101,7 +101,9 @@ def test_refuses_implausible_values_for_the_unit():
         POSITIONS, bottleneck_m=4500.0, onset_min=30.0, front_speed_km_h=10.0, duration_min=60.0
     )
     raw["density_veh_km_lane"] *= 1000.0  # veh/m read as veh/km, say
-    with pytest.raises(OptionError, match=r"column density_veh_km_lane: 10000 is over 300, .* other units"):
+    with pytest.raises(
+        OptionError, match=r"column density_veh_km_lane: 10000 is over 300, .* other units"
+    ):
         check_table(raw, "obs.csv")
 
 
