@@ -16,7 +16,7 @@ from comparison.observed.pems import (
     read_pems_stations,
     read_station_map,
 )
-from mchca import OptionError, load_topology
+from mchca import MchcaError, OptionError, load_topology
 from mchca.cli.main import main
 from mchca.topology.load import packaged_topology_path
 from mchca.units import MILE_M
@@ -193,3 +193,72 @@ def test_a_vehicle_length_without_a_station_map_is_refused(observed, tmp_path, c
     )
     assert status == 2
     assert "--effective-vehicle-length applies only with --pems-stations" in capsys.readouterr().err
+
+
+# --- PeMS faults -------------------------------------------------------------------------
+
+
+def _pems_row(minute: int, station: str, lanes: int) -> str:
+    when = START + pd.Timedelta(minutes=minute)
+    lane = ",".join("10,5,0.05,60,1" for _ in range(lanes))
+    return f"{when:%m/%d/%Y %H:%M:%S},{station},7,101,S,ML,0.4,30,100,{5 * lanes},0.05,60,{lane}"
+
+
+def _pems_pair(tmp_path, *, skip: int | None = None, map_lanes: str = "1,2") -> tuple:
+    rows = [
+        _pems_row(m, s, n)
+        for m in range(0, 60, 5)
+        if m != skip
+        for s, n in (("400001", 1), ("400002", 2))
+    ]
+    (tmp_path / "d.txt").write_text("\n".join(rows) + "\n")
+    a, b = map_lanes.split(",")
+    text = f"station,detector,position_m,lanes\n400001,D1,0,{a}\n400002,D2,800,{b}\n"
+    (tmp_path / "map.csv").write_text(text)
+    return tmp_path / "d.txt", tmp_path / "map.csv"
+
+
+def test_stations_with_different_lane_counts_are_read(tmp_path):
+    data, station_map = _pems_pair(tmp_path)  # rows of 17 and 22 fields
+    source = load_source(data, read_station_map(station_map))
+    assert set(source.table["detector"]) == {"D1", "D2"}
+    flows = source.table.groupby("detector")["flow_veh_h"].first()
+    assert flows["D2"] == pytest.approx(2 * flows["D1"])
+
+
+@pytest.mark.parametrize("lanes", ["one", "2.5", "0"])
+def test_map_lanes_must_be_a_whole_number(tmp_path, lanes):
+    _, station_map = _pems_pair(tmp_path, map_lanes=f"1,{lanes}")
+    with pytest.raises(MchcaError, match=rf"map\.csv: row 3, column lanes: '{lanes}'"):
+        read_station_map(station_map)
+
+
+def test_map_lanes_that_disagree_with_the_rows_blame_the_map(tmp_path):
+    data, station_map = _pems_pair(tmp_path, map_lanes="1,3")
+    with pytest.raises(MchcaError, match=r"station 400002 has 2 lane\(s\) here.*map\.csv: row 3"):
+        load_source(data, read_station_map(station_map))
+
+
+def test_a_missing_interval_is_refused(tmp_path):
+    data, station_map = _pems_pair(tmp_path, skip=25)
+    with pytest.raises(MchcaError, match=r"d\.txt: row \d+, column timestamp: .*gap: 1 missing"):
+        load_source(data, read_station_map(station_map))
+
+
+def test_two_stations_mapped_to_one_position_blame_the_map(tmp_path):
+    (tmp_path / "map.csv").write_text("station,detector,position_m\n1,A,100\n2,B,100\n")
+    with pytest.raises(MchcaError, match=r"map\.csv: row 3, column position_m: 100 m"):
+        read_station_map(tmp_path / "map.csv")
+
+
+@pytest.mark.parametrize("length", ["inf", "nan", "0.5", "1e6"])
+def test_an_implausible_vehicle_length_is_refused(tmp_path, capsys, length):
+    data, station_map = _pems_pair(tmp_path)
+    status = main(
+        [
+            *("report", str(data), "--pems-stations", str(station_map)),
+            *("--effective-vehicle-length", length, "--out", str(tmp_path / "r")),
+        ]
+    )
+    assert status == 2
+    assert "--effective-vehicle-length" in capsys.readouterr().err

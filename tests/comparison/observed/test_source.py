@@ -235,3 +235,39 @@ def test_an_unknown_station_table_column_is_refused(tmp_path):
     table.write_text("\n".join([text[0] + ",comment"] + [t + ",x" for t in text[1:]]) + "\n")
     with pytest.raises(MchcaError, match="row 1, column 'comment': not a station table column"):
         load_source(table)
+
+
+# --- real roads --------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("name", "first_clock"), [("A9South_1998_10_29", 300.0), ("A5S_2001_06_11", 60.0)]
+)
+def test_real_sets_load_from_their_raw_files_with_a_field(observed_root, name, first_clock):
+    source = load_source(observed_root / name / "stations.csv")
+    assert source.name == name
+    assert source.clock_t0_min == first_clock  # the files' first minute
+    assert source.fine is not None
+    assert source.spacetime is not None
+    stations = pd.read_csv(observed_root / name / "stations.csv")
+    kept = set(source.table["detector"])
+    assert kept | set(source.left_out) == set(stations["detector"])
+    assert len(kept) >= len(stations) - 2
+    field = source.spacetime
+    assert field.position_m[-1] >= stations["position_m"].max() - 100.0
+    assert np.isfinite(field.speed_km_h).mean() > 0.99
+
+
+def test_a9_morning_queue_is_in_its_reconstruction(observed_root):
+    source = load_source(observed_root / "A9South_1998_10_29" / "stations.csv")
+    field = source.spacetime
+    assert field is not None
+    assert source.clock_t0_min is not None
+    km = 495.04 + field.position_m / 1000.0
+    clock = source.clock_t0_min + field.t_start_min
+    rows = (clock >= 7 * 60) & (clock < 9 * 60)
+    cols = (km >= 520.0) & (km <= 524.0)
+    queue = field.speed_km_h[np.ix_(rows, cols)]
+    assert np.nanmedian(queue) < 40.0
+    before = field.speed_km_h[np.ix_(clock < 6 * 60, cols)]
+    assert np.nanmedian(before) > 80.0  # free before the queue forms (about 06:35)
