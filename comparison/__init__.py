@@ -47,7 +47,9 @@ if TYPE_CHECKING:
         default_expectations,
     )
     from comparison.judging.verdicts import verdicts_table
+    from comparison.observed.output import write_reconstruction
     from comparison.observed.pems import read_station_map
+    from comparison.observed.source import ObservedOptions, parse_clock, read_observed
     from comparison.report.capacity import capacities_parts, write_capacities
     from comparison.report.document import Section
     from comparison.report.pair import write_report
@@ -107,8 +109,14 @@ _MODULE_OF = {
     "TopologyExpectation": "judging.runs",
     # comparison.judging.verdicts
     "verdicts_table": "judging.verdicts",
+    # comparison.observed.output
+    "write_reconstruction": "observed.output",
     # comparison.observed.pems
     "read_station_map": "observed.pems",
+    # comparison.observed.source
+    "ObservedOptions": "observed.source",
+    "parse_clock": "observed.source",
+    "read_observed": "observed.source",
     # comparison.report.capacity
     "capacities_parts": "report.capacity",
     "write_capacities": "report.capacity",
@@ -178,8 +186,14 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     "TopologyExpectation",
     # comparison.judging.verdicts
     "verdicts_table",
+    # comparison.observed.output
+    "write_reconstruction",
     # comparison.observed.pems
     "read_station_map",
+    # comparison.observed.source
+    "ObservedOptions",
+    "parse_clock",
+    "read_observed",
     # comparison.report.capacity
     "capacities_parts",
     "write_capacities",

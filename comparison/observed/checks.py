@@ -45,11 +45,21 @@ _TIME_TOLERANCE_MIN = 1e-6
 
 def read_detector_file(path: Path) -> pd.DataFrame:
     """A detector CSV, its header checked: the schema's columns in their units, no others."""
-    _check_header(path)
-    return read_detectors_csv(path)
+    _check_units(path)
+    table = read_detectors_csv(path)
+    known = (*DETECTOR_COLUMNS, *OPTIONAL_COLUMNS)
+    unknown = [c for c in table.columns if c not in known]
+    if unknown:
+        msg = (
+            f"{path}: line 1 (the header), column {unknown[0]!r}: not a detector column "
+            f"(expected {','.join(DETECTOR_COLUMNS)}); remove it, or rename it if it is one "
+            "of them"
+        )
+        raise OptionError(msg)
+    return table
 
 
-def _check_header(path: Path) -> None:
+def _check_units(path: Path) -> None:
     try:
         header = list(pd.read_csv(path, nrows=0).columns)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as err:
@@ -64,14 +74,6 @@ def _check_header(path: Path) -> None:
                     f"({expected!r}); convert it and name the column {expected}"
                 )
                 raise OptionError(msg)
-    known = (*DETECTOR_COLUMNS, *OPTIONAL_COLUMNS)
-    unknown = [c for c in header if c not in known]
-    if unknown:
-        msg = (
-            f"{path}: line 1 (the header), column {unknown[0]!r}: not a detector column (expected "
-            f"{','.join(DETECTOR_COLUMNS)}); remove it, or rename it if it is one of them"
-        )
-        raise OptionError(msg)
 
 
 def check_table(table: pd.DataFrame, where: str) -> pd.DataFrame:

@@ -16,10 +16,7 @@ from mchca.cli.parser import examples, help_formatter
 if TYPE_CHECKING:
     import argparse
 
-    from matplotlib.figure import Figure
-
-    from comparison.observed.source import ObservedOptions
-    from mchca import SpaceTime
+    from comparison import ObservedOptions
     from mchca.cli.parser import Commands
 
 
@@ -54,8 +51,11 @@ def observed_options(
     args: argparse.Namespace, *, interval_min: float | None = None
 ) -> ObservedOptions:
     """The observed-data options of a parsed command line."""
-    from comparison import read_station_map  # noqa: PLC0415 - keeps --help fast
-    from comparison.observed.source import ObservedOptions, parse_clock  # noqa: PLC0415
+    from comparison import (  # noqa: PLC0415
+        ObservedOptions,
+        parse_clock,
+        read_station_map,
+    )
 
     stations = None
     if args.pems_stations is not None:
@@ -86,6 +86,7 @@ def add_command(commands: Commands) -> None:
         "observed",
         help="observed detector data on their own: the space-time reconstruction",
         formatter_class=help_formatter,
+        epilog=examples("mchca observed reconstruct A9/stations.csv --out results/a9"),
     )
     actions = observed.add_subparsers(dest="action", required=True)
     rebuild = actions.add_parser(
@@ -121,51 +122,12 @@ def add_command(commands: Commands) -> None:
 def _reconstruct(args: argparse.Namespace) -> None:
     import dataclasses  # noqa: PLC0415 - keeps --help fast
 
-    from comparison.observed.source import read_observed  # noqa: PLC0415
-    from mchca import SPACETIME_FILE, publish_dir  # noqa: PLC0415
-    from mchca.figures.plots import save_figure  # noqa: PLC0415
-    from mchca.record.run import encode_npz  # noqa: PLC0415
+    from comparison import read_observed, write_reconstruction  # noqa: PLC0415
 
     options = observed_options(args)
     # The field is made from the data's own interval: no aggregation.
     data = read_observed(args.source, dataclasses.replace(options, interval_min=1.0))
-    if data.spacetime is None:
-        msg = f"{args.source}: one station only; a space-time field needs at least two"
-        raise OptionError(msg)
-    with publish_dir(args.out, replace=args.force) as staging:
-        (staging / SPACETIME_FILE).write_bytes(encode_npz(data.spacetime.arrays()))
-        title = f"{data.name}: speed reconstructed by adaptive smoothing"
-        save_figure(_figure(data.spacetime, data.clock_t0_min, title), staging / "spacetime.png")
-    for line in data.left_out.items():
-        sys.stdout.write(f"left out: {line[0]}: {line[1]}\n")
-    sys.stdout.write(f"reconstruction: {args.out / SPACETIME_FILE}\n")
-
-
-def _figure(spacetime: SpaceTime, clock_t0_min: float | None, title: str) -> Figure:
-    """The field's speed, km on the y axis, clock time (or minutes) on the x axis."""
-    from matplotlib.colors import Normalize  # noqa: PLC0415
-    from matplotlib.figure import Figure  # noqa: PLC0415
-    from matplotlib.ticker import FuncFormatter, MultipleLocator  # noqa: PLC0415
-
-    from comparison.observed.source import clock_text  # noqa: PLC0415
-    from mchca.figures.plots import SPEED_SCALE_KM_H, draw_spacetime  # noqa: PLC0415
-
-    fig = Figure(figsize=(10, 5))
-    ax = fig.subplots()
-    mesh = draw_spacetime(ax, spacetime, Normalize(*SPEED_SCALE_KM_H), title)
-    ax.set_ylabel("position along the road (km)")
-    if clock_t0_min is not None:
-        t0 = clock_t0_min
-
-        def clock(value: float, _: int) -> str:
-            return clock_text(t0 + value)
-
-        span = float(spacetime.t_start_min[-1] - spacetime.t_start_min[0])
-        ax.xaxis.set_major_locator(MultipleLocator(60.0 if span <= 12 * 60 else 120.0))
-        ax.xaxis.set_major_formatter(FuncFormatter(clock))
-        ax.set_xlabel("clock time (HH:MM)")
-    else:
-        ax.set_xlabel("time (min)")
-    bar = fig.colorbar(mesh, ax=ax, fraction=0.03, pad=0.02)
-    bar.set_label("speed (km/h); grey = no data")
-    return fig
+    written = write_reconstruction(data, args.out, replace=args.force)
+    for detector, reason in data.left_out.items():
+        sys.stdout.write(f"left out: {detector}: {reason}\n")
+    sys.stdout.write(f"reconstruction: {written}\n")
