@@ -33,6 +33,7 @@ from comparison.observed.layouts import (
     detect_layout,
     parse_number,
 )
+from mchca import InputError, check_input_file
 
 if TYPE_CHECKING:
     from pathlib import Path
@@ -48,6 +49,10 @@ _UNSIGNED_INT = re.compile(r"\d+")
 
 def _read_rows(path: Path) -> tuple[list[str], list[int], list[list[str]]]:
     """The file's comment lines, the line numbers of its data rows and their fields."""
+    try:
+        check_input_file(path, "loop-detector file")
+    except InputError as exc:
+        raise data_fault(path, None, "file", exc.detail) from None
     try:
         text = path.read_text(encoding="utf-8", errors="replace")
     except OSError as exc:
@@ -290,8 +295,10 @@ def read_station_table(table: Path, *, data_dir: Path | None = None) -> list[Sta
     and its ``raw/`` folder for a ``source_file`` column (the project's observed sets keep
     the source's files, named by ``source_file``, in ``raw/`` beside the table).
     """
-    if not table.is_file():
-        raise data_fault(table, None, "file", "station table is missing")
+    try:
+        check_input_file(table, "station table")
+    except InputError as exc:
+        raise data_fault(table, None, "file", exc.detail) from None
     frame = pd.read_csv(table, dtype=str, keep_default_na=False, skip_blank_lines=False)
     file_col = "file" if "file" in frame.columns else "source_file"
     if data_dir is None:

@@ -36,7 +36,7 @@ from comparison.observed.loops import read_station_table, read_stations
 from comparison.observed.pems import is_pems_file, read_pems
 from comparison.observed.reconstruct import reconstruct, station_matrices
 from comparison.observed.tables import aggregate, combine_days, flag_stations, table_interval
-from mchca import OptionError, SpaceTime
+from mchca import OptionError, SpaceTime, check_input_file
 
 if TYPE_CHECKING:
     from collections.abc import Mapping
@@ -216,7 +216,7 @@ def read_observed(path: Path, options: ObservedOptions | None = None) -> Observe
     are left out of every table, their reasons in ``left_out``.
     """
     options = options or ObservedOptions()
-    paths = day_paths(path)
+    paths = [check_input_file(p, "observed data file") for p in day_paths(path)]
     days = [_read_day(p, options) for p in paths]
     base_tables = [
         check_table(_windowed(day, options.window_min, str(p)), str(p))
