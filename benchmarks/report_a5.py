@@ -18,7 +18,14 @@ from pathlib import Path
 from comparison import analyse, load_source, write_report
 from mchca import MchcaError, publish_dir
 
-A5_STATIONS = Path("/work/shared/observed/A5S_2001_06_11/stations.csv")
+A5_STATIONS = (
+    Path(__file__).resolve().parents[1].parent
+    / "shared"
+    / "observed"
+    / "A5S_2001_06_11"
+    / "stations.csv"
+)
+"""Where a checkout finds the A5 set: ../shared/observed beside the repository."""
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -25,6 +25,13 @@ STEP_S = 1.0
 KM_H_PER_CELL_PER_STEP = CELL_M / STEP_S * 3.6
 """One cell per step expressed in km/h (27 km/h)."""
 
+M_PER_KM = 1000.0
+"""Metres in a kilometre."""
+MIN_PER_H = 60.0
+"""Minutes in an hour."""
+MIN_PER_DAY = 24 * MIN_PER_H
+"""Minutes in a day (clock times wrap there)."""
+
 _EPS = 1e-9
 
 

@@ -25,10 +25,9 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-FloatArray = npt.NDArray[np.float64]
+from mchca.units import M_PER_KM, MIN_PER_H
 
-M_PER_KM = 1000.0
-MIN_PER_H = 60.0
+FloatArray = npt.NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,8 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 
+from mchca.units import M_PER_KM, MIN_PER_H
+
 if TYPE_CHECKING:
     from collections.abc import Sequence
 
@@ -44,9 +46,6 @@ FloatArray = npt.NDArray[np.float64]
 
 MEDIAN_SE_FACTOR = math.sqrt(math.pi / 2.0)
 """Standard error of a median over that of a mean, for normal data (1.2533)."""
-
-M_PER_KM = 1000.0
-MIN_PER_H = 60.0
 
 
 @dataclass(frozen=True, eq=False)

@@ -5,9 +5,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.ticker import FuncFormatter, MultipleLocator
 
-from comparison.observed.source import clock_text
+from comparison.observed.clock import clock_axis
 from mchca import SPACETIME_FILE, OptionError, publish_dir, spacetime_figure
 
 if TYPE_CHECKING:
@@ -19,9 +18,7 @@ if TYPE_CHECKING:
     from mchca import SpaceTime
 
 FIGURE_FILE = "spacetime.png"
-
-_HOURS_PER_TICK_LONG = 12 * 60.0
-"""Spans longer than this (min) get a tick every two hours, shorter ones every hour."""
+"""The reconstruction's figure, beside its ``spacetime.npz``."""
 
 
 def reconstruction_figure(spacetime: SpaceTime, clock_t0_min: float | None, title: str) -> Figure:
@@ -33,10 +30,7 @@ def reconstruction_figure(spacetime: SpaceTime, clock_t0_min: float | None, titl
     if clock_t0_min is None:
         ax.set_xlabel("time (min)")
         return fig
-    span = float(spacetime.t_start_min[-1] - spacetime.t_start_min[0])
-    ax.xaxis.set_major_locator(MultipleLocator(120.0 if span > _HOURS_PER_TICK_LONG else 60.0))
-    ax.xaxis.set_major_formatter(FuncFormatter(lambda value, _: clock_text(clock_t0_min + value)))
-    ax.set_xlabel("clock time (HH:MM)")
+    clock_axis(ax, clock_t0_min)
     return fig
 
 

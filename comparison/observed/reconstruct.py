@@ -47,13 +47,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 import numpy.typing as npt
 
+from mchca.units import M_PER_KM, MIN_PER_H
+
 if TYPE_CHECKING:
     import pandas as pd
 
 FloatArray = npt.NDArray[np.float64]
-
-MIN_PER_H = 60.0
-M_PER_KM = 1000.0
 
 
 @dataclass(frozen=True)

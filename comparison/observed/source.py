@@ -32,6 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from comparison.observed.checks import check_table, read_detector_file
+from comparison.observed.clock import clock_text
 from comparison.observed.loops import read_station_table, read_stations
 from comparison.observed.pems import is_pems_file, read_pems
 from comparison.observed.reconstruct import reconstruct, station_matrices
@@ -70,12 +71,6 @@ def parse_clock(text: str, option: str | None = None) -> float:
         msg = f"{text!r} is not a clock time HH:MM"
         raise OptionError(msg, option=option)
     return 60.0 * int(match.group(1)) + int(match.group(2))
-
-
-def clock_text(minutes: float) -> str:
-    """Minutes after midnight as ``HH:MM``."""
-    whole = round(minutes)
-    return f"{whole // 60:02d}:{whole % 60:02d}"
 
 
 @dataclass(frozen=True)

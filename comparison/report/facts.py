@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+from comparison.observed.clock import clock_time
 from comparison.report.document import Section, Table, km
 
 if TYPE_CHECKING:
@@ -18,8 +19,6 @@ if TYPE_CHECKING:
     from comparison.analysis.regions import CongestedRegion
     from comparison.judging.analysis import Analysis
 
-MIN_PER_H = 60.0
-MIN_PER_DAY = 1440.0
 
 WAVE_REFERENCE = (
     "about 15 km/h upstream (Treiber & Kesting, Traffic Flow Dynamics, 2013; "
@@ -31,16 +30,6 @@ DROP_REFERENCE = (
     "1999; Srivastava & Geroliminis 2013)"
 )
 """The empirical capacity drop, and where it comes from."""
-
-
-def clock_time(t_min: float, t0_min: float | None) -> str:
-    """``t_min`` as the clock shows it (HH:MM) when ``t0_min`` is known, else minutes."""
-    if not math.isfinite(t_min):
-        return "-"
-    if t0_min is None:
-        return f"{t_min:g}"
-    total = round(t_min + t0_min) % MIN_PER_DAY
-    return f"{int(total // MIN_PER_H):02d}:{int(total % MIN_PER_H):02d}"
 
 
 def _time_unit(source: Source) -> str:

@@ -11,9 +11,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib.figure import Figure
-from matplotlib.ticker import FixedLocator, FuncFormatter
 
-from comparison.report.facts import clock_time
+from comparison.observed.clock import clock_axis
 from comparison.report.figures import FIGURE_WIDTH_IN, FONT_PT, ReportFigure, report_figure
 from mchca import (
     PAPER_DETECTORS,
@@ -227,7 +226,7 @@ def _mark_panels(fig: Figure, analysis: Analysis) -> bool:
             _mark_regions(ax, facts.regions)
             marked = True
         if source.clock_t0_min is not None:
-            _clock_axis(ax, source.clock_t0_min)
+            clock_axis(ax, source.clock_t0_min)
         elif analysis.topology is None:
             ax.set_xlabel(DATA_TIME_LABEL)
     return marked
@@ -235,16 +234,6 @@ def _mark_panels(fig: Figure, analysis: Analysis) -> bool:
 
 DATA_TIME_LABEL = "time from the start of the data (min)"
 """The time axis where there is no demand schedule to count from (no topology)."""
-
-
-def _clock_axis(ax: Axes, t0_min: float) -> None:
-    """Label a time axis (min from ``t0_min``) in clock time, ticks on whole or half hours."""
-    lo, hi = ax.get_xlim()
-    step = 60.0 if hi - lo > 180.0 else 30.0  # noqa: PLR2004 - about 3 to 6 ticks
-    first = math.ceil((lo + t0_min) / step) * step - t0_min
-    ax.xaxis.set_major_locator(FixedLocator(np.arange(first, hi + 1e-9, step).tolist()))
-    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: clock_time(v, t0_min)))
-    ax.set_xlabel("clock time (HH:MM)")
 
 
 def _mark_regions(ax: Axes, regions: tuple[CongestedRegion, ...]) -> None:

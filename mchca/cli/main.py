@@ -95,7 +95,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mchca`` command; returns the exit status."""
     gc_tuning.skip_exit_collection()
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as done:  # --help, or a usage error argparse has already printed
+        return done.code if isinstance(done.code, int) else EXIT_USAGE
     try:
         args.func(args)
     except OutputExistsError as err:

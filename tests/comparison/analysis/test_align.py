@@ -8,7 +8,7 @@ from synthetic import queue_table, write_run_dir
 
 from comparison import align, load_source
 from comparison.analysis.align import check_table, unique_names
-from mchca import OptionError
+from mchca import InputError, OptionError
 
 POSITIONS = {"D1": 500.0, "D2": 2500.0, "D3": 4500.0}
 
@@ -116,7 +116,7 @@ def test_loads_run_directories_and_csv_files(tmp_path):
     assert (run.name, run.kind) == ("ca", "ca")
     assert (observed.name, observed.kind) == ("observed", "observed")
     assert run.spacetime is not None
-    with pytest.raises(OptionError, match="no such file or directory"):
+    with pytest.raises(InputError, match="no such file or directory"):
         load_source(tmp_path / "missing.csv")
 
 

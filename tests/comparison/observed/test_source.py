@@ -157,8 +157,7 @@ def test_reconstruct_writes_the_field_and_its_figure(tmp_path, capsys):
 
 
 def test_reconstruct_help_gives_examples(capsys):
-    with pytest.raises(SystemExit):
-        main(["observed", "reconstruct", "--help"])
+    assert main(["observed", "reconstruct", "--help"]) == 0
     assert "mchca observed reconstruct" in capsys.readouterr().out
 
 

@@ -15,7 +15,7 @@ from synthetic import lwr_queue_table, queue_table, write_run_dir
 from comparison import analyse, report_from_sources
 from comparison.analysis.align import Source, check_table
 from comparison.report.pair import build_sections, shockwave_table
-from mchca import OptionError, load_topology, topology_from_dict
+from mchca import InputError, load_topology, topology_from_dict
 from mchca.cli.main import main
 from mchca.topology.load import packaged_topology_path
 
@@ -100,7 +100,7 @@ def test_report_command_refuses_mismatched_sources_without_writing(runs, tmp_pat
 
 
 def test_report_refuses_a_missing_source(tmp_path):
-    with pytest.raises(OptionError, match="no such file or directory"):
+    with pytest.raises(InputError, match="no such file or directory"):
         report_from_sources([tmp_path / "nope"], out_dir=tmp_path / "rep", topology_path=None)
 
 

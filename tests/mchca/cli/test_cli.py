@@ -145,14 +145,24 @@ def test_fd_rejects_bad_densities(tmp_path: Path):
     assert "--densities" in done.stderr
 
 
-COMMANDS = ["topology", "run", "fd", "plot", "sumo", "pair", "capacity", "report"]
+COMMANDS = [
+    "observed reconstruct",
+    "topology",
+    "run",
+    "fd",
+    "plot",
+    "sumo",
+    "pair",
+    "capacity",
+    "report",
+]
 
 
 @pytest.mark.parametrize("command", [*COMMANDS, "ensemble", "sweep"])
 def test_every_command_has_help_with_examples(command, capsys):
     parser = build_parser()
     with pytest.raises(SystemExit) as caught:
-        parser.parse_args([command, "--help"])
+        parser.parse_args([*command.split(), "--help"])
     assert caught.value.code == 0
     assert "examples:" in capsys.readouterr().out
 

@@ -235,9 +235,7 @@ def test_match_option_refuses_an_unknown_mode(
     command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "out"
-    with pytest.raises(SystemExit) as exit_info:
-        main([command, "--match", "exact", "--out", str(out)])
-    assert exit_info.value.code == 2
+    assert main([command, "--match", "exact", "--out", str(out)]) == 2
     assert "--match" in capsys.readouterr().err
     assert not out.exists()
 
