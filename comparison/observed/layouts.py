@@ -21,21 +21,13 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from mchca import DataError
+from mchca import DETECTOR_COLUMNS, DataError
 
 if TYPE_CHECKING:
     from collections.abc import Sequence
     from pathlib import Path
 
-SCHEMA = (
-    "detector",
-    "position_m",
-    "t_start_min",
-    "t_end_min",
-    "density_veh_km_lane",
-    "flow_veh_h",
-    "speed_km_h",
-)
+SCHEMA = DETECTOR_COLUMNS
 """The project's detector columns, in order; ``truck_share`` may follow."""
 
 MAX_FLOW_VEH_H_LANE = 4000.0
