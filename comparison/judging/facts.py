@@ -206,9 +206,16 @@ def facts_record(facts: SourceFacts) -> dict[str, object]:
     def finite(value: float) -> float | None:
         return value if math.isfinite(value) else None
 
+    regions = []
+    for index, region in enumerate(facts.regions):
+        record: dict[str, object] = dict(region_record(region))
+        own = waves.for_region(index) if waves is not None else None
+        record["wave_speed_km_h"] = finite(own.median_km_h) if own is not None else None
+        record["wave_pairs"] = own.n_pairs if own is not None else 0
+        regions.append(record)
     return {
         "regions_from": facts.regions_from,
-        "regions": [region_record(r) for r in facts.regions],
+        "regions": regions,
         "wave_speed_km_h": finite(waves.median_km_h) if waves is not None else None,
         "wave_speed_se_km_h": finite(waves.stderr_km_h) if waves is not None else None,
         "wave_pairs": waves.n_pairs if waves is not None else 0,

@@ -56,9 +56,18 @@ def _regions_table(analysis: Analysis, source: Source) -> Table:
         "duration (min)",
         "largest extent (km)",
         "tail speed upstream (km/h)",
+        "wave speed (km/h, pairs)",
         "delay (veh·h)",
     )
     t0 = source.clock_t0_min
+    waves = facts.waves
+
+    def wave(index: int) -> str:
+        own = waves.for_region(index) if waves is not None else None
+        if own is None or own.n_pairs == 0:
+            return "-"
+        return f"{_speed(own.median_km_h)} ({own.n_pairs})"
+
     rows = tuple(
         (
             str(number),
@@ -69,6 +78,7 @@ def _regions_table(analysis: Analysis, source: Source) -> Table:
             f"{r.duration_min:g}",
             km(r.extent_max_m),
             _speed(r.tail_speed_km_h),
+            wave(number - 1),
             _hours(r.delay_veh_h),
         )
         for number, r in enumerate(facts.regions, start=1)

@@ -1,0 +1,69 @@
+"""The real roads through the whole analysis: their regions and waves as the report states them.
+
+Read from the raw loop files by ``load_source`` (station table, clock, reconstruction) and
+judged by ``analyse``, the path ``mchca report`` takes. The facts are the data's own
+(``../shared/observed/README.md``): where and when congestion stood, and the ~15 km/h waves.
+"""
+
+from __future__ import annotations
+
+import pytest
+from observed_sets import A5, A9, KM_OFFSET, observed_set
+
+from comparison import analyse, load_source
+
+WAVE_RANGE_KM_H = (12.0, 20.0)
+"""Congested waves travel upstream at 12-20 km/h on every motorway measured."""
+
+
+@pytest.fixture(scope="module", params=[A9, A5])
+def judged(request: pytest.FixtureRequest):
+    folder = observed_set(request.param)
+    source = load_source(folder / "stations.csv")
+    analysis = analyse([source])
+    return request.param, source, analysis.facts[source.name]
+
+
+def km_post(name: str, position_m: float) -> float:
+    return KM_OFFSET[name] + position_m / 1000.0
+
+
+def test_every_region_with_measured_waves_has_them_at_the_empirical_speed(judged):
+    _, _, facts = judged
+    assert facts.waves is not None
+    measured = 0
+    for index in range(len(facts.regions)):
+        own = facts.waves.for_region(index)
+        if own.n_pairs:
+            measured += 1
+            assert WAVE_RANGE_KM_H[0] <= own.median_km_h <= WAVE_RANGE_KM_H[1], index
+    assert measured >= 2
+
+
+def test_a9_has_one_morning_region_standing_between_km_520_and_the_first_free_station(judged):
+    name, source, facts = judged
+    if name != A9:
+        pytest.skip("A9 only")
+    assert source.clock_t0_min == 5 * 60.0  # the data start at 05:00
+    heads = [km_post(name, r.head_m) for r in facts.regions]
+    standing = [h for h in heads if 520.0 <= h <= 525.6]
+    assert len(standing) == 1
+    region = facts.regions[heads.index(standing[0])]
+    onset = source.clock_t0_min + region.start_min
+    assert 6 * 60 + 15 <= onset <= 7 * 60  # forms about 06:35
+    assert km_post(name, region.tail_min_m) < 515.0  # grows well upstream
+
+
+def test_a5_has_the_two_morning_bottlenecks_and_the_midday_one(judged):
+    name, source, facts = judged
+    if name != A5:
+        pytest.skip("A5 only")
+    clock = [
+        (km_post(name, r.head_m), source.clock_t0_min + r.start_min, r.duration_min)
+        for r in facts.regions
+    ]
+    morning = [(h, t) for h, t, d in clock if t < 11 * 60 and d >= 60]
+    midday = [(h, t) for h, t, d in clock if 11 * 60 <= t < 14 * 60 and d >= 60]
+    assert any(abs(h - 470.7) <= 1.0 for h, _ in morning)
+    assert any(abs(h - 481.3) <= 1.0 for h, _ in morning)
+    assert any(482.0 <= h <= 487.0 for h, _ in midday)
