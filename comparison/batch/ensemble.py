@@ -30,8 +30,10 @@ from comparison.batch.tables import (
 )
 from comparison.batch.tasks import (
     RUNNERS,
+    SCHEDULER_TIMEOUT_S,
     RunOutcome,
     RunTask,
+    check_cluster,
     check_model,
     execute,
     model_runs,
@@ -179,6 +181,7 @@ def execute_and_summarise(
     desc: str,
     expectations: Sequence[RunExpectation],
     criteria: JamCriteria,
+    scheduler_timeout_s: float = SCHEDULER_TIMEOUT_S,
 ) -> tuple[list[RunOutcome], list[RunSummary]]:
     """:func:`execute` the tasks and read each finished run as it completes.
 
@@ -200,6 +203,7 @@ def execute_and_summarise(
         progress=progress,
         desc=desc,
         on_finished=summarise,
+        scheduler_timeout_s=scheduler_timeout_s,
     )
     return outcomes, [summaries[o.task.run_dir] for o in outcomes if o.status != "failed"]
 
@@ -218,16 +222,21 @@ def run_ensemble(
     progress: bool = False,
     expectations: Sequence[RunExpectation] | None = None,
     criteria: JamCriteria | None = None,
+    scheduler_timeout_s: float = SCHEDULER_TIMEOUT_S,
 ) -> EnsembleResult:
     """Run ``model`` (``ca``, ``sumo`` or ``pair``) once per seed on Dask and summarise.
 
     Writes ``out_dir/runs/<model>-seed<N>/`` (each as it completes), ``ensemble.csv``,
     ``bands.csv``, ``summary.json`` and ``report.html``. Runs already complete with the
     same inputs are skipped. Failed runs are listed in ``failed`` (and in
-    ``summary.json``); the figures come from the runs that finished.
+    ``summary.json``); the figures come from the runs that finished. Seeds, worker count
+    and scheduler address are checked before anything starts (at most
+    :data:`~comparison.batch.seeds.MAX_RUNS` runs; a scheduler that does not answer within
+    ``scheduler_timeout_s`` seconds is refused).
     """
     from comparison.report.ensemble import write_ensemble_report  # noqa: PLC0415 - plots
 
+    check_cluster(scheduler, workers, scheduler_timeout_s)
     overrides = dict(overrides or {})
     expectations = (
         list(expectations)
@@ -258,6 +267,7 @@ def run_ensemble(
         desc="mchca ensemble",
         expectations=expectations,
         criteria=criteria,
+        scheduler_timeout_s=scheduler_timeout_s,
     )
     ensemble = ensemble_table(runs)
     bands = bands_table(runs)

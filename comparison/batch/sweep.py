@@ -10,6 +10,7 @@ failure handling. ``DIR/sweep.csv`` has one row per combination, seed and model 
 from __future__ import annotations
 
 import itertools
+import json
 import math
 import re
 import time
@@ -21,8 +22,16 @@ import numpy as np
 import pandas as pd
 
 from comparison.batch.ensemble import RUNS_DIR, ensemble_topology, execute_and_summarise
+from comparison.batch.seeds import check_run_count
 from comparison.batch.tables import failures
-from comparison.batch.tasks import RunOutcome, RunTask, run_tasks
+from comparison.batch.tasks import (
+    SCHEDULER_TIMEOUT_S,
+    RunOutcome,
+    RunTask,
+    check_cluster,
+    model_runs,
+    run_tasks,
+)
 from comparison.judging.runs import default_expectations
 from mchca import (
     REPORT_HTML,
@@ -51,16 +60,31 @@ SWEEP_OUTCOMES = (
 _UNSAFE = re.compile(r"[^A-Za-z0-9_.=+-]")
 
 
+def _value_key(raw: str) -> str:
+    """What a varied value means, as comparable text: ``0.1`` and ``0.10`` are one value."""
+    value = parse_value(raw)
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return repr(float(value))
+    return json.dumps(value, sort_keys=True, default=str)
+
+
 def parse_vary(text: str) -> tuple[str, list[str]]:
-    """``KEY=V1,V2,...`` as (key, values); the values stay text, as overrides take them."""
+    """``KEY=V1,V2,...`` as (key, values); the values stay text, as overrides take them.
+
+    Two values that read as the same value (``0.1`` and ``0.10``) are refused.
+    """
     key, sep, values = text.partition("=")
     items = [v.strip() for v in values.split(",") if v.strip()]
     if not sep or not key.strip() or not items:
         msg = f"vary {text!r}: expected KEY=V1,V2,..., e.g. toll.capacity_veh_h=3000,3500"
         raise OptionError(msg)
-    if len(set(items)) != len(items):
-        msg = f"vary {text!r}: a value is given twice"
-        raise OptionError(msg)
+    seen: dict[str, str] = {}
+    for item in items:
+        meaning = _value_key(item)
+        if meaning in seen:
+            msg = f"vary {text!r}: {seen[meaning]} and {item} are the same value, given twice"
+            raise OptionError(msg)
+        seen[meaning] = item
     return key.strip(), items
 
 
@@ -112,14 +136,22 @@ def run_sweep(
     workers: int | None = None,
     progress: bool = False,
     criteria: JamCriteria | None = None,
+    scheduler_timeout_s: float = SCHEDULER_TIMEOUT_S,
 ) -> SweepResult:
     """Run ``model`` for every seed at every combination of ``vary``; tabulate outcomes.
 
     ``vary`` maps topology keys (as overrides name them) to their values as text. Every
-    combination is validated before any run starts.
+    combination is validated before any run starts, as are the run count (at most
+    :data:`~comparison.batch.seeds.MAX_RUNS`), the worker count and the scheduler address;
+    two combinations that make the same topology are refused.
     """
     from comparison.report.ensemble import write_sweep_report  # noqa: PLC0415 - plots
 
+    check_cluster(scheduler, workers, scheduler_timeout_s)
+    check_run_count(
+        math.prod(len(values) for values in vary.values()) * len(seeds) * len(model_runs(model)),
+        f"vary: {len(seeds)} seeds of {model} at every combination",
+    )
     criteria = criteria or JamCriteria()
     fixed = dict(overrides or {})
     clash = sorted(set(fixed) & set(vary))
@@ -129,9 +161,14 @@ def run_sweep(
     target = Path(out_dir)
     tasks: list[RunTask] = []
     params: dict[str, dict[str, str]] = {}
+    made: dict[str, str] = {}
     for combination in combinations(vary):
         name = combination_name(combination)
         topology, _ = ensemble_topology(model, topology_path, {**fixed, **combination}, variant)
+        same = made.setdefault(topology.sha256(), name)
+        if same != name:
+            msg = f"vary: {same} and {name} make the same topology; give each value once"
+            raise OptionError(msg)
         options = {
             "topology": str(topology_path or "<default>"),
             "set": {**fixed, **combination},
@@ -158,6 +195,7 @@ def run_sweep(
         desc="mchca sweep",
         expectations=default_expectations(topology_path, overrides),
         criteria=criteria,
+        scheduler_timeout_s=scheduler_timeout_s,
     )
     rows = []
     finished = [o for o in outcomes if o.status != "failed"]

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 from tqdm import tqdm
 
+from comparison.batch.seeds import check_run_count
 from mchca import (
     MchcaError,
     OptionError,
@@ -41,6 +42,16 @@ if TYPE_CHECKING:
 
 INPUTS_JSON = "inputs.json"
 """The hash of a run's inputs, in its directory (a rerun with the same hash skips it)."""
+
+WORKERS_PER_CORE = 4
+"""The most local worker processes per core: each runs one single-threaded run, so more
+only share the cores (and past a few hundred the cluster runs out of open files)."""
+
+SCHEDULER_SCHEMES = ("tcp", "tls", "inproc", "ws", "wss", "ucx")
+"""The address schemes a Dask scheduler listens on (an address without one is ``tcp``)."""
+
+SCHEDULER_TIMEOUT_S = 5.0
+"""How long to wait for a scheduler to answer before refusing its address, in seconds."""
 
 
 @dataclass(frozen=True)
@@ -129,11 +140,18 @@ class ModelRunner:
     """Whether the run depends on the car-following model (SUMO's), so its hash does too."""
     paired_warmup: bool
     """Whether it runs with the paired study's shorter warm-up (``comparison.run_pair``'s)."""
+    max_seed: int
+    """The largest seed the model takes (checked before any run starts)."""
 
 
 RUNNERS: dict[str, ModelRunner] = {
-    "ca": ModelRunner(_run_ca, _check_ca, car_following=False, paired_warmup=False),
-    "sumo": ModelRunner(_run_sumo, _check_sumo, car_following=True, paired_warmup=True),
+    # the CA's generator takes a 64-bit seed; SUMO's --seed is a C int
+    "ca": ModelRunner(
+        _run_ca, _check_ca, car_following=False, paired_warmup=False, max_seed=2**63 - 1
+    ),
+    "sumo": ModelRunner(
+        _run_sumo, _check_sumo, car_following=True, paired_warmup=True, max_seed=2**31 - 1
+    ),
 }
 """The models a task can run, by name: the one place that tells the CA from SUMO."""
 PAIR = "pair"
@@ -166,23 +184,53 @@ def execute_run(task: RunTask) -> RunOutcome:
     return RunOutcome(task, "done", "", time.perf_counter() - started)
 
 
+def check_cluster(
+    scheduler: str | None, workers: int | None, timeout_s: float = SCHEDULER_TIMEOUT_S
+) -> None:
+    """Refuse, before any run starts, a cluster that cannot be had.
+
+    ``workers`` from 1 to :data:`WORKERS_PER_CORE` per core; a ``scheduler`` address in one
+    of :data:`SCHEDULER_SCHEMES`; a positive ``timeout_s``.
+    """
+    ceiling = WORKERS_PER_CORE * (os.cpu_count() or 1)
+    if workers is not None and not 1 <= workers <= ceiling:
+        msg = (
+            f"workers: {workers}: must be from 1 to {ceiling} ({WORKERS_PER_CORE} per core "
+            "of this machine)"
+        )
+        raise OptionError(msg)
+    if scheduler is not None:
+        scheme, sep, rest = scheduler.partition("://")
+        if (sep and scheme not in SCHEDULER_SCHEMES) or not (rest if sep else scheme).strip():
+            msg = (
+                f"scheduler {scheduler!r}: expected an address such as tcp://10.0.0.5:8786 "
+                f"(schemes: {', '.join(SCHEDULER_SCHEMES)})"
+            )
+            raise OptionError(msg)
+    if not timeout_s > 0:
+        msg = f"scheduler timeout: {timeout_s}: must be a positive number of seconds"
+        raise OptionError(msg)
+
+
 @contextlib.contextmanager
-def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Any]:
+def dask_client(
+    scheduler: str | None, workers: int | None, timeout_s: float = SCHEDULER_TIMEOUT_S
+) -> Iterator[Any]:
     """A Dask client: on ``scheduler`` if given, else on a local cluster of processes.
 
     The local cluster has ``workers`` single-threaded worker processes (default: one per
-    core); it is shut down on leaving.
+    core); it is shut down on leaving. A scheduler that does not answer within
+    ``timeout_s`` seconds is refused.
     """
     from distributed import Client, LocalCluster  # noqa: PLC0415 - only when running
 
-    if workers is not None and workers < 1:
-        msg = f"workers: {workers}: must be at least 1"
-        raise OptionError(msg)
+    check_cluster(scheduler, workers, timeout_s)
     if scheduler is not None:
         try:
-            client = Client(scheduler, timeout=30)
-        except (OSError, TimeoutError) as err:
-            msg = f"scheduler {scheduler}: cannot connect ({err})"
+            client = Client(scheduler, timeout=timeout_s)
+        except (OSError, TimeoutError, ValueError) as err:
+            text = " ".join(str(err).split())
+            msg = f"scheduler {scheduler}: cannot connect ({text})"
             raise OptionError(msg) from None
         try:
             yield client
@@ -212,6 +260,7 @@ def execute(
     progress: bool,
     desc: str,
     on_finished: Callable[[RunOutcome], None] | None = None,
+    scheduler_timeout_s: float = SCHEDULER_TIMEOUT_S,
 ) -> list[RunOutcome]:
     """Run every task not complete already, one Dask task each; return every outcome.
 
@@ -239,7 +288,7 @@ def execute(
             return outcomes
         from distributed import as_completed  # noqa: PLC0415 - only when running
 
-        with dask_client(scheduler, workers) as client:
+        with dask_client(scheduler, workers, scheduler_timeout_s) as client:
             futures = {
                 client.submit(
                     execute_run, task, key=f"mchca-{task.inputs_hash[:16]}", pure=False
@@ -293,6 +342,8 @@ def run_tasks(
     if not seeds:
         msg = "seeds: give at least one seed"
         raise OptionError(msg)
+    check_run_count(len(seeds) * len(model_runs(model)), f"seeds: {len(seeds)} seeds of {model}")
+    check_seeds(seeds, model)
     check_runnable(topology, model)
     data = topology.model_dump(mode="json")
     return [
@@ -308,6 +359,15 @@ def run_tasks(
         for seed in seeds
         for name in model_runs(model)
     ]
+
+
+def check_seeds(seeds: Sequence[int], model: str) -> None:
+    """Refuse, before any run starts, a seed outside what each of the model's runs takes."""
+    ceiling = min(RUNNERS[name].max_seed for name in model_runs(model))
+    for seed in seeds:
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= ceiling:
+            msg = f"seeds: {seed!r}: {model} takes whole numbers from 0 to {ceiling}"
+            raise OptionError(msg)
 
 
 def check_runnable(topology: Topology, model: str) -> None:

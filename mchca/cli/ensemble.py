@@ -83,7 +83,12 @@ def _add_options(parser: CommandParser, default_out: str) -> None:
     parser.add_argument(
         "--model", default="ca", help="ca, sumo or pair (both models per seed; default: ca)"
     )
-    parser.add_argument("--seeds", default="1-20", help="seeds, e.g. 1-20 or 1,3,5 (1-20)")
+    parser.add_argument(
+        "--seeds",
+        default="1-20",
+        help="seeds, e.g. 1-20 or 1,3,5 (1-20); at most 100000 runs in all; SUMO takes seeds "
+        "up to 2**31 - 1, the CA up to 2**63 - 1",
+    )
     add_topology_options(
         parser, "override a topology or model entry for every run, e.g. model.R=0.3"
     )
@@ -93,13 +98,21 @@ def _add_options(parser: CommandParser, default_out: str) -> None:
         "--scheduler",
         metavar="ADDRESS",
         default=None,
-        help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786 (default: a local cluster)",
+        help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786 (schemes tcp, tls, inproc, "
+        "ws, wss, ucx; default: a local cluster)",
+    )
+    parser.add_argument(
+        "--scheduler-timeout",
+        metavar="SECONDS",
+        type=float,
+        default=5.0,
+        help="refuse a --scheduler that does not answer within this many seconds (5)",
     )
     parser.add_argument(
         "--workers",
         type=int,
         default=None,
-        help="worker processes of the local cluster (default: one per core)",
+        help="worker processes of the local cluster, at most 4 per core (default: one per core)",
     )
     add_out_and_quiet(parser, default_out)
 
@@ -127,6 +140,7 @@ def _ensemble_options(args: argparse.Namespace) -> dict[str, Any]:
         "car_following": args.car_following,
         "scheduler": args.scheduler,
         "workers": args.workers,
+        "scheduler_timeout_s": args.scheduler_timeout,
         "progress": not args.quiet,
     }
 
