@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing
+import signal
 import sys
 import threading
 import time
@@ -85,6 +86,8 @@ def _sumo_worker(connection: Connection, job: dict[str, Any]) -> None:
     Messages: ("progress", done_s, total_s) as it goes, then ("ok", path), ("error", text)
     or ("crash", traceback).
     """
+    # Ctrl-C reaches the whole process group: the parent decides, and ends this process
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         from sumo_net import run_sumo_twin  # noqa: PLC0415 - only the worker needs SUMO
 
