@@ -76,7 +76,13 @@ if TYPE_CHECKING:
         SUMMARY_JSON,
     )
     from mchca.record.run import RunMetadata, RunRecord, SpaceTime, read_run
-    from mchca.record.staging import check_output_dir, publish_dir, scratch_beside, staged_files
+    from mchca.record.staging import (
+        check_output_dir,
+        publish_dir,
+        remove_leftovers,
+        scratch_beside,
+        staged_files,
+    )
     from mchca.record.travel import (
         ENTRANCE,
         ROAD_END,
@@ -203,6 +209,7 @@ _MODULE_OF = {
     # mchca.record.staging
     "check_output_dir": "record.staging",
     "publish_dir": "record.staging",
+    "remove_leftovers": "record.staging",
     "scratch_beside": "record.staging",
     "staged_files": "record.staging",
     # mchca.record.travel
@@ -340,6 +347,7 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     # mchca.record.staging
     "check_output_dir",
     "publish_dir",
+    "remove_leftovers",
     "scratch_beside",
     "staged_files",
     # mchca.record.travel

@@ -286,30 +286,61 @@ def execute(
     with bar:
         if not pending:
             return outcomes
-        from distributed import as_completed  # noqa: PLC0415 - only when running
-
-        with dask_client(scheduler, workers, scheduler_timeout_s) as client:
-            futures = {
-                client.submit(
-                    execute_run, task, key=f"mchca-{task.inputs_hash[:16]}", pure=False
-                ): task
-                for task in pending
-            }
-            for future in as_completed(futures):
-                task = futures[future]
-                try:
-                    done: RunOutcome = future.result()
-                    outcome = RunOutcome(task, done.status, done.error, done.wall_s)
-                except Exception as err:  # noqa: BLE001 - a lost worker fails one run only
-                    outcome = RunOutcome(task, "failed", f"{type(err).__name__}: {err}")
-                outcomes.append(outcome)
-                if outcome.status == "failed" and progress:
-                    bar.write(f"{task.label}: failed: {outcome.error}", file=sys.stderr)
-                elif outcome.status != "failed" and on_finished is not None:
-                    on_finished(outcome)
-                bar.update(1)
+        try:
+            _submit_and_collect(
+                pending,
+                outcomes,
+                bar,
+                client_args=(scheduler, workers, scheduler_timeout_s),
+                progress=progress,
+                on_finished=on_finished,
+            )
+        except KeyboardInterrupt as err:  # the cluster is closed by now
+            err.add_note(_kept(tasks))
+            raise
     order = {t.run_dir: i for i, t in enumerate(tasks)}
     return sorted(outcomes, key=lambda o: order[o.task.run_dir])
+
+
+def _kept(tasks: Sequence[RunTask]) -> str:
+    """What an interrupted ensemble leaves: its complete runs (a rerun goes on from them)."""
+    kept = sum(run_is_complete(task) for task in tasks)
+    if not kept:
+        return "no run had finished; no output was written"
+    where = os.path.commonpath([str(Path(task.run_dir).parent) for task in tasks])
+    return f"{kept} of {len(tasks)} runs finished and are kept in {where} (a rerun goes on)"
+
+
+def _submit_and_collect(
+    pending: Sequence[RunTask],
+    outcomes: list[RunOutcome],
+    bar: tqdm[Any],
+    *,
+    client_args: tuple[str | None, int | None, float],
+    progress: bool,
+    on_finished: Callable[[RunOutcome], None] | None,
+) -> None:
+    """Run ``pending`` on a Dask cluster; append each outcome to ``outcomes`` as it comes."""
+    from distributed import as_completed  # noqa: PLC0415 - only when running
+
+    with dask_client(*client_args) as client:
+        futures = {
+            client.submit(execute_run, task, key=f"mchca-{task.inputs_hash[:16]}", pure=False): task
+            for task in pending
+        }
+        for future in as_completed(futures):
+            task = futures[future]
+            try:
+                done: RunOutcome = future.result()
+                outcome = RunOutcome(task, done.status, done.error, done.wall_s)
+            except Exception as err:  # noqa: BLE001 - a lost worker fails one run only
+                outcome = RunOutcome(task, "failed", f"{type(err).__name__}: {err}")
+            outcomes.append(outcome)
+            if outcome.status == "failed" and progress:
+                bar.write(f"{task.label}: failed: {outcome.error}", file=sys.stderr)
+            elif outcome.status != "failed" and on_finished is not None:
+                on_finished(outcome)
+            bar.update(1)
 
 
 def check_model(model: str) -> None:

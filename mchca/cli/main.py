@@ -4,10 +4,18 @@ Every fault a user can cause (a bad topology file, option or path) ends with one
 stderr and exit status 2; outputs are staged and only appear when complete. Each command
 lives in its own module (its parser and its handler); this one assembles them, runs the one
 asked for and turns a library error into that line.
+
+SIGTERM is handled as Ctrl-C (SIGINT) is: it raises :class:`Terminated`, a
+``KeyboardInterrupt``, where the program is, so the same ``finally`` blocks end what the
+command started (SUMO's process, the Dask cluster and its workers) and remove its staging;
+then one line and exit status 143 (130 for SIGINT). A part that keeps something on an
+interruption (an ensemble's finished runs) says so in a note on the exception
+(``add_note``), which that line carries.
 """
 
 from __future__ import annotations
 
+import signal
 import sys
 import textwrap
 from typing import TYPE_CHECKING
@@ -30,8 +38,25 @@ from mchca.cli.parser import EXIT_USAGE, CommandParser, examples, help_formatter
 if TYPE_CHECKING:
     import argparse
     from collections.abc import Callable, Sequence
+    from types import FrameType
 
     from mchca.cli.parser import Commands
+
+EXIT_SIGINT = 128 + signal.SIGINT
+"""Exit status after Ctrl-C (SIGINT), as a shell reports a process it killed."""
+EXIT_SIGTERM = 128 + signal.SIGTERM
+"""Exit status after SIGTERM."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived: unwinds as Ctrl-C does, so the same cleanup runs."""
+
+
+def _terminate(signum: int, frame: FrameType | None) -> None:
+    """SIGTERM's handler: raise :class:`Terminated` where the main thread is."""
+    del signum, frame
+    raise Terminated
+
 
 _ADD_COMMANDS: tuple[Callable[[Commands], None], ...] = (
     topology.add_command,
@@ -89,11 +114,25 @@ def _in_cli_words(err: MchcaError, args: argparse.Namespace) -> str:
     return str(err)
 
 
+def _ignore_unraisable(unraisable: sys.UnraisableHookArgs) -> None:
+    """An error in a finalizer after an interruption: not reported."""
+    del unraisable
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mchca`` command; returns the exit status."""
     gc_tuning.skip_exit_collection()
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        return _run(args)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run(args: argparse.Namespace) -> int:
+    """Run the command; a library error or an interruption becomes one line and a status."""
     try:
         args.func(args)
     except OutputExistsError as err:
@@ -106,9 +145,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         text = " ".join(_in_cli_words(err, args).split())  # one line, whatever was written
         sys.stderr.write(f"mchca {args.command}: error: {text}\n")
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        sys.stderr.write("mchca: interrupted; no output was written\n")
-        return 130
+    except KeyboardInterrupt as err:
+        # what the interruption left half-built (numba's compiler mid-pass) fails in its
+        # finalizer as it is freed: noise for the user, and the process is about to end
+        sys.unraisablehook = _ignore_unraisable
+        kept = "; ".join(getattr(err, "__notes__", ())) or "no output was written"
+        what = "terminated" if isinstance(err, Terminated) else "interrupted"
+        sys.stderr.write(f"mchca {args.command}: {what}; {kept}\n")
+        return EXIT_SIGTERM if isinstance(err, Terminated) else EXIT_SIGINT
     return 0
 
 
