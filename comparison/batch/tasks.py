@@ -16,7 +16,9 @@ import hashlib
 import json
 import logging
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
 from dataclasses import dataclass
@@ -31,6 +33,7 @@ from mchca import (
     OptionError,
     package_versions,
     publish_dir,
+    remove_leftovers,
     topology_from_dict,
     write_json,
 )
@@ -184,6 +187,24 @@ def execute_run(task: RunTask) -> RunOutcome:
     return RunOutcome(task, "done", "", time.perf_counter() - started)
 
 
+@contextlib.contextmanager
+def _ctrl_c_left_to_this_process() -> Iterator[None]:
+    """Processes started inside ignore Ctrl-C for life (an ignored signal stays ignored).
+
+    The terminal sends Ctrl-C to the whole process group: each worker would print its own
+    KeyboardInterrupt traceback, while this process ends them in order anyway. A Ctrl-C
+    during the cluster's start (a few seconds) is lost. Only the main thread may do this.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def check_cluster(
     scheduler: str | None, workers: int | None, timeout_s: float = SCHEDULER_TIMEOUT_S
 ) -> None:
@@ -237,14 +258,15 @@ def dask_client(
         finally:
             client.close()
         return
-    cluster = LocalCluster(
-        n_workers=workers or os.cpu_count() or 1,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",  # any free port: a fixed one may be taken (no dashboard
-        # without bokeh; the scheduler still serves its health pages there)
-        silence_logs=logging.CRITICAL,
-    )
+    with _ctrl_c_left_to_this_process():
+        cluster = LocalCluster(
+            n_workers=workers or os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",  # any free port: a fixed one may be taken (no dashboard
+            # without bokeh; the scheduler still serves its health pages there)
+            silence_logs=logging.CRITICAL,
+        )
     try:
         with Client(cluster) as client:
             yield client
@@ -296,6 +318,8 @@ def execute(
                 on_finished=on_finished,
             )
         except KeyboardInterrupt as err:  # the cluster is closed by now
+            for task in pending:  # what its workers had staged when they were stopped
+                remove_leftovers(Path(task.run_dir).parent, Path(task.run_dir).name)
             err.add_note(_kept(tasks))
             raise
     order = {t.run_dir: i for i, t in enumerate(tasks)}
