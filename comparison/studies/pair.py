@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing
-import signal
 import sys
 import threading
 import time
@@ -28,6 +27,7 @@ from tqdm import tqdm
 from comparison.analysis.align import load_source, source_from_record
 from comparison.judging.analysis import analyse
 from comparison.report.pair import write_report
+from comparison.studies.children import ctrl_c_left_to_parent
 from mchca import (
     SHORT_WARMUP_TRAVERSALS,
     MchcaError,
@@ -86,8 +86,6 @@ def _sumo_worker(connection: Connection, job: dict[str, Any]) -> None:
     Messages: ("progress", done_s, total_s) as it goes, then ("ok", path), ("error", text)
     or ("crash", traceback).
     """
-    # Ctrl-C reaches the whole process group: the parent decides, and ends this process
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         from sumo_net import run_sumo_twin  # noqa: PLC0415 - only the worker needs SUMO
 
@@ -132,7 +130,8 @@ class _SumoProcess:
             leave=False,
             dynamic_ncols=True,
         )
-        self._process.start()
+        with ctrl_c_left_to_parent():  # the group's Ctrl-C: this process ends SUMO's
+            self._process.start()
         sender.close()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
