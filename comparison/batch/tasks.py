@@ -16,9 +16,7 @@ import hashlib
 import json
 import logging
 import os
-import signal
 import sys
-import threading
 import time
 import traceback
 from dataclasses import dataclass
@@ -28,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 from tqdm import tqdm
 
 from comparison.batch.seeds import check_run_count
+from comparison.studies.children import ctrl_c_left_to_parent
 from mchca import (
     MchcaError,
     OptionError,
@@ -187,24 +186,6 @@ def execute_run(task: RunTask) -> RunOutcome:
     return RunOutcome(task, "done", "", time.perf_counter() - started)
 
 
-@contextlib.contextmanager
-def _ctrl_c_left_to_this_process() -> Iterator[None]:
-    """Processes started inside ignore Ctrl-C for life (an ignored signal stays ignored).
-
-    The terminal sends Ctrl-C to the whole process group: each worker would print its own
-    KeyboardInterrupt traceback, while this process ends them in order anyway. A Ctrl-C
-    during the cluster's start (a few seconds) is lost. Only the main thread may do this.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 def check_cluster(
     scheduler: str | None, workers: int | None, timeout_s: float = SCHEDULER_TIMEOUT_S
 ) -> None:
@@ -258,7 +239,7 @@ def dask_client(
         finally:
             client.close()
         return
-    with _ctrl_c_left_to_this_process():
+    with ctrl_c_left_to_parent():
         cluster = LocalCluster(
             n_workers=workers or os.cpu_count() or 1,
             threads_per_worker=1,

@@ -32,6 +32,8 @@ LONG_SCHEDULE = SMALL_TOLL_TOML.replace("duration_min = 10.0", "duration_min = 2
 
 START_S = 120.0
 """How long a command may take to start running, in seconds (imports on a busy machine)."""
+STOP_S = 30.0
+"""How long a command may take to end after the signal, in seconds (its runs take longer)."""
 GRACE_S = 20.0
 """How long its processes may take to end after it exits, in seconds."""
 
@@ -105,7 +107,7 @@ def _interrupt(
     to_group: bool = False,
 ) -> tuple[int, str, set[tuple[int, int]], set[tuple[int, int]]]:
     """Start, wait until ``ready(pid)``, signal; (status, stderr, family, survivors)."""
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "PYTHONWARNINGS": "default"}
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
     process = subprocess.Popen(
         [sys.executable, "-m", "mchca", *args, "--out", str(out), "--quiet"],
         stdout=subprocess.DEVNULL,
@@ -126,9 +128,7 @@ def _interrupt(
             os.killpg(process.pid, sig)
         else:
             process.send_signal(sig)
-        signalled = time.monotonic()
-        _, err = process.communicate(timeout=START_S)
-        print(f"SIGNAL-TO-EXIT {args[0]} {sig.name} {time.monotonic() - signalled:.1f} s")
+        _, err = process.communicate(timeout=STOP_S)  # seconds: ends promptly, not at the end
         deadline = time.monotonic() + GRACE_S
         while (left := _alive(family, process.pid)) and time.monotonic() < deadline:
             time.sleep(0.2)
