@@ -300,7 +300,9 @@ def execute(
             )
         except KeyboardInterrupt as err:  # the cluster is closed by now
             for task in pending:  # what its workers had staged when they were stopped
-                remove_leftovers(Path(task.run_dir).parent, Path(task.run_dir).name)
+                final = Path(task.run_dir)
+                for staged in remove_leftovers(final.parent, final.name):
+                    remove_leftovers(final.parent, staged.name)  # the record's own, inside
             err.add_note(_kept(tasks))
             raise
     order = {t.run_dir: i for i, t in enumerate(tasks)}

@@ -15,9 +15,11 @@ interruption (an ensemble's finished runs) says so in a note on the exception
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import textwrap
+import threading
 from typing import TYPE_CHECKING
 
 from mchca import MchcaError, OptionError, OutputExistsError, TopologyError
@@ -52,10 +54,35 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM arrived: unwinds as Ctrl-C does, so the same cleanup runs."""
 
 
-def _terminate(signum: int, frame: FrameType | None) -> None:
-    """SIGTERM's handler: raise :class:`Terminated` where the main thread is."""
-    del signum, frame
-    raise Terminated
+_AGAIN_S = 0.2
+"""Seconds before a signal swallowed by a C callback is sent again."""
+
+_STOPPED: list[int] = []
+"""The signals that stopped this command: an exception raised inside a C callback (numba's
+compiler) is swallowed there, and a child that got the group's SIGTERM fails its parent."""
+
+
+def _stop(signum: int, frame: FrameType | None) -> None:
+    """SIGTERM's and SIGINT's handler: raise where the main thread is."""
+    del frame
+    _STOPPED.append(signum)
+    # what the interruption leaves half-built (numba's compiler mid-pass) fails in its
+    # finalizer, or swallows the exception in a callback: noise, the process is ending
+    sys.unraisablehook = _ignore_unraisable
+    raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
+
+
+def _ignore_unraisable(unraisable: sys.UnraisableHookArgs) -> None:
+    """An error in a finalizer or callback after an interruption: not reported.
+
+    Where it is the interruption itself, swallowed by a C callback, the signal is sent
+    again a moment later (from a thread: here the callback would swallow it again).
+    """
+    if unraisable.exc_type is not None and issubclass(unraisable.exc_type, KeyboardInterrupt):
+        signum = signal.SIGTERM if issubclass(unraisable.exc_type, Terminated) else signal.SIGINT
+        again = threading.Timer(_AGAIN_S, os.kill, (os.getpid(), signum))
+        again.daemon = True
+        again.start()
 
 
 _ADD_COMMANDS: tuple[Callable[[Commands], None], ...] = (
@@ -114,27 +141,37 @@ def _in_cli_words(err: MchcaError, args: argparse.Namespace) -> str:
     return str(err)
 
 
-def _ignore_unraisable(unraisable: sys.UnraisableHookArgs) -> None:
-    """An error in a finalizer after an interruption: not reported."""
-    del unraisable
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``mchca`` command; returns the exit status."""
     gc_tuning.skip_exit_collection()
     parser = build_parser()
     args = parser.parse_args(argv)
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    if threading.current_thread() is not threading.main_thread():  # may not set handlers
+        return _run(args)
+    previous = {sig: signal.signal(sig, _stop) for sig in (signal.SIGTERM, signal.SIGINT)}
+    _STOPPED.clear()
     try:
         return _run(args)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _stopped(args: argparse.Namespace, sig: signal.Signals, notes: Sequence[str]) -> int:
+    """One line for a command stopped by ``sig``, with what it kept; the exit status."""
+    kept = "; ".join(notes) or "no output was written"
+    what = "terminated" if sig == signal.SIGTERM else "interrupted"
+    sys.stderr.write(f"mchca {args.command}: {what}; {kept}\n")
+    return EXIT_SIGTERM if sig == signal.SIGTERM else EXIT_SIGINT
 
 
 def _run(args: argparse.Namespace) -> int:
     """Run the command; a library error or an interruption becomes one line and a status."""
     try:
         args.func(args)
+    except KeyboardInterrupt as err:
+        sig = signal.SIGTERM if isinstance(err, Terminated) else signal.SIGINT
+        return _stopped(args, sig, getattr(err, "__notes__", ()))
     except OutputExistsError as err:
         sys.stderr.write(
             f"mchca {args.command}: error: {err}; choose another --out, or add --force to "
@@ -142,17 +179,11 @@ def _run(args: argparse.Namespace) -> int:
         )
         return EXIT_USAGE
     except MchcaError as err:
+        if _STOPPED:  # a child stopped by the same signal failed this command
+            return _stopped(args, signal.Signals(_STOPPED[0]), [])
         text = " ".join(_in_cli_words(err, args).split())  # one line, whatever was written
         sys.stderr.write(f"mchca {args.command}: error: {text}\n")
         return EXIT_USAGE
-    except KeyboardInterrupt as err:
-        # what the interruption left half-built (numba's compiler mid-pass) fails in its
-        # finalizer as it is freed: noise for the user, and the process is about to end
-        sys.unraisablehook = _ignore_unraisable
-        kept = "; ".join(getattr(err, "__notes__", ())) or "no output was written"
-        what = "terminated" if isinstance(err, Terminated) else "interrupted"
-        sys.stderr.write(f"mchca {args.command}: {what}; {kept}\n")
-        return EXIT_SIGTERM if isinstance(err, Terminated) else EXIT_SIGINT
     return 0
 
 
