@@ -155,6 +155,13 @@ def long_road(tmp_path: Path) -> Path:
     return write_topology(tmp_path, LONG_SCHEDULE)
 
 
+@pytest.fixture
+def week_road(tmp_path: Path) -> Path:
+    """The small toll road over a week of schedule (the longest allowed): a CA run of many seconds."""
+    text = SMALL_TOLL_TOML.replace("duration_min = 10.0", "duration_min = 5040.0")
+    return write_topology(tmp_path, text)
+
+
 def _after(seconds: float) -> Callable[[int], bool]:
     """Ready once ``seconds`` have passed since the first ask (the handler is in place)."""
     first: list[float] = []
@@ -167,9 +174,9 @@ def _after(seconds: float) -> Callable[[int], bool]:
 
 
 @pytest.mark.slow
-def test_sigterm_ends_a_ca_run_with_143_and_one_line(long_road: Path, tmp_path: Path) -> None:
+def test_sigterm_ends_a_ca_run_with_143_and_one_line(week_road: Path, tmp_path: Path) -> None:
     out = tmp_path / "run"
-    status, err, _, left = _interrupt(["run", "--topology", str(long_road)], out, _after(2.0))
+    status, err, _, left = _interrupt(["run", "--topology", str(week_road)], out, _after(1.0))
     _check_clean(status, err, left, out, 143)
     assert not out.exists()
 
