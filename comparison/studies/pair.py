@@ -27,6 +27,7 @@ from tqdm import tqdm
 from comparison.analysis.align import load_source, load_sources, source_from_record
 from comparison.judging.analysis import analyse
 from comparison.report.pair import write_report
+from comparison.studies.children import ctrl_c_left_to_parent
 from mchca import (
     SHORT_WARMUP_TRAVERSALS,
     MchcaError,
@@ -132,7 +133,8 @@ class _SumoProcess:
             leave=False,
             dynamic_ncols=True,
         )
-        self._process.start()
+        with ctrl_c_left_to_parent():  # the group's Ctrl-C: this process ends SUMO's
+            self._process.start()
         sender.close()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
