@@ -67,5 +67,4 @@ def test_a_sampled_model_grid_is_reconstructed_better_than_a_step_fill(queue_gri
     smooth = field.speed_km_h[:, inside]
     err_smooth = np.sqrt(np.nanmean((smooth - truth)[known] ** 2))
     err_step = np.sqrt(np.nanmean((step - truth)[known] ** 2))
-    print(f"reconstruction {err_smooth:.1f} km/h, step fill {err_step:.1f} km/h")
     assert err_smooth <= 0.7 * err_step, (err_smooth, err_step)
