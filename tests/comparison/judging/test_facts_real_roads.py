@@ -16,12 +16,20 @@ WAVE_RANGE_KM_H = (12.0, 20.0)
 """Congested waves travel upstream at 12-20 km/h on every motorway measured."""
 
 
-@pytest.fixture(scope="module", params=[A9, A5])
+_JUDGED: dict[str, tuple] = {}
+
+
+def judge(name: str):
+    """The road ``name`` read from its stations and analysed, once per session."""
+    if name not in _JUDGED:
+        source = load_source(observed_set(name) / "stations.csv")
+        _JUDGED[name] = (name, source, analyse([source]).facts[source.name])
+    return _JUDGED[name]
+
+
+@pytest.fixture(params=[A9, A5])
 def judged(request: pytest.FixtureRequest):
-    folder = observed_set(request.param)
-    source = load_source(folder / "stations.csv")
-    analysis = analyse([source])
-    return request.param, source, analysis.facts[source.name]
+    return judge(request.param)
 
 
 def km_post(name: str, position_m: float) -> float:
@@ -40,10 +48,8 @@ def test_every_region_with_measured_waves_has_them_at_the_empirical_speed(judged
     assert measured >= 2
 
 
-def test_a9_has_one_morning_region_standing_between_km_520_and_the_first_free_station(judged):
-    name, source, facts = judged
-    if name != A9:
-        pytest.skip("A9 only")
+def test_a9_has_one_morning_region_standing_between_km_520_and_the_first_free_station():
+    name, source, facts = judge(A9)
     assert source.clock_t0_min == 5 * 60.0  # the data start at 05:00
     heads = [km_post(name, r.head_m) for r in facts.regions]
     standing = [h for h in heads if 520.0 <= h <= 525.6]
@@ -54,10 +60,8 @@ def test_a9_has_one_morning_region_standing_between_km_520_and_the_first_free_st
     assert km_post(name, region.tail_min_m) < 515.0  # grows well upstream
 
 
-def test_a5_has_the_two_morning_bottlenecks_and_the_midday_one(judged):
-    name, source, facts = judged
-    if name != A5:
-        pytest.skip("A5 only")
+def test_a5_has_the_two_morning_bottlenecks_and_the_midday_one():
+    name, source, facts = judge(A5)
     clock = [
         (km_post(name, r.head_m), source.clock_t0_min + r.start_min, r.duration_min)
         for r in facts.regions
