@@ -48,6 +48,7 @@ LIBRARY = sorted(m for m in MODULES if not m.startswith(("mchca.cli", "mchca.__m
 """Every module but the command line's."""
 
 
+@pytest.mark.slow
 def test_the_import_contracts_hold() -> None:
     """``make lint``'s contracts, on this tree, so that ``make test`` holds them too."""
     pytest.importorskip("importlinter")
@@ -93,6 +94,7 @@ def test_library_messages_name_no_command_line_flag(module: str) -> None:
     assert flags == [], f"{module} names {flags}; only the CLI maps errors to flags"
 
 
+@pytest.mark.slow
 def test_importing_the_library_leaves_matplotlibs_backend_alone() -> None:
     code = (
         "import matplotlib; matplotlib.use('svg');"
@@ -126,6 +128,7 @@ def test_no_file_points_outside_the_repository() -> None:
     assert found == []
 
 
+@pytest.mark.slow
 def test_every_public_name_of_mchca_is_the_object_its_module_defines() -> None:
     import importlib  # noqa: PLC0415 - only this test resolves names lazily
 

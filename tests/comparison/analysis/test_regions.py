@@ -106,6 +106,7 @@ def test_a9_has_one_morning_queue_with_its_head_between_km_520_and_525_6(a9):
     assert min(a9.km(r.tail_min_m) for r in a9.regions if morning(r)) < 503.0
 
 
+@pytest.mark.slow
 def test_a5_has_morning_queues_at_km_470_7_and_481_3_and_a_midday_one_at_482_487(a5):
     morning_heads = [a5.km(r.head_m) for r in a5.regions if r.start_min < 11 * 60]
     assert any(abs(h - 470.7) <= 0.5 for h in morning_heads), morning_heads

@@ -277,6 +277,7 @@ def closure_claims():
     return analyse([source_from_record(record)]).verdicts
 
 
+@pytest.mark.slow
 def test_a_closure_queue_forms_reaches_back_and_clears_as_its_expectations_say(closure_claims):
     # 3600 veh/h into the one lane left (it passes about 2700): U1, 125 m upstream, jams
     # within minutes; by the end (15 min) the queue reaches U3 at 2375 m, not 2000 m; the

@@ -36,6 +36,7 @@ def km_post(name: str, position_m: float) -> float:
     return KM_OFFSET[name] + position_m / 1000.0
 
 
+@pytest.mark.slow
 def test_every_region_with_measured_waves_has_them_at_the_empirical_speed(judged):
     _, _, facts = judged
     assert facts.waves is not None

@@ -65,6 +65,7 @@ def test_raw_files_match_the_converted_one_minute_csv_to_rounding(observed_root,
         np.testing.assert_allclose(both[column], both[f"{column}_csv"], rtol=5e-4, atol=5e-3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["A9South_1998_10_29", "A5S_2001_06_11"])
 def test_aggregating_to_five_minutes_matches_the_converted_five_minute_csv(observed_root, name):
     folder = observed_root / name
@@ -76,6 +77,7 @@ def test_aggregating_to_five_minutes_matches_the_converted_five_minute_csv(obser
         np.testing.assert_allclose(both[column], both[f"{column}_csv"], rtol=5e-4, atol=5e-3)
 
 
+@pytest.mark.slow
 def test_a5_keeps_the_clock_and_a_plausible_truck_share(observed_root):
     table = read_stations(observed_root / "A5S_2001_06_11" / "stations.csv")
     assert table["t_start_min"].min() == 60  # 01:00, minutes after midnight

@@ -116,6 +116,7 @@ def test_a_missing_speed_is_estimated_from_flow_and_density_when_lanes_are_known
     assert read.loc[read["detector"] == "B", "speed_km_h"].isna().all()  # no lanes: unknown
 
 
+@pytest.mark.slow
 def test_report_judges_pems_data_against_the_topology_expectations(observed, tmp_path, capsys):
     root, _ = observed
     status = main(

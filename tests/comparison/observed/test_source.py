@@ -139,6 +139,7 @@ def test_an_interval_other_than_the_runs_is_refused(tmp_path, capsys):
 # --- the reconstruct command -------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_reconstruct_writes_the_field_and_its_figure(tmp_path, capsys):
     table = three_stations(tmp_path / "day", stuck=True)
     out = tmp_path / "field"
@@ -178,6 +179,7 @@ def _refused(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     return err
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("change", "expected"),
     [
@@ -239,6 +241,7 @@ def test_an_unknown_station_table_column_is_refused(tmp_path):
 # --- real roads --------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("name", "first_clock"), [("A9South_1998_10_29", 300.0), ("A5S_2001_06_11", 60.0)]
 )
@@ -257,6 +260,7 @@ def test_real_sets_load_from_their_raw_files_with_a_field(observed_root, name, f
     assert np.isfinite(field.speed_km_h).mean() > 0.99
 
 
+@pytest.mark.slow
 def test_a9_morning_queue_is_in_its_reconstruction(observed_root):
     source = load_source(observed_root / "A9South_1998_10_29" / "stations.csv")
     field = source.spacetime

@@ -20,6 +20,7 @@ def _report(sources, tmp_path):
     return write_report(analyse(sources), directory, title="regions")
 
 
+@pytest.mark.slow
 def test_a_report_of_observed_data_alone_renders_its_regions_in_clock_time(tmp_path):
     path = _report([observed_source()], tmp_path)
     summary = check_report(path)
@@ -37,6 +38,7 @@ def test_a_report_of_observed_data_alone_renders_its_regions_in_clock_time(tmp_p
     assert (region["start_min"], region["end_min"]) == (START_MIN, END_MIN)
 
 
+@pytest.mark.slow
 def test_several_observed_sources_are_matched_region_by_region(tmp_path):
     later = observed_source("day2")
     path = _report([observed_source(), later], tmp_path)
@@ -48,6 +50,7 @@ def test_several_observed_sources_are_matched_region_by_region(tmp_path):
     assert "Unmatched regions" not in text
 
 
+@pytest.mark.slow
 def test_a_model_against_observed_data_lists_each_sources_regions_and_wave_speed(tmp_path):
     path = _report([observed_source(), model_source("ca")], tmp_path)
     summary = check_report(path)
@@ -62,6 +65,7 @@ def test_a_model_against_observed_data_lists_each_sources_regions_and_wave_speed
     assert "the model&#x27;s 1-min grid at the detectors" in text
 
 
+@pytest.mark.slow
 def test_a_source_without_a_grid_is_drawn_from_its_detectors_and_the_caption_says_so(tmp_path):
     bare = dataclasses.replace(model_source("ca"), spacetime=None)
     summary = check_report(_report([observed_source(), bare], tmp_path))

@@ -117,6 +117,7 @@ def _no_toll_lane_drop() -> dict:
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("road", ["example", "lane_drop"])
 def test_a_road_without_expectations_gets_no_mch_claim_and_no_variant_verdict(road, tmp_path):
     if road == "example":
@@ -198,6 +199,7 @@ def test_the_report_sets_each_queue_front_beside_its_shock_wave_prediction():
     assert section.lines == ("Every front with enough data agrees with its shock-wave prediction.",)
 
 
+@pytest.mark.slow
 def test_a_source_without_queues_has_no_shock_wave_section():
     free = queue_table(SHOCK_POSITIONS, bottleneck_m=0.0, onset_min=1e9, front_speed_km_h=12.0)
     analysis = analyse([Source("ca", check_table(free, "ca"))])
@@ -205,6 +207,7 @@ def test_a_source_without_queues_has_no_shock_wave_section():
     assert "Shock waves" not in [s.title for s in build_sections(analysis)]
 
 
+@pytest.mark.slow
 def test_the_space_time_figure_boxes_the_roads_events():
     crash = {**CLOSURE, "name": "crash"}
     with_event = analyse([_lwr_source("ca", 10.0, closure_road([crash]))])

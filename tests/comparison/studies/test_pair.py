@@ -36,6 +36,7 @@ def test_pair_warmup_replaces_10_l_unless_the_user_sets_one():
     assert topology.warmup_steps == load_topology(EXAMPLE).warmup_steps  # a number: kept
 
 
+@pytest.mark.slow
 def test_pair_warmup_brings_the_ca_to_a_steady_state():
     """After the pair's warm-up the whole road already carries the first period's flow.
 

@@ -97,6 +97,7 @@ def test_ca_discharge_at_a_lane_drop_conserves_vehicles_between_detectors() -> N
     assert upstream["density_veh_km_lane"].mean() > 25.0
 
 
+@pytest.mark.slow
 def test_ca_discharge_at_the_toll_is_its_capacity(tmp_path: Path) -> None:
     text = LANE_DROP.read_text("utf-8")
     text = text.replace('name = "two lanes"', 'name = "toll plaza"').replace(

@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
@@ -312,6 +313,7 @@ def roads(draw: st.DrawFn) -> tuple[RoadLayout, ModelParams, float, float, bool]
     return layout, params, draw(st.floats(0.1, 0.9)), draw(st.floats(0.0, 0.7)), ramps
 
 
+@pytest.mark.slow
 @settings(
     max_examples=20,
     deadline=None,

@@ -49,6 +49,7 @@ def assert_invariants(sim: Simulation) -> None:
         assert dropped == 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("update", ["ordered", "parallel"])
 @pytest.mark.parametrize("blocked_inflow", ["queue", "drop"])
 def test_conservation_and_one_vehicle_per_cell_every_step(update, blocked_inflow):
@@ -135,6 +136,7 @@ def _passing_violations(sim: Simulation, steps: int, q_in: float, ban_min: int) 
     return violations
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("ban", [True, False])
 def test_overtaking_ban_stops_passing_on_the_right(ban):
     params = ModelParams(vmax=(5, 3), alpha=(0.75, 0.75), R=0.2, slow_share=0.5, overtaking_ban=ban)
@@ -184,6 +186,7 @@ def test_ramps_add_and_remove_their_share():
     assert sim.on_backlog[0] <= 3
 
 
+@pytest.mark.slow
 def test_detector_counts_every_vehicle_that_crossed_it():
     sim, _ = small_sim(seed=6)
     starts = sim.layout.detector_start
@@ -208,6 +211,7 @@ def test_detector_counts_every_vehicle_that_crossed_it():
     assert crossed.min() > 50
 
 
+@pytest.mark.slow
 @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     lanes=st.lists(st.integers(1, 3), min_size=1, max_size=4),

@@ -14,6 +14,7 @@ def nasch_vmax1_exact(rho: np.ndarray, R: float) -> np.ndarray:
     return (1.0 - np.sqrt(1.0 - 4.0 * (1.0 - R) * rho * (1.0 - rho))) / 2.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("R", [0.2, 0.5])
 def test_vmax1_flow_matches_the_exact_result(R):
     length = 2000

@@ -139,6 +139,7 @@ STORED_DIGESTS = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("name", "seed"), sorted(STORED_DIGESTS))
 def test_outputs_are_byte_identical_to_the_stored_digests(name, seed):
     record = run_study(load_topology(packaged_topology_path(name)), seed=seed)

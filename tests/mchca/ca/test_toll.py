@@ -16,6 +16,7 @@ from mchca.ca.toll import calibrate_q_out, plaza_outflow, saturated_outflow_per_
 PAPER = ModelParams(vmax=(5, 3), alpha=(0.75, 0.75), R=0.2, slow_share=0.2)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("capacity", [214.0, 600.0, 1000.0])
 def test_one_booth_lane_discharges_its_capacity(capacity):
     q_out = calibrate_q_out(capacity, PAPER, 3)
@@ -40,6 +41,7 @@ def _plaza(topology, stretch_cells: int) -> RoadLayout:
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("which", ["small", "mexico_cuernavaca"])
 def test_saturated_plaza_discharges_the_toll_capacity(which):
     if which == "small":
@@ -71,6 +73,7 @@ def toll_cache(monkeypatch: pytest.MonkeyPatch, tmp_path):
     calibrate_q_out.cache_clear()
 
 
+@pytest.mark.slow
 def test_a_stored_calibration_is_the_one_computed(toll_cache):
     fresh = _toll.calibrate_q_out_uncached(600.0, PAPER, 3)
     assert calibrate_q_out(600.0, PAPER, 3) == fresh
@@ -83,6 +86,7 @@ def test_a_stored_calibration_is_the_one_computed(toll_cache):
     assert json.loads(entry.read_text())["q_out"] == fresh
 
 
+@pytest.mark.slow
 def test_other_inputs_are_other_entries(toll_cache):
     q_600 = calibrate_q_out(600.0, PAPER, 3)
     q_slow = calibrate_q_out(600.0, dataclasses.replace(PAPER, R=0.3), 3)

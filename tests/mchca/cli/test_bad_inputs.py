@@ -718,6 +718,7 @@ def test_fd_names_the_warmup_not_the_steps(capsys, tmp_path):
     assert "steps 5000" not in line
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "argv",
     [

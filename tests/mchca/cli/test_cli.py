@@ -60,6 +60,7 @@ def test_run_writes_outputs(small_toll_file: Path, tmp_path: Path):
     assert (out / "spacetime.npz").is_file()
 
 
+@pytest.mark.slow
 def test_topology_check_prints_a_summary(small_toll_file: Path):
     done = run_cli("topology", "check", str(small_toll_file))
     assert done.returncode == 0
@@ -76,6 +77,7 @@ BAD_RUNS = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("case", "args", "fragment"), BAD_RUNS, ids=[b[0] for b in BAD_RUNS])
 def test_bad_input_is_one_line_exit_2_and_no_output(
     case, args, fragment, tmp_path: Path, small_toll_file: Path
@@ -93,6 +95,7 @@ def test_bad_input_is_one_line_exit_2_and_no_output(
     assert not list(tmp_path.glob(".out.partial-*"))
 
 
+@pytest.mark.slow
 def test_bad_topology_file_names_file_and_entry(tmp_path: Path, small_toll_file: Path):
     text = small_toll_file.read_text().replace("lanes = 1\n", "lanes = -1\n", 1)
     bad = tmp_path / "bad.toml"
@@ -103,6 +106,7 @@ def test_bad_topology_file_names_file_and_entry(tmp_path: Path, small_toll_file:
     assert f"{bad}: sections[1].lanes:" in done.stderr
 
 
+@pytest.mark.slow
 def test_fd_writes_csv_and_png(tmp_path: Path):
     out = tmp_path / "fd"
     code = main(
@@ -139,6 +143,7 @@ def test_fd_writes_csv_and_png(tmp_path: Path):
     assert meta["wall_seconds"] > 0
 
 
+@pytest.mark.slow
 def test_fd_rejects_bad_densities(tmp_path: Path):
     done = run_cli("fd", "--densities", "0.2,1.5", "--out", str(tmp_path / "fd"))
     assert done.returncode == 2

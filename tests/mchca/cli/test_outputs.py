@@ -117,6 +117,7 @@ def test_a_plot_into_a_report_is_refused(
     assert sorted(p.name for p in report.iterdir()) == ["summary.json"]
 
 
+@pytest.mark.slow
 def test_a_second_writer_is_refused_while_the_first_holds_the_output(tmp_path: Path) -> None:
     topology = write_topology(tmp_path, SMALL_TOLL_TOML)
     out = tmp_path / "out"
@@ -129,6 +130,7 @@ def test_a_second_writer_is_refused_while_the_first_holds_the_output(tmp_path: P
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_eight_runs_at_once_into_one_out_leave_one_whole_run(tmp_path: Path) -> None:
     topology = write_topology(tmp_path, SMALL_TOLL_TOML)
     out = tmp_path / "out"

@@ -53,6 +53,7 @@ def _labelled(fig: Figure) -> None:
             assert "(" in ax.get_xlabel()
 
 
+@pytest.mark.slow
 def test_plot_run_writes_both_figures(run_dir, tmp_path):
     written = plot_run(run_dir, detectors=["D1", "D10", "D15", "D17"], out_dir=tmp_path)
     assert [p.name for p in written] == [DENSITY_FIGURE, SPACETIME_FIGURE]
@@ -98,6 +99,7 @@ def test_unknown_detector_is_a_one_line_error(run_dir, tmp_path, capsys):
     assert "not a run directory" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_cli_plot_writes_into_the_run_directory(run_dir, capsys):
     assert main(["plot", str(run_dir), "--detectors", "D15,D17"]) == 0
     assert (run_dir / DENSITY_FIGURE).exists()

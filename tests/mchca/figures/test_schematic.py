@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import matplotlib.pyplot as plt
+import pytest
 
 from mchca import load_topology
 from mchca.figures.schematic import draw_schematic, main, schematic_figure, write_layout_png
@@ -15,6 +16,7 @@ def _texts(fig):
     return [t.get_text() for ax in fig.axes for t in ax.texts]
 
 
+@pytest.mark.slow
 def test_default_schematic_shows_every_detector_ramp_and_the_toll():
     topology = load_topology()
     fig = schematic_figure(topology)
@@ -39,6 +41,7 @@ def test_lanes_are_drawn_per_section():
     plt.close(fig)
 
 
+@pytest.mark.slow
 def test_layout_png_is_written(tmp_path):
     path = write_layout_png(load_topology(), tmp_path / "layout.png")
     assert path.read_bytes()[:8] == PNG_SIGNATURE

@@ -53,6 +53,7 @@ def test_a_fifo_is_refused_before_it_is_opened(fifo: Path) -> None:
     assert "observed CSV" in str(refused.value)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "argv",
     [
@@ -77,6 +78,7 @@ def test_a_fifo_argument_ends_the_command_in_a_second(
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.slow
 def test_a_fifo_refusal_takes_under_a_second_once_loaded(fifo: Path) -> None:
     script = (
         "import time, mchca; load = mchca.load_topology; t = time.perf_counter()\n"

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -17,12 +18,12 @@ from mchca.record.versions import _VERSIONED, package_versions
 if TYPE_CHECKING:
     from pathlib import Path
 
-    import pytest
 
 FLOATS = st.floats(allow_nan=True, allow_infinity=True, width=64)
 TEXT = st.one_of(st.none(), st.text(max_size=6))
 
 
+@pytest.mark.slow
 @settings(max_examples=200, deadline=None, derandomize=True, database=None)
 @given(
     floats=st.lists(FLOATS, min_size=0, max_size=30),
@@ -77,6 +78,7 @@ def test_a_run_s_trip_times_are_written_as_pandas_writes_them(tmp_path: Path) ->
 STRINGS = st.text(alphabet=st.sampled_from(list('ab ,"\n\r')), max_size=4)
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None, derandomize=True, database=None)
 @given(strings=st.lists(STRINGS, min_size=0, max_size=20), width=st.integers(1, 3))
 def test_columns_of_strings_only_are_quoted_as_pandas_quotes_them(

@@ -223,6 +223,7 @@ def test_a_ca_run_s_columns_are_written_as_its_dataframes_are(tmp_path: Path) ->
         ).read_bytes()
 
 
+@pytest.mark.slow
 def test_the_ca_records_and_writes_a_run_without_loading_pandas(tmp_path: Path) -> None:
     topology = write_topology(tmp_path, SMALL_TOLL_TOML)
     code = f"""
