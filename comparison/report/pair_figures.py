@@ -165,8 +165,15 @@ def density_report_figure(analysis: Analysis) -> ReportFigure:
     fig = density_figure(tables, chosen, topology)
     fig.set_size_inches(FIGURE_WIDTH_IN, fig.get_figheight())
     if topology is None:
+        clocks = {source.clock_t0_min for source in analysis.sources}
+        clock = clocks.pop() if len(clocks) == 1 else None  # one clock for every panel
         for ax in fig.axes:
-            if ax.get_xlabel():
+            if clock is not None:
+                clock_axis(ax, clock)
+                spec = ax.get_subplotspec()
+                if spec is None or not spec.is_last_row():
+                    ax.set_xlabel("")
+            elif ax.get_xlabel():
                 ax.set_xlabel(DATA_TIME_LABEL)
     interval = analysis.aligned.interval_min
     schedule = topology is not None
