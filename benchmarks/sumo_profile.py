@@ -26,7 +26,6 @@ import argparse
 import copy
 import json
 import os
-import shutil
 import subprocess
 import tempfile
 import time
@@ -39,7 +38,7 @@ from mchca import Topology, read_topology_dict, topology_from_dict
 from sumo_net import run_sumo_study
 from sumo_net.binaries import ensure_sumo_home, sumo_binary
 from sumo_net.output.fcd import fcd_options
-from sumo_net.run.study import OUTPUT_DIR, SumoFiles, write_sumo_files
+from sumo_net.run.study import SumoFiles, write_sumo_files
 
 if TYPE_CHECKING:
     from collections.abc import Iterable
@@ -193,6 +192,7 @@ def main() -> None:
         default=True,
         help="one bare run per output kind with only that kind removed",
     )
+    parser.add_argument("--repeat", type=int, default=1, help="rounds; each figure's best")
     parser.add_argument("--keep", type=Path, default=None, help="keep the files here")
     args = parser.parse_args()
     topology = profile_topology(args.minutes, args.warmup)
@@ -202,21 +202,37 @@ def main() -> None:
         files = write_sumo_files(topology, root / "files", seed=args.seed)
         write_s = time.perf_counter() - started
         every = [e for kind in OUTPUT_KINDS.values() for e in kind]
-        quiet = variant_config(files, every, "no_outputs")
-        bare_all = bare_run(files, files.config, fcd=True)
-        bare_none = bare_run(files, quiet, fcd=False)
-        bare_load = bare_run(files, quiet, fcd=False, extra=("--end", "1"))
-        without: dict[str, float] = {}
+        configs = {
+            "all": (files.config, True),
+            "none": (variant_config(files, every, "none"), False),
+        }
         if args.per_kind:
             for kind, elements in OUTPUT_KINDS.items():
-                config = variant_config(files, elements, f"no_{kind}")
-                without[kind] = bare_run(files, config, fcd=kind != "fcd")
-        loop = libsumo_loop(files)
-        shutil.rmtree(files.directory / OUTPUT_DIR)
-        (files.directory / OUTPUT_DIR).mkdir()
-        twin = twin_run(topology, root / "twin", args.seed)
+                configs[kind] = (variant_config(files, elements, f"no_{kind}"), kind != "fcd")
+        bare: dict[str, float] = {}
+        loops: list[LoopTiming] = []
+        twins: list[TwinTiming] = []
+        for round_ in range(max(1, args.repeat)):  # rounds interleave: drift hits all alike
+            for name, (config, fcd) in configs.items():
+                seconds = bare_run(files, config, fcd=fcd)
+                bare[name] = min(bare.get(name, seconds), seconds)
+            seconds = bare_run(files, configs["none"][0], fcd=False, extra=("--end", "1"))
+            bare["load"] = min(bare.get("load", seconds), seconds)
+            loops.append(libsumo_loop(files))
+            twins.append(twin_run(topology, root / f"twin{round_}", args.seed))
+    loop = min(loops, key=lambda timing: timing.load_s + timing.stepping_s)
+    twin = min(twins, key=lambda timing: timing.wall_s)
+    without = {kind: bare[kind] for kind in OUTPUT_KINDS if kind in bare}
+    print(f"rounds: {max(1, args.repeat)} (each figure the fastest round's)")
     report(
-        topology, files, args.seed, write_s, (bare_all, bare_none, bare_load), without, loop, twin
+        topology,
+        files,
+        args.seed,
+        write_s,
+        (bare["all"], bare["none"], bare["load"]),
+        without,
+        loop,
+        twin,
     )
 
 
