@@ -50,7 +50,7 @@ if TYPE_CHECKING:
     from comparison.judging.verdicts import verdicts_table
     from comparison.observed.output import write_reconstruction
     from comparison.observed.pems import read_station_map
-    from comparison.observed.source import ObservedOptions, parse_clock, read_observed
+    from comparison.observed.source import ObservedOptions, day_paths, parse_clock, read_observed
     from comparison.report.capacity import capacities_parts, write_capacities
     from comparison.report.document import Section
     from comparison.report.pair import write_report
@@ -121,6 +121,7 @@ _MODULE_OF = {
     # comparison.observed.source
     "ObservedOptions": "observed.source",
     "parse_clock": "observed.source",
+    "day_paths": "observed.source",
     "read_observed": "observed.source",
     # comparison.report.capacity
     "capacities_parts": "report.capacity",
@@ -203,6 +204,7 @@ __all__ = [  # noqa: RUF022 - grouped by module, as the table above
     # comparison.observed.source
     "ObservedOptions",
     "parse_clock",
+    "day_paths",
     "read_observed",
     # comparison.report.capacity
     "capacities_parts",

@@ -18,7 +18,7 @@ import pandas as pd
 # Re-exported: the tables of every source are checked, and measured, by these.
 from comparison.observed.checks import QUANTITIES as QUANTITIES  # noqa: PLC0414
 from comparison.observed.checks import check_table as check_table  # noqa: PLC0414
-from comparison.observed.source import ObservedOptions, read_observed
+from comparison.observed.source import ObservedOptions, day_paths, read_observed
 from mchca import DETECTOR_COLUMNS, OptionError, RunRecord, SpaceTime, check_input_path, read_run
 
 if TYPE_CHECKING:
@@ -127,7 +127,7 @@ def load_source(
     (comparison/observed/source.py). ``observed`` sets the clock, the interval and the window;
     its station map is ``stations`` where that is given.
     """
-    if "+" not in str(path):  # several days' files are checked one by one as they are read
+    if len(day_paths(path)) == 1:  # several days' files are checked one by one as read
         check_input_path(path, "run directory or observed data file")
     if path.is_dir():
         return source_from_record(read_run(path), path)

@@ -60,23 +60,20 @@ def add_command(commands: Commands) -> None:
     report.set_defaults(func=_report)
 
 
-def _parts(source: Path) -> list[Path]:
-    """The files of one source: several days of an observed source are joined by ``+``."""
-    return [Path(part) for part in str(source).split("+")]
-
-
 def _sources(text: str) -> Path:
     """An argparse type: a source whose every part is a run directory or a regular file."""
-    for part in text.split("+"):
-        run_dir_or_file(part)
+    from comparison import day_paths  # noqa: PLC0415 - keeps --help fast
+
+    for part in day_paths(Path(text)):
+        run_dir_or_file(str(part))
     return Path(text)
 
 
 def _report(args: argparse.Namespace) -> None:
-    from comparison import report_from_sources  # noqa: PLC0415 - keeps --help fast
+    from comparison import day_paths, report_from_sources  # noqa: PLC0415 - keeps --help fast
 
     options = observed_options(args, interval_min=args.interval)
-    inputs = [*(part for source in args.sources for part in _parts(source)), args.topology]
+    inputs = [*(part for source in args.sources for part in day_paths(source)), args.topology]
     with claimed_out(args, [*inputs, args.pems_stations]):
         report = report_from_sources(
             args.sources,
